@@ -1,0 +1,194 @@
+"""Analysis of a stratified robot: controllability (paper Eq. 9) and strata decoupling (Section 4)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import sympy
+
+from .brackets import HallFields, fields_equal, lie_bracket, is_zero_field
+from .errors import UsageError
+from .model import Robot, compile_vector
+
+__all__ = ["ControllabilityReport", "StratumClosure", "check_controllability", "DecouplingReport",
+           "check_decoupling", "field_owners", "rank", "describe_direction", "MAX_BRACKETS"]
+
+#: analysis stops adding brackets past this many non-zero ones per stratum
+MAX_BRACKETS = 3000
+
+
+def rank(vectors, n: int, rtol: float = 1e-9) -> int:
+    if len(vectors) == 0:
+        return 0
+    s = np.linalg.svd(np.array(vectors, dtype=float).reshape(-1, n), compute_uv=False)
+    return int((s > rtol * max(1.0, s[0])).sum()) if len(s) else 0
+
+
+def complement(vectors, n: int, rtol: float = 1e-9):
+    """Orthonormal basis of the directions not spanned by ``vectors``."""
+    if len(vectors) == 0:
+        return np.eye(n)
+    a = np.array(vectors, dtype=float).reshape(-1, n)
+    _, s, vt = np.linalg.svd(a)
+    r = int((s > rtol * max(1.0, s[0] if len(s) else 0)).sum())
+    return vt[r:]
+
+
+def describe_direction(v, names) -> str:
+    """A direction as a combination of state coordinates, e.g. ``0.707*x - 0.707*y``."""
+    v = np.asarray(v, float)
+    j = int(np.argmax(np.abs(v)))
+    v = v * np.sign(v[j])
+    terms = []
+    for c, name in zip(v, names):
+        if abs(c) < 1e-9:
+            continue
+        if abs(abs(c) - 1) < 1e-9:
+            terms.append(("-" if c < 0 else "+") + f" {name}")
+        else:
+            terms.append(("-" if c < 0 else "+") + f" {abs(c):.4g}*{name}")
+    text = " ".join(terms)
+    return text[2:] if text.startswith("+ ") else text
+
+
+@dataclass
+class StratumClosure:
+    stratum: str
+    contacts: tuple
+    rank: int
+    degree: int
+    brackets: int
+    complete: bool  # the closure is exact (nilpotent or full rank), not cut by depth
+    vectors: list = field(repr=False, default_factory=list)
+
+
+@dataclass
+class ControllabilityReport:
+    robot: str
+    point: dict
+    dimension: int
+    strata: list
+    rank: int
+    missing: list  # directions (as text) not spanned by the sum of the closures
+
+    @property
+    def controllable(self) -> bool:
+        return self.rank == self.dimension
+
+    def to_dict(self):
+        return {"robot": self.robot, "point": self.point, "dimension": self.dimension,
+                "rank": self.rank, "controllable": self.controllable, "missing": self.missing,
+                "strata": [{"stratum": s.stratum, "contacts": list(s.contacts), "rank": s.rank,
+                            "depth": s.degree, "brackets": s.brackets, "complete": s.complete}
+                           for s in self.strata]}
+
+
+def _point(robot: Robot, at) -> np.ndarray:
+    x0 = np.zeros(robot.n)
+    for k, v in (at or {}).items():
+        if k not in robot.state:
+            raise UsageError(f"--at names {k!r}, which is not a state coordinate of {robot.name} "
+                             f"(state: {', '.join(robot.state)})")
+        x0[robot.state.index(k)] = float(v)
+    return x0
+
+
+def closure_at(robot: Robot, stratum, x0, depth: int) -> StratumClosure:
+    """Rank at x0 of the involutive closure of the stratum's distribution, from its P. Hall basis
+    up to ``depth``; stops early when the rank is full or a whole degree vanishes (nilpotent)."""
+    hf = HallFields(stratum.fields, robot.x, depth, stratum.inputs, upto=1)
+    vectors, count, complete, d = [], 0, False, 1
+    for d in range(1, depth + 1):
+        hf.extend_to(d)
+        new = [i for i in hf.indices_of_degree(d) if not hf.zero[i]]
+        if not new:
+            complete = True
+            d -= 1
+            break
+        f = compile_vector(sympy.Matrix.hstack(*[hf.fields[i] for i in new]), robot.x)
+        vectors += list(np.asarray(f(x0), float).T)
+        count += len(new)
+        if rank(vectors, robot.n) == robot.n:
+            complete = True
+            break
+        if count > MAX_BRACKETS:
+            break
+    return StratumClosure(stratum.name, stratum.contacts, rank(vectors, robot.n), d, count, complete, vectors)
+
+
+def check_controllability(robot: Robot, at: dict | None = None, depth: int | None = None) -> ControllabilityReport:
+    """Eq. 9: the involutive closures of the strata at a point must together span the tangent space.
+
+    ``at`` gives state values (default all zeros); ``depth`` the largest bracket degree (default the
+    dimension of the state). The strata considered are those whose contacts all touch at the point.
+    """
+    x0 = _point(robot, at)
+    depth = robot.n if depth is None else int(depth)
+    if depth < 1:
+        raise UsageError("--depth must be at least 1")
+    touching = robot.touching(x0)
+    strata = [s for s in robot.strata if set(s.contacts) <= touching]
+    if not strata:
+        raise UsageError(f"no stratum of {robot.name} is defined at this point (touching contacts: "
+                         f"{', '.join(sorted(touching)) or 'none'})")
+    closures = [closure_at(robot, s, x0, depth) for s in strata]
+    allv = [v for c in closures for v in c.vectors]
+    total = rank(allv, robot.n)
+    missing = [describe_direction(v, robot.state) for v in complement(allv, robot.n)]
+    point = {name: float(v) for name, v in zip(robot.state, x0)}
+    return ControllabilityReport(robot.name, point, robot.n, closures, total, missing)
+
+
+@dataclass
+class DecouplingReport:
+    robot: str
+    owners: dict  # (stratum, input) -> (owner stratum, owner input)
+    couplings: list  # (stratum_a, input_a, stratum_b, input_b, bracket as list of str)
+
+    @property
+    def decoupled(self) -> bool:
+        return not self.couplings
+
+    def to_dict(self):
+        return {"robot": self.robot, "decoupled": self.decoupled,
+                "merged": [{"field": f"{s}.{i}", "owner": f"{o}.{oi}"}
+                           for (s, i), (o, oi) in self.owners.items() if (s, i) != (o, oi)],
+                "couplings": [{"a": f"{a}.{ia}", "b": f"{b}.{ib}", "bracket": expr}
+                              for a, ia, b, ib, expr in self.couplings]}
+
+
+def field_owners(robot: Robot, strata) -> dict:
+    """Merge equal fields: each field belongs to the stratum with the most contacts that has the
+    same field (ERRATA Section 5: g_S12,1 = g_S1,1 belongs to S12). Returns (stratum, input) -> owner."""
+    ranked = sorted(strata, key=lambda s: (-len(s.contacts), s.index))
+    owners = {}
+    for s in strata:
+        for name, g in zip(s.inputs, s.fields):
+            owner = (s.name, name)
+            for r in ranked:
+                hit = next((rn for rn, rg in zip(r.inputs, r.fields) if fields_equal(g, rg, robot.x)), None)
+                if hit is not None:
+                    owner = (r.name, hit)
+                    break
+            owners[(s.name, name)] = owner
+    return owners
+
+
+def check_decoupling(robot: Robot, strata=None) -> DecouplingReport:
+    """Strata decoupling: brackets between fields owned by different strata must vanish."""
+    strata = robot.strata if strata is None else strata
+    owners = field_owners(robot, strata)
+    owned = []  # unique fields after the merge, with their owning stratum
+    for s in strata:
+        for name, g in zip(s.inputs, s.fields):
+            if owners[(s.name, name)] == (s.name, name):
+                owned.append((s.name, name, g))
+    couplings = []
+    for i, (sa, ia, ga) in enumerate(owned):
+        for sb, ib, gb in owned[i + 1:]:
+            if sa == sb:
+                continue
+            br = lie_bracket(ga, gb, robot.x)
+            if not is_zero_field(br, robot.x):
+                couplings.append((sa, ia, sb, ib, [str(e) for e in br]))
+    return DecouplingReport(robot.name, owners, couplings)

@@ -1,0 +1,106 @@
+"""Lie brackets of vector fields and the P. Hall basis evaluated on a stratum.
+
+``[f, g] = (dg/dx) f - (df/dx) g`` (paper Section 2, ERRATA conventions), computed symbolically once
+per robot. Hall elements whose field vanishes identically are marked zero, and brackets containing a
+zero element are not computed.
+"""
+from __future__ import annotations
+
+import numpy as np
+import sympy
+
+from .lie_algebra import format_element, free_nilpotent_algebra, hall_basis
+
+__all__ = ["lie_bracket", "simplify_field", "is_zero_field", "fields_equal", "HallFields"]
+
+_SIMPLIFY_OPS = 150
+
+
+def lie_bracket(f, g, x):
+    """The Lie bracket [f, g] = (dg/dx) f - (df/dx) g of two column fields over symbols x."""
+    f, g = sympy.Matrix(f), sympy.Matrix(g)
+    return simplify_field(g.jacobian(x) * f - f.jacobian(x) * g)
+
+
+def simplify_field(v):
+    """Componentwise simplification, full for small expressions and expansion for large ones."""
+    out = []
+    for e in v:
+        e = sympy.expand(e)
+        if e != 0 and sympy.count_ops(e) <= _SIMPLIFY_OPS:
+            e = sympy.simplify(e)
+        out.append(e)
+    return sympy.Matrix(out)
+
+
+def _sample_points(n, count=4, seed=7):
+    rng = np.random.default_rng(seed)
+    return rng.uniform(-1.3, 1.3, size=(count, n))
+
+
+def is_zero_field(v, x) -> bool:
+    """Whether the field vanishes identically: symbolic zero, else zero at random points
+    (an analytic function that vanishes at random points is zero with probability one)."""
+    v = sympy.Matrix(v)
+    if all(e == 0 for e in v):
+        return True
+    f = sympy.lambdify([list(x)], v, modules="numpy")
+    with np.errstate(all="ignore"):
+        vals = [np.asarray(f(p), dtype=float) for p in _sample_points(len(x))]
+    vals = np.array(vals)
+    if not np.all(np.isfinite(vals)):
+        return all(sympy.simplify(e) == 0 for e in v)
+    return bool(np.abs(vals).max() < 1e-10)
+
+
+def fields_equal(f, g, x) -> bool:
+    return is_zero_field(sympy.Matrix(f) - sympy.Matrix(g), x)
+
+
+class HallFields:
+    """The P. Hall basis of a stratum's inputs up to degree k, evaluated as vector fields.
+
+    Degrees are computed on demand (:meth:`extend_to`), so analysis can stop early.
+    """
+
+    def __init__(self, fields, x, k: int, input_names, upto: int | None = None):
+        self.x = list(x)
+        self.k = k
+        self.generators = [sympy.Matrix(f) for f in fields]
+        self.basis = hall_basis(len(self.generators), k)
+        self.input_names = tuple(input_names)
+        self.fields: list = [None] * len(self.basis)
+        self.zero = np.zeros(len(self.basis), dtype=bool)
+        self.computed_degree = 0
+        self.extend_to(k if upto is None else upto)
+
+    def extend_to(self, degree: int):
+        """Compute the fields of all Hall elements up to ``degree`` (at most k)."""
+        for b in self.basis:
+            if b.degree <= self.computed_degree or b.degree > degree:
+                continue
+            if b.is_generator:
+                v = self.generators[b.generator]
+            elif self.zero[b.left] or self.zero[b.right]:
+                self.zero[b.index] = True
+                continue
+            else:
+                v = lie_bracket(self.fields[b.left], self.fields[b.right], self.x)
+            self.fields[b.index] = v
+            self.zero[b.index] = is_zero_field(v, self.x)
+        self.computed_degree = max(self.computed_degree, min(degree, self.k))
+
+    def indices_of_degree(self, d: int):
+        return [b.index for b in self.basis if b.degree == d]
+
+    @property
+    def algebra(self):
+        """The free nilpotent Lie algebra these elements are the basis of."""
+        return free_nilpotent_algebra(len(self.generators), self.k)
+
+    def label(self, i: int) -> str:
+        return format_element(self.basis, i, self.input_names)
+
+    @property
+    def active(self):
+        return ~self.zero

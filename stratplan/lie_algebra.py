@@ -1,0 +1,328 @@
+"""The free nilpotent Lie algebra and group on m generators, truncated at degree k.
+
+Conventions (``shared/paper/ERRATA.md``):
+
+* bracket ``[A, B] = AB - BA`` in the tensor algebra, which matches the vector-field bracket
+  ``[f, g] = (dg/dx) f - (df/dx) g`` when fields act as derivations;
+* products are read left to right in time: ``e^{aX} e^{bY}`` flows along X, then along Y;
+* backward P. Hall coordinates: ``S = e^{h_s B_s} ... e^{h_1 B_1}`` (B_s executed first),
+  forward coordinates: ``S = e^{g_1 B_1} ... e^{g_s B_s}`` (B_1 executed first),
+  coordinates of the first kind: ``S = exp(sum_i c_i B_i)``.
+
+The P. Hall basis is built degree by degree (paper Section 2, rule 3); inside one degree the new
+elements are ordered by the pair (index of B_i, index of B_j). For m = 2 and degree 4 this gives
+X, Y, [X,Y], [X,[X,Y]], [Y,[X,Y]], [X,[X,[X,Y]]], [Y,[X,[X,Y]]], [Y,[Y,[X,Y]]].
+
+Elements of the truncated tensor algebra are lists of numpy arrays, one per level 0..k; level d
+holds the coefficients of the m**d words of length d in lexicographic order.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from math import factorial
+
+import numpy as np
+
+__all__ = [
+    "HallElement",
+    "hall_basis",
+    "witt_dimension",
+    "FreeNilpotentLieAlgebra",
+    "free_nilpotent_algebra",
+]
+
+
+@dataclass(frozen=True)
+class HallElement:
+    """A formal bracket: a generator index (``left is None``) or ``[left, right]`` by basis index."""
+
+    index: int
+    degree: int
+    generator: int | None = None
+    left: int | None = None
+    right: int | None = None
+
+    @property
+    def is_generator(self) -> bool:
+        return self.generator is not None
+
+
+def witt_dimension(m: int, d: int) -> int:
+    """Dimension of the degree-d part of the free Lie algebra on m generators (Witt's formula)."""
+    total = 0
+    for e in range(1, d + 1):
+        if d % e == 0:
+            total += _moebius(e) * m ** (d // e)
+    return total // d
+
+
+def _moebius(n: int) -> int:
+    result, p = 1, 2
+    while p * p <= n:
+        if n % p == 0:
+            n //= p
+            if n % p == 0:
+                return 0
+            result = -result
+        p += 1
+    return -result if n > 1 else result
+
+
+@lru_cache(maxsize=None)
+def hall_basis(m: int, k: int) -> tuple[HallElement, ...]:
+    """The P. Hall basis of the free Lie algebra on m generators up to degree k (formal words)."""
+    if m < 1 or k < 1:
+        raise ValueError("hall_basis needs m >= 1 generators and degree k >= 1")
+    basis: list[HallElement] = [HallElement(i, 1, generator=i) for i in range(m)]
+    for d in range(2, k + 1):
+        new = []
+        for i, bi in enumerate(basis):
+            for j in range(i + 1, len(basis)):
+                bj = basis[j]
+                if bi.degree + bj.degree != d:
+                    continue
+                if bj.is_generator or bj.left <= i:
+                    new.append((i, j))
+        for i, j in sorted(new):
+            basis.append(HallElement(len(basis), d, left=i, right=j))
+    return tuple(basis)
+
+
+def format_element(basis, index: int, names) -> str:
+    """Human-readable bracket, e.g. ``[u1,[u1,u2]]``."""
+    e = basis[index]
+    if e.is_generator:
+        return str(names[e.generator])
+    return f"[{format_element(basis, e.left, names)},{format_element(basis, e.right, names)}]"
+
+
+class FreeNilpotentLieAlgebra:
+    """Free nilpotent Lie algebra of step k on m generators, with its group in the tensor algebra.
+
+    Build one with :func:`free_nilpotent_algebra` (cached per (m, k)).
+    """
+
+    def __init__(self, m: int, k: int):
+        self.m, self.k = m, k
+        self.basis = hall_basis(m, k)
+        self.dim = len(self.basis)
+        self.degrees = np.array([b.degree for b in self.basis])
+        self._by_degree = [[b.index for b in self.basis if b.degree == d] for d in range(k + 1)]
+        self.expansions: list[np.ndarray] = []
+        for b in self.basis:  # children come before their brackets
+            self.expansions.append(self._expand(b))
+        # projection of a homogeneous Lie polynomial of degree d onto the Hall elements of degree d
+        self._projectors = [None]
+        for d in range(1, k + 1):
+            cols = np.array([self.expansions[i] for i in self._by_degree[d]]).T
+            self._projectors.append(np.linalg.pinv(cols))
+        self.structure_constants = self._structure_constants()
+        self.ad = np.transpose(self.structure_constants, (0, 2, 1)).copy()  # ad[i][l, j] = c_ij^l
+
+    # ---- tensor algebra -------------------------------------------------------------------
+    def zero(self):
+        return [np.zeros(self.m**d) for d in range(self.k + 1)]
+
+    def one(self):
+        t = self.zero()
+        t[0][0] = 1.0
+        return t
+
+    def multiply(self, x, y):
+        """Product in the truncated tensor algebra."""
+        out = self.zero()
+        for a in range(self.k + 1):
+            if not x[a].any():
+                continue
+            for b in range(self.k + 1 - a):
+                if y[b].any():
+                    out[a + b] += np.outer(x[a], y[b]).ravel()
+        return out
+
+    def _expand(self, b: HallElement):
+        """Level-``degree`` tensor coefficients of a Hall element (a homogeneous Lie polynomial)."""
+        if b.is_generator:
+            v = np.zeros(self.m)
+            v[b.generator] = 1.0
+            return v
+        x, y = self.expansions[b.left], self.expansions[b.right]
+        return np.outer(x, y).ravel() - np.outer(y, x).ravel()
+
+    def lie_to_tensor(self, coefficients):
+        """Tensor of the Lie polynomial ``sum_i c_i B_i`` (no constant term)."""
+        t = self.zero()
+        for i, c in enumerate(coefficients):
+            if c:
+                t[self.basis[i].degree] += c * self.expansions[i]
+        return t
+
+    def tensor_to_lie(self, t, check: bool = False):
+        """Hall coordinates of a Lie polynomial given as a tensor (levels 1..k)."""
+        c = np.zeros(self.dim)
+        for d in range(1, self.k + 1):
+            idx = self._by_degree[d]
+            c[idx] = self._projectors[d] @ t[d]
+            if check:
+                back = np.array([self.expansions[i] for i in idx]).T @ c[idx]
+                if not np.allclose(back, t[d], atol=1e-9 * (1 + np.abs(t[d]).max())):
+                    raise ValueError(f"level {d} of the tensor is not a Lie polynomial")
+        return c
+
+    def exp(self, t):
+        """exp of a tensor without constant term: sum_n t^n / n!."""
+        out, power = self.one(), self.one()
+        for n in range(1, self.k + 1):
+            power = self.multiply(power, t)
+            for d in range(self.k + 1):
+                out[d] = out[d] + power[d] / factorial(n)
+        return out
+
+    def log(self, g):
+        """log of a group-like tensor with constant term 1: sum (-1)^{n+1} (g-1)^n / n."""
+        y = [lvl.copy() for lvl in g]
+        y[0] = y[0] - 1.0
+        out, power = self.zero(), self.one()
+        for n in range(1, self.k + 1):
+            power = self.multiply(power, y)
+            sign = 1.0 if n % 2 else -1.0
+            for d in range(self.k + 1):
+                out[d] = out[d] + sign * power[d] / n
+        return out
+
+    def exp_generator(self, i: int, a: float):
+        """Group element of one move: flow along generator i for amplitude a."""
+        out = self.zero()
+        out[0][0] = 1.0
+        word = 0
+        for d in range(1, self.k + 1):
+            word = word * self.m + i
+            out[d][word] = a**d / factorial(d)
+        return out
+
+    def exp_element(self, i: int, h: float):
+        """Group element e^{h B_i}."""
+        coeffs = np.zeros(self.dim)
+        coeffs[i] = h
+        return self.exp(self.lie_to_tensor(coeffs))
+
+    def inverse(self, g):
+        return self.exp([-lvl for lvl in self.log(g)])
+
+    # ---- group in Hall coordinates -------------------------------------------------------------
+    def moves_to_group(self, moves):
+        """Product, in time order, of moves given as (generator, amplitude) pairs."""
+        g = self.one()
+        for i, a in moves:
+            g = self.multiply(g, self.exp_generator(i, a))
+        return g
+
+    def bch(self, x, y):
+        """First-kind coordinates of e^X e^Y, for X, Y given by Hall coordinates."""
+        g = self.multiply(self.exp(self.lie_to_tensor(x)), self.exp(self.lie_to_tensor(y)))
+        return self.tensor_to_lie(self.log(g))
+
+    def from_backward(self, h):
+        """Group element ``e^{h_s B_s} ... e^{h_1 B_1}``."""
+        g = self.one()
+        for i in reversed(range(self.dim)):
+            if h[i]:
+                g = self.multiply(g, self.exp_element(i, h[i]))
+        return g
+
+    def from_forward(self, g_coords):
+        """Group element ``e^{g_1 B_1} ... e^{g_s B_s}``."""
+        g = self.one()
+        for i in range(self.dim):
+            if g_coords[i]:
+                g = self.multiply(g, self.exp_element(i, g_coords[i]))
+        return g
+
+    def first_kind(self, g):
+        """Coordinates of the first kind: ``g = exp(sum c_i B_i)``."""
+        return self.tensor_to_lie(self.log(g))
+
+    def to_backward(self, g):
+        """Backward coordinates of a group element, peeling off B_1 first (from the right)."""
+        return self._peel(g, backward=True)
+
+    def to_forward(self, g):
+        """Forward coordinates of a group element, peeling off B_1 first (from the left)."""
+        return self._peel(g, backward=False)
+
+    def _peel(self, g, backward: bool):
+        # e^{h_i B_i} is determined, degree by degree, by the B_i coefficient of log of the
+        # remainder once the factors B_1..B_{i-1} are removed: lower-degree coordinates are exact
+        # and those of equal degree commute modulo higher degree.
+        coords = np.zeros(self.dim)
+        rest = g
+        for i in range(self.dim):
+            c = self.first_kind(rest)[i]
+            coords[i] = c
+            factor_inv = self.exp_element(i, -c)
+            rest = self.multiply(rest, factor_inv) if backward else self.multiply(factor_inv, rest)
+        return coords
+
+    # ---- structure constants and h' = A(h) v ----------------------------------------------------
+    def _structure_constants(self):
+        c = np.zeros((self.dim, self.dim, self.dim))
+        for i, bi in enumerate(self.basis):
+            for j, bj in enumerate(self.basis):
+                d = bi.degree + bj.degree
+                if d > self.k or i == j:
+                    continue
+                x, y = self.expansions[i], self.expansions[j]
+                t = self.zero()
+                t[d] = np.outer(x, y).ravel() - np.outer(y, x).ravel()
+                c[i, j] = self.tensor_to_lie(t)
+        c[np.abs(c) < 1e-12] = 0.0
+        return c
+
+    def bracket(self, x, y):
+        """Bracket of two Lie elements in Hall coordinates."""
+        return np.einsum("i,j,ijl->l", x, y, self.structure_constants)
+
+    def Ad_exp(self, i: int, h: float):
+        """Matrix of Ad(e^{h B_i}) = exp(h ad_{B_i}) acting on Hall coordinates (ad is nilpotent)."""
+        a = self.ad[i] * h
+        out = np.eye(self.dim)
+        term = np.eye(self.dim)
+        for p in range(1, self.k // self.basis[i].degree + 1):
+            term = term @ a / p
+            out = out + term
+        return out
+
+    def M(self, h):
+        """The matrix with v = M(h) h' (METHOD-NOTES): column j = Ad(e^{-h_1 B_1})...Ad(e^{-h_{j-1} B_{j-1}}) e_j.
+
+        M is unit lower triangular (the basis is ordered by degree), so A(h) = M(h)^{-1} is a
+        polynomial in h (paper Eqs. 6-7).
+        """
+        out = np.zeros((self.dim, self.dim))
+        q = np.eye(self.dim)
+        for j in range(self.dim):
+            out[:, j] = q[:, j]
+            if h[j]:
+                q = q @ self.Ad_exp(j, -h[j])
+        return out
+
+    def backward_rates(self, h, v):
+        """h' = A(h) v for the backward P. Hall coordinates (paper Eq. 7)."""
+        from scipy.linalg import solve_triangular
+
+        return solve_triangular(self.M(h), v, lower=True, unit_diagonal=True, check_finite=False)
+
+    def A(self, h):
+        """The matrix A(h) = M(h)^{-1} of Eq. 7."""
+        from scipy.linalg import solve_triangular
+
+        return solve_triangular(self.M(h), np.eye(self.dim), lower=True, unit_diagonal=True)
+
+    def elements_of_degree(self, d: int) -> list[int]:
+        return list(self._by_degree[d]) if d <= self.k else []
+
+
+@lru_cache(maxsize=32)
+def free_nilpotent_algebra(m: int, k: int) -> FreeNilpotentLieAlgebra:
+    """The (cached) free nilpotent Lie algebra on m generators, step k."""
+    return FreeNilpotentLieAlgebra(m, k)

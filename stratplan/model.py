@@ -1,0 +1,186 @@
+"""The robot model: strata with their control vector fields (paper Eq. 8), parameters substituted.
+
+Symbolic work happens here once per robot; numeric functions are compiled for the planner and the
+replay. Only sympy objects built by :mod:`stratplan.expressions` reach ``lambdify``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import sympy
+
+from .errors import SpecError, UsageError
+from .expressions import to_number
+from .spec import RobotSpec, load_spec
+
+__all__ = ["Stratum", "Robot", "load_robot", "build_robot", "compile_vector", "CONTACT_TOL"]
+
+#: a contact touches when its expression is within this of 0
+CONTACT_TOL = 1e-9
+
+
+def compile_vector(exprs, symbols):
+    """Numeric function x -> np.ndarray for a list (or Matrix) of sympy expressions."""
+    matrix = sympy.Matrix(exprs)
+    shape = matrix.shape
+    f = sympy.lambdify([list(symbols)], matrix, modules="numpy", cse=True)
+
+    def evaluate(x):
+        return np.asarray(f(x), dtype=float).reshape(shape)
+
+    return evaluate
+
+
+@dataclass
+class Stratum:
+    """One stratum S_I: where exactly the contacts in ``contacts`` touch.
+
+    ``fields[i]`` is the control vector field g_{S_I, i} of input ``inputs[i]`` (an n x 1 Matrix).
+    """
+
+    name: str
+    index: int
+    contacts: tuple[str, ...]
+    inputs: tuple[str, ...]
+    fields: list
+    order: int
+    _matrix_fn: object = field(default=None, repr=False)
+    _field_fns: list = field(default_factory=list, repr=False)
+    constant: list = field(default_factory=list, repr=False)  # constant[i]: field i does not depend on x
+
+    @property
+    def m(self) -> int:
+        return len(self.inputs)
+
+    def field_matrix(self, x) -> np.ndarray:
+        """n x m matrix whose columns are the stratum's fields at x."""
+        return self._matrix_fn(x)
+
+    def field_vector(self, i: int, x) -> np.ndarray:
+        """The field of input number i at x."""
+        return self._field_fns[i](x).ravel()
+
+
+class Robot:
+    """A robot model: state, contacts, strata and tasks, with parameters substituted."""
+
+    def __init__(self, spec: RobotSpec, parameters: dict):
+        self.spec = spec
+        self.source = spec.source
+        self.name = spec.name
+        self.description = spec.description
+        self.state = spec.state
+        self.n = len(spec.state)
+        self.x = spec.state_symbols
+        self.parameters = dict(parameters)
+        subs = {spec.parameter_symbols[k]: v for k, v in self.parameters.items()}
+        self.subs = subs
+        self.contacts = {c: e.subs(subs) for c, e in spec.contacts.items()}
+        self.inputs = spec.inputs
+        self.order = spec.order
+        self.tasks = spec.tasks
+        self.strata = []
+        for i, st in enumerate(spec.strata):
+            fields = [sympy.Matrix([c.subs(subs) for c in comps]) for comps in st.fields.values()]
+            stratum = Stratum(st.name, i, st.contacts, tuple(st.fields), fields,
+                              st.order if st.order is not None else spec.order)
+            stratum._matrix_fn = compile_vector(sympy.Matrix.hstack(*fields), self.x)
+            stratum._field_fns = [compile_vector(g, self.x) for g in fields]
+            stratum.constant = [not (g.free_symbols & set(self.x)) for g in fields]
+            self.strata.append(stratum)
+        names = list(self.contacts)
+        self._contact_fn = compile_vector([self.contacts[c] for c in names], self.x) if names else None
+        self._contact_names = names
+        self._check_fields_keep_contacts()
+
+    # ---- contacts and strata ----------------------------------------------------------------
+    def stratum(self, name: str) -> Stratum:
+        for s in self.strata:
+            if s.name == name:
+                return s
+        raise UsageError(f"unknown stratum {name!r} (strata: {', '.join(s.name for s in self.strata)})")
+
+    def contact_values(self, x) -> dict:
+        if self._contact_fn is None:
+            return {}
+        return dict(zip(self._contact_names, self._contact_fn(np.asarray(x, float)).ravel()))
+
+    def touching(self, x, tol: float = CONTACT_TOL) -> frozenset:
+        """The contacts whose expression is 0 (within tol) at x."""
+        return frozenset(c for c, v in self.contact_values(x).items() if abs(v) <= tol)
+
+    def bottom_stratum(self, x, tol: float = CONTACT_TOL) -> Stratum:
+        """The stratum whose contacts are exactly those touching at x (the paper's bottom stratum)."""
+        touching = self.touching(x, tol)
+        for s in self.strata:
+            if frozenset(s.contacts) == touching:
+                return s
+        names = ", ".join(sorted(touching)) or "none"
+        raise UsageError(f"no stratum of {self.name} has exactly the contacts touching at this state "
+                         f"({names}); add that stratum or move the start/goal onto a listed one")
+
+    def strata_around(self, bottom: Stratum) -> list:
+        """The bottom stratum and the higher strata that contain it, bottom first, then by
+        decreasing number of contacts (file order breaks ties)."""
+        inside = [s for s in self.strata if set(s.contacts) <= set(bottom.contacts)]
+        return sorted(inside, key=lambda s: (s is not bottom, -len(s.contacts), s.index))
+
+    # ---- load-time check ----------------------------------------------------------------------
+    def _check_fields_keep_contacts(self):
+        """Every field of a stratum keeps that stratum's contacts touching: L_g c = 0 where c = 0."""
+        rng = np.random.default_rng(12345)
+        for s in self.strata:
+            if not s.contacts:
+                continue
+            cs = [self.contacts[c] for c in s.contacts]
+            c_fn = compile_vector(cs, self.x)
+            jac_fn = compile_vector(sympy.Matrix(cs).jacobian(self.x), self.x)
+            derivs = [compile_vector(sympy.Matrix(cs).jacobian(self.x) * g, self.x) for g in s.fields]
+            points = [_project_onto(c_fn, jac_fn, rng.uniform(-0.8, 0.8, self.n)) for _ in range(6)]
+            points = [p for p in points if p is not None]
+            if not points:
+                raise SpecError(f"the contacts {', '.join(s.contacts)} of stratum {s.name!r} cannot all "
+                                "be 0 at once; check the contact expressions", self.source)
+            for name, d in zip(s.inputs, derivs):
+                for p in points:
+                    with np.errstate(all="ignore"):
+                        val = d(p).ravel()
+                    bad = [c for c, v in zip(s.contacts, val) if np.isfinite(v) and abs(v) > 1e-7]
+                    if bad:
+                        st = self.spec.strata[s.index]
+                        raise SpecError(
+                            f"field {name!r} of stratum {s.name!r} moves contact {bad[0]!r}, which touches "
+                            f"on that stratum; a field there must keep {bad[0]!r} at 0 (move it to a "
+                            f"stratum without {bad[0]!r})", self.source, *st.mark)
+
+
+def _project_onto(c_fn, jac_fn, x, iterations=50):
+    """Newton projection of x onto {c(x) = 0}; None if it does not converge."""
+    with np.errstate(all="ignore"):
+        for _ in range(iterations):
+            c = c_fn(x).ravel()
+            if not np.all(np.isfinite(c)):
+                return None
+            if np.abs(c).max() < 1e-12:
+                return x
+            J = jac_fn(x).reshape(len(c), -1)
+            x = x - np.linalg.lstsq(J, c, rcond=None)[0]
+    return None
+
+
+def build_robot(spec: RobotSpec, params: dict | None = None) -> Robot:
+    """Robot model from a spec, with parameter overrides ``{name: number}``."""
+    values = dict(spec.parameters)
+    for k, v in (params or {}).items():
+        if k not in spec.parameters:
+            known = ", ".join(spec.parameters) or "none"
+            raise UsageError(f"unknown parameter {k!r} for {spec.name} (parameters: {known})")
+        values[k] = v if isinstance(v, sympy.Basic) else to_number(v, f"parameter {k!r}")
+    return Robot(spec, values)
+
+
+def load_robot(path, params: dict | None = None) -> Robot:
+    """Load a robot file (``params`` overrides its parameters), e.g. ``load_robot("robots/hexapod.yaml")``."""
+    return build_robot(load_spec(Path(path)), params)

@@ -1,0 +1,53 @@
+"""Paths gamma(t), t in [0, 1], in state space: straight lines, expressions in t, and pieces of them."""
+from __future__ import annotations
+
+import numpy as np
+import sympy
+
+from .model import compile_vector
+
+__all__ = ["StraightPath", "ExpressionPath", "PathPiece"]
+
+
+class StraightPath:
+    """gamma(t) = p + t (q - p)."""
+
+    def __init__(self, p, q):
+        self.p = np.asarray(p, float)
+        self.q = np.asarray(q, float)
+
+    def point(self, t):
+        return self.p + t * (self.q - self.p)
+
+    def velocity(self, t):
+        return self.q - self.p
+
+
+class ExpressionPath:
+    """gamma(t) given by sympy expressions in t per coordinate (others constant)."""
+
+    def __init__(self, exprs, t_symbol):
+        exprs = sympy.Matrix(exprs)
+        self._pos = compile_vector(exprs, [t_symbol])
+        self._vel = compile_vector(exprs.diff(t_symbol), [t_symbol])
+
+    def point(self, t):
+        return self._pos([float(t)]).ravel()
+
+    def velocity(self, t):
+        return self._vel([float(t)]).ravel()
+
+
+class PathPiece:
+    """The part of ``path`` on [t0, t1], re-timed to [0, 1] and shifted so that it starts at ``x0``;
+    the shift decays linearly, so the piece still ends on the path."""
+
+    def __init__(self, path, t0: float, t1: float, x0):
+        self.path, self.t0, self.t1 = path, t0, t1
+        self.offset = np.asarray(x0, float) - path.point(t0)
+
+    def point(self, s):
+        return self.path.point(self.t0 + s * (self.t1 - self.t0)) + (1 - s) * self.offset
+
+    def velocity(self, s):
+        return (self.t1 - self.t0) * self.path.velocity(self.t0 + s * (self.t1 - self.t0)) - self.offset

@@ -1,0 +1,63 @@
+"""Replay of a control sequence on the true stratified equations.
+
+Each move holds one input constant for its duration on its stratum: x' = g_{S, input}(x) u. Fields
+that do not depend on the state are integrated exactly; the others with scipy's DOP853 at tight
+tolerances. This is the ground truth every plan is judged by.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .errors import PlanningError
+
+__all__ = ["ReplayResult", "replay_moves", "RTOL", "ATOL"]
+
+RTOL = 1e-12
+ATOL = 1e-12
+
+
+@dataclass
+class ReplayResult:
+    final: np.ndarray
+    times: np.ndarray  # sample times (absolute, from t0)
+    states: np.ndarray  # (samples, n)
+    move_index: np.ndarray  # which move each sample belongs to
+
+
+def replay_moves(robot, start, moves, samples_per_move: int = 0, t0: float = 0.0) -> ReplayResult:
+    """Replay moves (objects with ``stratum``, ``input``, ``amplitude``, ``duration``) from ``start``.
+
+    With ``samples_per_move`` > 0 the trajectory is sampled densely (including each move's end).
+    """
+    x = np.array(start, dtype=float)
+    times, states, index = [t0], [x.copy()], [0]
+    t = t0
+    for k, mv in enumerate(moves):
+        stratum = robot.stratum(mv.stratum)
+        try:
+            j = stratum.inputs.index(mv.input)
+        except ValueError:
+            raise PlanningError(f"move {k + 1}: input {mv.input!r} is not defined on stratum {mv.stratum!r}") from None
+        u, dur = float(mv.amplitude), float(mv.duration)
+        ts = np.linspace(0.0, dur, samples_per_move + 1)[1:] if samples_per_move else np.array([dur])
+        with np.errstate(all="ignore"):
+            if stratum.constant[j]:
+                g = stratum.field_vector(j, x)
+                xs = x[None, :] + (u * ts)[:, None] * g[None, :]
+            else:
+                sol = solve_ivp(lambda _t, y: u * stratum.field_vector(j, y), (0.0, dur), x,
+                                method="DOP853", rtol=RTOL, atol=ATOL, t_eval=ts)
+                xs = sol.y.T if sol.success else np.full((len(ts), len(x)), np.nan)
+        if not np.all(np.isfinite(xs)):
+            raise PlanningError(f"replay of move {k + 1} ({mv.stratum}.{mv.input} = {u:.6g}) gives NaN or "
+                                "overflow; the field is not defined along the move. Try more --segments "
+                                "or another path")
+        x = xs[-1].copy()
+        times.extend(t + ts)
+        states.extend(xs)
+        index.extend([k] * len(ts))
+        t += dur
+    return ReplayResult(x, np.array(times), np.array(states), np.array(index))
