@@ -1,0 +1,1 @@
+"""The ``stratplan`` command line (installed as ``stratplan.cli``)."""

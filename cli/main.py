@@ -1,0 +1,165 @@
+"""The ``stratplan`` command: a thin layer over the Python API.
+
+Exit codes: 0 success (controllable, decoupled, converged); 1 the answer is no (not controllable,
+not decoupled, not converged); 2 bad input, with one line on stderr and no traceback.
+"""
+from __future__ import annotations
+
+import json
+import sys
+
+import click
+
+from stratplan import __version__
+from stratplan.analysis import check_controllability, check_decoupling
+from stratplan.errors import StratplanError, UsageError
+from stratplan.expressions import parse_expression
+from stratplan.model import load_robot
+from stratplan.outputs import default_out_dir, write_outputs
+from stratplan.planner import plan as run_plan
+from stratplan.problem import parse_assignments
+
+ROBOT = click.argument("robot", type=click.Path(dir_okay=False))
+PARAM = click.option("--param", "param", metavar="K=V,...", help="Override parameters of the robot file.")
+JSON = click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
+
+
+def _params(text):
+    out = {}
+    for k, v in parse_assignments(text, "--param").items():
+        try:
+            out[k] = parse_expression(v, {})
+        except StratplanError as exc:
+            raise UsageError(f"--param {k}: {exc.message}") from None
+        if not out[k].is_number or not out[k].is_real:
+            raise UsageError(f"--param {k}: {v!r} is not a real number")
+    return out
+
+
+def _numbers(text, what):
+    out = {}
+    for k, v in parse_assignments(text, what).items():
+        try:
+            e = parse_expression(v, {})
+        except StratplanError as exc:
+            raise UsageError(f"{what} {k}: {exc.message}") from None
+        if not e.is_number or not e.is_real:
+            raise UsageError(f"{what} {k}: {v!r} is not a real number")
+        out[k] = float(e)
+    return out
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="stratplan")
+def cli():
+    """Trajectory generation for kinematic robots on stratified configuration spaces."""
+
+
+@cli.command("check-controllability")
+@ROBOT
+@click.option("--at", "at", metavar="K=V,...", help="The point (default: all coordinates 0).")
+@PARAM
+@click.option("--depth", type=click.IntRange(1, 12), help="Largest bracket degree (default: the state dimension).")
+@JSON
+def check_controllability_cmd(robot, at, param, depth, as_json):
+    """Rank of each stratum's involutive closure and of their sum (Eq. 9). Exit 0 if controllable."""
+    model = load_robot(robot, _params(param))
+    rep = check_controllability(model, _numbers(at, "--at"), depth)
+    if as_json:
+        click.echo(json.dumps(rep.to_dict(), indent=2))
+    else:
+        point = ", ".join(f"{k}={v:g}" for k, v in rep.point.items())
+        click.echo(f"{model.name}: involutive closures at ({point})")
+        click.echo(f"  {'stratum':<14}{'contacts':<18}{'rank':>5}{'depth':>7}  note")
+        for s in rep.strata:
+            note = "complete" if s.complete else f"cut at depth {s.degree}"
+            click.echo(f"  {s.stratum:<14}{','.join(s.contacts) or '-':<18}{s.rank:>5}{s.degree:>7}  {note}")
+        click.echo(f"  {'sum (Eq. 9)':<32}{rep.rank:>5}  of dimension {rep.dimension}")
+        if rep.controllable:
+            click.echo("controllable")
+        else:
+            click.echo(f"NOT controllable: missing directions: {'; '.join(rep.missing)}")
+    sys.exit(0 if rep.controllable else 1)
+
+
+@cli.command("check-decoupling")
+@ROBOT
+@PARAM
+@JSON
+def check_decoupling_cmd(robot, param, as_json):
+    """Brackets between fields of different strata, after merging equal fields. Exit 0 if decoupled."""
+    model = load_robot(robot, _params(param))
+    rep = check_decoupling(model)
+    if as_json:
+        click.echo(json.dumps(rep.to_dict(), indent=2))
+    else:
+        merged = [(f"{s}.{i}", f"{o}.{oi}") for (s, i), (o, oi) in rep.owners.items() if (s, i) != (o, oi)]
+        for a, b in merged:
+            click.echo(f"merged {a} = {b}")
+        for a, ia, b, ib, expr in rep.couplings:
+            click.echo(f"[{a}.{ia}, {b}.{ib}] = ({', '.join(expr)})")
+        click.echo("decoupled" if rep.decoupled else f"NOT decoupled: {len(rep.couplings)} non-zero bracket(s)")
+    sys.exit(0 if rep.decoupled else 1)
+
+
+@cli.command("plan")
+@ROBOT
+@click.option("--task", help="A task of the robot file.")
+@click.option("--start", metavar="K=V,...", help="Start state (default all 0).")
+@click.option("--goal", metavar="K=V,...", help="Goal state (coordinates not named keep their start value).")
+@click.option("--path", "path", metavar="K=EXPR(t),...", help="A path, t from 0 to 1 (fixes start and goal).")
+@click.option("--segments", type=int, help="Track the path in N equal pieces.")
+@click.option("--order", type=int, help="Nilpotent approximation order for every stratum.")
+@click.option("--tol", type=float, help="Target error (default 1e-6).")
+@click.option("--iterations", type=int, help="Passes per segment (default 10; 1 is the paper's single pass).")
+@PARAM
+@click.option("--out", "out", type=click.Path(file_okay=False), help="Output folder (default outputs/<robot>/<task>).")
+@click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
+@click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors.")
+def plan_cmd(robot, task, start, goal, path, segments, order, tol, iterations, param, out, no_plots, quiet):
+    """Plan controls, replay them on the true equations and write CSV, JSON and PNG outputs.
+
+    Exit 0 when the goal is reached within --tol, 1 when not (outputs are still written).
+    """
+    if segments is not None and segments < 1:
+        raise UsageError("--segments must be at least 1")
+    if order is not None and not 1 <= order <= 8:
+        raise UsageError("--order must be between 1 and 8")
+    if tol is not None and not tol > 0:
+        raise UsageError("--tol must be positive")
+    if iterations is not None and iterations < 1:
+        raise UsageError("--iterations must be at least 1")
+    model = load_robot(robot, _params(param))
+    result = run_plan(model, task, start=parse_assignments(start, "--start"),
+                      goal=parse_assignments(goal, "--goal"), path=parse_assignments(path, "--path"),
+                      segments=segments, order=order, tol=tol, iterations=iterations)
+    out_dir = out if out is not None else default_out_dir(result)
+    write_outputs(result, out_dir, plots=not no_plots)
+    if not quiet:
+        status = "converged" if result.converged else "NOT converged"
+        click.echo(f"{model.name}/{result.problem.task}: {status}, error {result.error:.3e}, "
+                   f"{len(result.moves)} moves in {result.iterations} passes over {result.problem.segments} "
+                   f"segment(s); outputs in {out_dir}")
+    sys.exit(0 if result.converged else 1)
+
+
+def main(argv=None):
+    """Entry point: run the command, turning every input error into one line and exit code 2."""
+    try:
+        cli.main(args=argv, prog_name="stratplan", standalone_mode=False)
+    except StratplanError as exc:
+        click.echo(f"stratplan: error: {exc}", err=True)
+        sys.exit(2)
+    except click.exceptions.Exit as exc:
+        sys.exit(exc.exit_code)
+    except click.ClickException as exc:
+        click.echo(f"stratplan: error: {exc.format_message()} (see stratplan --help)", err=True)
+        sys.exit(2)
+    except click.exceptions.Abort:
+        click.echo("stratplan: aborted", err=True)
+        sys.exit(2)
+    sys.exit(0)
+
+
+if __name__ == "__main__":
+    main()
