@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import sympy
 
-from .brackets import HallFields, fields_equal, lie_bracket, is_zero_field
+from .brackets import HallFields, display_field, fields_equal, is_zero_field, lie_bracket
 from .errors import UsageError
 from .model import Robot, compile_vector
 
@@ -190,5 +190,5 @@ def check_decoupling(robot: Robot, strata=None) -> DecouplingReport:
                 continue
             br = lie_bracket(ga, gb, robot.x)
             if not is_zero_field(br, robot.x):
-                couplings.append((sa, ia, sb, ib, [str(e) for e in br]))
+                couplings.append((sa, ia, sb, ib, [str(e) for e in display_field(br)]))
     return DecouplingReport(robot.name, owners, couplings)

@@ -11,7 +11,7 @@ import sympy
 
 from .lie_algebra import format_element, free_nilpotent_algebra, hall_basis
 
-__all__ = ["lie_bracket", "simplify_field", "is_zero_field", "fields_equal", "HallFields"]
+__all__ = ["lie_bracket", "simplify_field", "display_field", "is_zero_field", "fields_equal", "HallFields"]
 
 _SIMPLIFY_OPS = 150
 
@@ -23,14 +23,16 @@ def lie_bracket(f, g, x):
 
 
 def simplify_field(v):
-    """Componentwise simplification, full for small expressions and expansion for large ones."""
-    out = []
-    for e in v:
-        e = sympy.expand(e)
-        if e != 0 and sympy.count_ops(e) <= _SIMPLIFY_OPS:
-            e = sympy.simplify(e)
-        out.append(e)
-    return sympy.Matrix(out)
+    """Componentwise expansion: cheap, and enough for polynomial and trigonometric fields to cancel.
+
+    Zero tests do not rely on it (:func:`is_zero_field`); :func:`display_field` simplifies for print.
+    """
+    return sympy.Matrix([sympy.expand(e) for e in v])
+
+
+def display_field(v):
+    """Componentwise simplification for printing (full simplify on small expressions only)."""
+    return [sympy.simplify(e) if sympy.count_ops(e) <= _SIMPLIFY_OPS else e for e in sympy.Matrix(v)]
 
 
 def _sample_points(n, count=4, seed=7):

@@ -21,7 +21,7 @@ from .paths import PathPiece, StraightPath
 from .problem import PlanningProblem, resolve_problem
 from .replay import replay_moves
 
-__all__ = ["PlannedMove", "PassRecord", "PlanResult", "plan", "plan_pass", "extended_system",
+__all__ = ["PlannedMove", "PassRecord", "PlanResult", "plan", "plan_pass", "backward_coordinates", "extended_system",
            "MOVE_DURATION", "COORD_RTOL"]
 
 #: each move holds its input for this long
@@ -89,8 +89,9 @@ def extended_system(robot: Robot, strata, orders: dict) -> ExtendedSystem:
     return cache[key]
 
 
-def plan_pass(ext: ExtendedSystem, gamma) -> list:
-    """One pass of the algorithm along gamma (s in [0, 1]): blocks of (stratum, input, amplitude)."""
+def backward_coordinates(ext: ExtendedSystem, gamma) -> list:
+    """h(1) per stratum: integrate h' = A(h) v (Eq. 7) with the fictitious inputs v(t) of Eq. 4
+    along gamma; every coordinate is integrated, also those whose input is zero."""
     dims = ext.block_dims
     offsets = np.cumsum([0] + dims)
     algebras = ext.algebras
@@ -105,11 +106,17 @@ def plan_pass(ext: ExtendedSystem, gamma) -> list:
     if not sol.success:
         raise PlanningError(f"integrating the P. Hall coordinates failed: {sol.message}")
     H = sol.y[:, -1]
+    return [H[offsets[b]:offsets[b + 1]] for b in range(len(dims))]
+
+
+def plan_pass(ext: ExtendedSystem, gamma) -> list:
+    """One pass of the algorithm along gamma (s in [0, 1]): per stratum, in blocks, the moves
+    (stratum, input, amplitude) realising its backward P. Hall product."""
     out = []
-    for b, stratum in enumerate(ext.strata):
-        h = H[offsets[b]:offsets[b + 1]]
-        for mv in synthesize_moves(algebras[b], h, active=ext.hall[b].active):
-            out.append((stratum.name, stratum.inputs[mv.generator], mv.amplitude))
+    for b, h in enumerate(backward_coordinates(ext, gamma)):
+        stratum = ext.strata[b]
+        for mv in synthesize_moves(ext.algebras[b], h, active=ext.hall[b].active):
+            out.append((stratum.name, stratum.inputs[mv.generator], float(mv.amplitude)))
     return out
 
 

@@ -1,0 +1,54 @@
+"""Controllability (Eq. 9), decoupling, and the load-time contact check."""
+import pytest
+
+from stratplan import SpecError, check_controllability, check_decoupling, load_robot
+from stratplan.spec import parse_spec
+from stratplan.model import build_robot
+
+
+def hexapod_variant(robots_dir, old, new):
+    text = (robots_dir / "hexapod.yaml").read_text()
+    assert old in text
+    return build_robot(parse_spec(text.replace(old, new, 1), "variant.yaml"))
+
+
+def test_hexapod_is_controllable(robots_dir):
+    rep = check_controllability(load_robot(robots_dir / "hexapod.yaml"))
+    assert rep.controllable and rep.rank == 7 and rep.missing == []
+    ranks = {s.stratum: s.rank for s in rep.strata}
+    assert ranks == {"S12": 4, "S1": 3, "S2": 3}  # ERRATA: the closure on S12 has rank 4, not 3
+
+
+def test_hexapod_with_zero_lever_arm_is_not_controllable(robots_dir):
+    rep = check_controllability(load_robot(robots_dir / "hexapod.yaml", {"l": 0}))
+    assert not rep.controllable
+    assert rep.rank == 5 and sorted(rep.missing) == ["theta", "y"]
+
+
+def test_controllability_elsewhere_and_single_stratum(robots_dir):
+    rep = check_controllability(load_robot(robots_dir / "unicycle.yaml"), at={"theta": 0.4})
+    assert rep.controllable and [s.rank for s in rep.strata] == [3]
+    # with foot A lifted only the strata without A are defined there
+    rep = check_controllability(load_robot(robots_dir / "hexapod.yaml"), at={"h1": 0.2})
+    assert [s.stratum for s in rep.strata] == ["S2"] and not rep.controllable
+
+
+def test_hexapod_is_decoupled_after_the_merge(robots_dir):
+    rep = check_decoupling(load_robot(robots_dir / "hexapod.yaml"))
+    assert rep.decoupled
+    assert rep.owners[("S1", "u1")] == ("S12", "u1") and rep.owners[("S2", "u2")] == ("S12", "u2")
+
+
+def test_swing_field_depending_on_theta_is_not_decoupled(robots_dir):
+    robot = hexapod_variant(robots_dir, "u2: {phi2: 1}", "u2: {phi2: cos(theta)}")
+    rep = check_decoupling(robot)
+    assert not rep.decoupled
+    pairs = {(a, ia, b, ib) for a, ia, b, ib, _ in rep.couplings}
+    assert ("S12", "u1", "S1", "u2") in pairs
+
+
+def test_field_that_lifts_a_planted_foot_is_a_spec_error(robots_dir):
+    with pytest.raises(SpecError) as exc:
+        hexapod_variant(robots_dir, "u4: {h2: 1}", "u4: {h1: 1}")
+    msg = str(exc.value)
+    assert "variant.yaml:" in msg and "'u4'" in msg and "'S1'" in msg and "'A'" in msg

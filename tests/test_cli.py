@@ -1,0 +1,110 @@
+"""The command line: outputs, exit codes, and one-line errors without tracebacks."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import replayed_error
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "stratplan.cli.main", *map(str, args)],
+                          capture_output=True, text=True, cwd=cwd or ROOT, timeout=300)
+
+
+def test_plan_writes_every_output_and_replays(tmp_path):
+    out = tmp_path / "hex"
+    p = run("plan", "robots/hexapod.yaml", "--task", "straight", "--out", out)
+    assert p.returncode == 0, p.stderr
+    assert {f.name for f in out.iterdir()} == {"controls.csv", "trajectory.csv", "summary.json", "path.png", "states.png"}
+    header = (out / "controls.csv").read_text().splitlines()[0]
+    assert header == "segment,move,stratum,t_start,duration,u1,u2,u4,u3"
+    traj = (out / "trajectory.csv").read_text().splitlines()
+    assert traj[0] == "t,segment,stratum,x,y,theta,phi1,phi2,h1,h2" and len(traj) > 100
+    final, err, summary = replayed_error(out, ROOT / "robots/hexapod.yaml")
+    assert summary["converged"] and err < 1e-6
+    np.testing.assert_allclose(final, list(summary["final_state"].values()), atol=1e-9)
+    assert set(summary["seconds"]) == {"analysis", "planning", "replay"}
+
+
+def test_plan_default_output_folder_and_determinism(tmp_path):
+    for _ in range(2):
+        p = run("plan", ROOT / "robots/heisenberg.yaml", "--task", "corner", cwd=tmp_path)
+        assert p.returncode == 0, p.stderr
+    folder = tmp_path / "outputs" / "heisenberg" / "corner"
+    first = {f: (folder / f).read_bytes() for f in ("controls.csv", "trajectory.csv", "path.png")}
+    p = run("plan", ROOT / "robots/heisenberg.yaml", "--task", "corner", "--out", tmp_path / "again")
+    for f, data in first.items():
+        assert (tmp_path / "again" / f).read_bytes() == data
+
+
+def test_plan_with_explicit_goal_start_path_and_params(tmp_path):
+    p = run("plan", "robots/hexapod.yaml", "--start", "x=0.1", "--goal", "x=0.5,y=-0.2,theta=pi/8",
+            "--param", "l=0.7", "--out", tmp_path / "a")
+    assert p.returncode == 0, p.stderr
+    s = json.loads((tmp_path / "a" / "summary.json").read_text())
+    assert s["task"] == "custom" and s["start"]["x"] == 0.1 and s["parameters"]["l"] == 0.7
+    _, err, _ = replayed_error(tmp_path / "a", ROOT / "robots/hexapod.yaml", {"l": 0.7})
+    assert err < 1e-6
+    p = run("plan", "robots/unicycle.yaml", "--path", "x=sin(pi*t),y=atan2(t, 1)", "--segments", "3",
+            "--out", tmp_path / "b")
+    assert p.returncode == 0, p.stderr
+    _, err, _ = replayed_error(tmp_path / "b", ROOT / "robots/unicycle.yaml")
+    assert err < 1e-6
+
+
+def test_not_converged_exits_1_and_still_writes(tmp_path):
+    p = run("plan", "robots/unicycle.yaml", "--goal", "y=1", "--iterations", "1", "--out", tmp_path)
+    assert p.returncode == 1
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["converged"] is False and s["iterations"] == 1
+
+
+def test_check_commands_exit_codes(tmp_path):
+    p = run("check-controllability", "robots/hexapod.yaml")
+    assert p.returncode == 0 and "controllable" in p.stdout and "S12" in p.stdout
+    p = run("check-controllability", "robots/hexapod.yaml", "--param", "l=0", "--json")
+    assert p.returncode == 1
+    rep = json.loads(p.stdout)
+    assert rep["controllable"] is False and sorted(rep["missing"]) == ["theta", "y"]
+    p = run("check-decoupling", "robots/hexapod.yaml")
+    assert p.returncode == 0 and "decoupled" in p.stdout and "merged S1.u1 = S12.u1" in p.stdout
+    variant = tmp_path / "v.yaml"
+    variant.write_text((ROOT / "robots/hexapod.yaml").read_text().replace("u2: {phi2: 1}", "u2: {phi2: cos(theta)}"))
+    p = run("check-decoupling", variant)
+    assert p.returncode == 1 and "[S12.u1, S1.u2]" in p.stdout and "sin(theta)" in p.stdout
+
+
+BAD_ARGS = [
+    (["plan", "robots/hexapod.yaml", "--task", "nope"], "unknown task 'nope'"),
+    (["plan", "robots/hexapod.yaml", "--goal", "q=1"], "'q' is not a state coordinate"),
+    (["plan", "robots/hexapod.yaml", "--goal", "x"], "not of the form name=value"),
+    (["plan", "robots/hexapod.yaml", "--goal", "x=__import__('os')"], "not allowed"),
+    (["plan", "robots/hexapod.yaml", "--goal", "x=1", "--segments", "0"], "--segments"),
+    (["plan", "robots/hexapod.yaml", "--goal", "x=1", "--order", "0"], "--order"),
+    (["plan", "robots/hexapod.yaml", "--goal", "x=1", "--param", "zz=1"], "unknown parameter 'zz'"),
+    (["plan", "robots/hexapod.yaml", "--goal", "x=1", "--param", "l=abc"], "--param l"),
+    (["plan", "robots/hexapod.yaml", "--goal", "h1=1"], "same bottom stratum"),
+    (["plan", "robots/nope.yaml", "--goal", "x=1"], "no such file"),
+    (["check-controllability", "robots/hexapod.yaml", "--at", "x=1,x=2"], "given twice"),
+    (["plan", "robots/hexapod.yaml", "--bogus"], "No such option"),
+]
+
+
+@pytest.mark.parametrize("args, message", BAD_ARGS)
+def test_bad_arguments_give_one_line_and_exit_2(args, message):
+    p = run(*args)
+    assert p.returncode == 2, (p.stdout, p.stderr)
+    assert message in p.stderr and "Traceback" not in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1
+
+
+def test_order_too_low_to_span_is_refused(tmp_path):
+    p = run("plan", "robots/heisenberg.yaml", "--goal", "x3=1", "--order", "1", "--out", tmp_path)
+    assert p.returncode == 2 and "loses rank" in p.stderr and "x3" in p.stderr
+    assert not any(tmp_path.iterdir())
