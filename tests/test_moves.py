@@ -69,6 +69,7 @@ def test_order_two_recipe_is_the_papers():
     """Order 2: commutator for h3, then h2 along Y, then h1 along X (B_s first)."""
     L = free_nilpotent_algebra(2, 2)
     h = np.array([0.5, 0.5, 0.75])
-    moves = [(m.generator, m.amplitude) for m in synthesize_moves(L, h)]
+    moves = synthesize_moves(L, h)
     e = np.sqrt(0.75)
-    assert moves == pytest.approx([(0, e), (1, e), (0, -e), (1, -e + 0.5), (0, 0.5)])
+    assert [m.generator for m in moves] == [0, 1, 0, 1, 0]
+    assert [m.amplitude for m in moves] == pytest.approx([e, e, -e, -e + 0.5, 0.5])
