@@ -109,7 +109,8 @@ def check_decoupling_cmd(robot, param, as_json):
 @click.option("--goal", metavar="K=V,...", help="Goal state (coordinates not named keep their start value).")
 @click.option("--path", "path", metavar="K=EXPR(t),...", help="A path, t from 0 to 1 (fixes start and goal).")
 @click.option("--segments", type=int, help="Track the path in N equal pieces.")
-@click.option("--order", type=int, help="Nilpotent approximation order for every stratum.")
+@click.option("--order", metavar="K|auto", help="Nilpotent approximation order for every stratum, or auto: "
+              "the smallest that spans along the path (up to 6).")
 @click.option("--tol", type=float, help="Target error (default 1e-6).")
 @click.option("--iterations", type=int, help="Passes per segment (default 10; 1 is the paper's single pass).")
 @PARAM
@@ -123,8 +124,10 @@ def plan_cmd(robot, task, start, goal, path, segments, order, tol, iterations, p
     """
     if segments is not None and segments < 1:
         raise UsageError("--segments must be at least 1")
-    if order is not None and not 1 <= order <= 8:
-        raise UsageError("--order must be between 1 and 8")
+    if order is not None and order != "auto":
+        if not order.isdigit() or not 1 <= int(order) <= 8:
+            raise UsageError(f"--order must be an integer between 1 and 8, or auto (got {order!r})")
+        order = int(order)
     if tol is not None and not tol > 0:
         raise UsageError("--tol must be positive")
     if iterations is not None and iterations < 1:

@@ -65,7 +65,7 @@ class HallFields:
     Degrees are computed on demand (:meth:`extend_to`), so analysis can stop early.
     """
 
-    def __init__(self, fields, x, k: int, input_names, upto: int | None = None):
+    def __init__(self, fields, x, k: int, input_names, upto: int | None = None, reuse=None):
         self.x = list(x)
         self.k = k
         self.generators = [sympy.Matrix(f) for f in fields]
@@ -74,12 +74,22 @@ class HallFields:
         self.fields: list = [None] * len(self.basis)
         self.zero = np.zeros(len(self.basis), dtype=bool)
         self.computed_degree = 0
+        if reuse is not None:  # the basis up to a lower degree is a prefix of this one
+            d = min(reuse.computed_degree, k)
+            n = sum(1 for b in self.basis if b.degree <= d)
+            self.fields[:n] = reuse.fields[:n]
+            self.zero[:n] = reuse.zero[:n]
+            self.computed_degree = d
         self.extend_to(k if upto is None else upto)
+
+    def truncated(self, k: int) -> "HallFields":
+        """The same fields up to degree k (no new brackets when k <= the computed degree)."""
+        return HallFields(self.generators, self.x, k, self.input_names, reuse=self)
 
     def extend_to(self, degree: int):
         """Compute the fields of all Hall elements up to ``degree`` (at most k)."""
         for b in self.basis:
-            if b.degree <= self.computed_degree or b.degree > degree:
+            if b.degree <= self.computed_degree or b.degree > degree:  # done, or not asked for
                 continue
             if b.is_generator:
                 v = self.generators[b.generator]

@@ -17,9 +17,19 @@ from .brackets import HallFields, _sample_points
 from .errors import PlanningError
 from .model import compile_vector
 
-__all__ = ["ExtendedColumn", "ExtendedSystem", "RANK_RTOL"]
+__all__ = ["ExtendedColumn", "ExtendedSystem", "stratum_hall_fields", "RANK_RTOL"]
 
 RANK_RTOL = 1e-8
+
+
+def stratum_hall_fields(robot, stratum, k: int) -> HallFields:
+    """The stratum's P. Hall fields up to degree k, computed once per robot and reused across orders."""
+    cache = robot.__dict__.setdefault("_hall_cache", {})
+    have = cache.get(stratum.name)
+    if have is None or have.k < k:
+        have = HallFields(stratum.fields, robot.x, k, stratum.inputs, reuse=have)
+        cache[stratum.name] = have
+    return have if have.k == k else have.truncated(k)
 
 
 @dataclass(frozen=True)
@@ -29,13 +39,53 @@ class ExtendedColumn:
     label: str  # e.g. "S12:[u1,u2]"
 
 
+def field_relations(hf: HallFields, n: int, seed: int = 11) -> dict:
+    """Per degree d, the independent Hall elements (pivots, greedily in basis order) and the matrix
+    T that rewrites any combination of degree-d elements on them with the same vector field.
+
+    Fields are compared as functions, by their values at random points (enough points that the
+    sample matrix has more rows than columns), so only constant-coefficient relations count."""
+    out = {}
+    rng = np.random.default_rng(seed)
+    for d in range(1, hf.k + 1):
+        idx = hf.indices_of_degree(d)
+        live = [i for i in idx if not hf.zero[i]]
+        if not live:
+            out[d] = ([], np.zeros((0, len(idx))))
+            continue
+        count = 2 * len(live) // n + 4
+        pts = rng.uniform(-1.3, 1.3, size=(count, n))
+        f = compile_vector(sympy.Matrix.hstack(*[hf.fields[i] for i in live]), hf.x)
+        with np.errstate(all="ignore"):
+            F = np.concatenate([f(p) for p in pts], axis=0)  # (count * n, live)
+        if not np.all(np.isfinite(F)):
+            out[d] = (live, np.eye(len(idx))[[idx.index(i) for i in live]])
+            continue
+        scale = np.abs(F).max(axis=0)
+        pivots = []
+        for j in range(len(live)):
+            trial = F[:, pivots + [j]] / np.maximum(scale[pivots + [j]], 1e-300)
+            sv = np.linalg.svd(trial, compute_uv=False)
+            if sv[-1] > 1e-9 * sv[0]:
+                pivots.append(j)
+        P = F[:, pivots]
+        T = np.zeros((len(pivots), len(idx)))
+        for j, i in enumerate(live):
+            r = np.linalg.lstsq(P, F[:, j], rcond=None)[0]
+            r[np.abs(r) < 1e-12] = 0.0
+            T[:, idx.index(i)] = r
+        out[d] = ([live[p] for p in pivots], T)
+    return out
+
+
 class ExtendedSystem:
     """Extended fields of the strata around a bottom stratum, compiled for numeric use."""
 
     def __init__(self, robot, strata, orders: dict):
         self.robot = robot
         self.strata = list(strata)
-        self.hall = [HallFields(s.fields, robot.x, orders[s.name], s.inputs) for s in self.strata]
+        self.orders = dict(orders)
+        self.hall = [stratum_hall_fields(robot, s, orders[s.name]) for s in self.strata]
         candidates = []
         for b, hf in enumerate(self.hall):
             for i in range(len(hf.basis)):
@@ -58,8 +108,11 @@ class ExtendedSystem:
             columns.append(ExtendedColumn(b, i, label))
             kept.append(j)
         self.columns = columns
+        self.column_degree = np.array([self.hall[c.block].basis[c.element].degree for c in columns])
+        self.max_degree = int(self.column_degree.max())
         self._matrix = compile_vector(sympy.Matrix.hstack(*[candidates[j][2] for j in kept]), robot.x)
         self.block_dims = [len(hf.basis) for hf in self.hall]
+        self.reductions = [field_relations(hf, robot.n) for hf in self.hall]
 
     @property
     def algebras(self):
@@ -69,16 +122,46 @@ class ExtendedSystem:
         """n x p matrix of the extended fields at x (Eq. 10)."""
         return self._matrix(x)
 
-    def fictitious_inputs(self, x, xdot, t=None):
-        """Minimum-norm v with E(x) v = xdot (Eq. 4); PlanningError where E(x) loses rank."""
+    def fictitious_inputs(self, x, xdot, t=None, degree: int | None = None):
+        """Minimum-norm v with E(x) v = xdot (Eq. 4) over the fields of degree <= ``degree`` (default
+        all); the others get v = 0. PlanningError where those fields lose rank."""
         E = self.matrix(x)
+        use = slice(None) if degree is None else self.column_degree <= degree
+        v = np.zeros(len(self.columns))
         with np.errstate(all="ignore"):
-            v, _, r, s = np.linalg.lstsq(E, xdot, rcond=None)
-        if not np.all(np.isfinite(E)) or r < self.robot.n or s[self.robot.n - 1] < RANK_RTOL * max(1.0, s[0]):
+            sub = E[:, use]
+            vs, _, r, s = np.linalg.lstsq(sub, xdot, rcond=None)
+        if not np.all(np.isfinite(sub)) or r < self.robot.n or s[self.robot.n - 1] < RANK_RTOL * max(1.0, s[0]):
             raise PlanningError(self.rank_message(x, t))
+        v[use] = vs
         return v
 
-    def rank_message(self, x, t=None) -> str:
+    def spanning_degree(self, path):
+        """The smallest degree d whose fields (degree <= d) span along the path, or None.
+
+        Fictitious inputs go on these fields only (Lafferriere-Sussmann): the coordinates of deeper
+        Hall elements are still integrated from h' = A(h) v and realised by the moves, which is what a
+        higher order adds; putting inputs on deep brackets that repeat spanned directions only makes
+        the moves larger."""
+        for d in range(1, self.max_degree + 1):
+            if self.rank_failure(path, degree=d) is None:
+                return d
+        return None
+
+    def rank_failure(self, path, samples: int = 21, degree: int | None = None):
+        """First (t, x) in a grid on [0, 1] where the fields (of degree <= ``degree``) do not span
+        at path(t), or None."""
+        use = slice(None) if degree is None else self.column_degree <= degree
+        for t in np.linspace(0.0, 1.0, samples):
+            x = path.point(t)
+            with np.errstate(all="ignore"):
+                E = self.matrix(x)[:, use]
+                s = np.linalg.svd(E, compute_uv=False) if np.all(np.isfinite(E)) else None
+            if s is None or len(s) < self.robot.n or s[self.robot.n - 1] < RANK_RTOL * max(1.0, s[0]):
+                return float(t), x
+        return None
+
+    def rank_message(self, x, t=None, hint: bool = True) -> str:
         from .analysis import complement, describe_direction, rank
 
         E = self.matrix(x)
@@ -87,8 +170,9 @@ class ExtendedSystem:
         if not np.all(np.isfinite(E)):
             return f"the extended system is not defined{where} (state {state}); choose another path"
         missing = "; ".join(describe_direction(v, self.robot.state) for v in complement(E.T, self.robot.n))
-        return (f"the extended system loses rank{where} (rank {rank(E.T, self.robot.n)} of {self.robot.n}, "
-                f"state {state}); missing directions: {missing}. Choose another path or a higher --order")
+        text = (f"the extended system loses rank{where} (rank {rank(E.T, self.robot.n)} of {self.robot.n}, "
+                f"state {state}); missing directions: {missing}")
+        return text + (". Choose another path or a higher --order" if hint else "")
 
     def split(self, v):
         """Fictitious inputs per stratum, as vectors over each stratum's Hall basis."""

@@ -76,32 +76,47 @@ def merge_moves(word, tol: float = 0.0):
     return [(g, a) for g, a in out if abs(a) > tol]
 
 
-def synthesize_moves(algebra: FreeNilpotentLieAlgebra, h, active=None, correct: bool = True):
+def _reduced(algebra, coeffs, reduction):
+    """Coefficients with each degree's part replaced by its representative on that degree's pivots."""
+    if reduction is None:
+        return coeffs
+    out = np.zeros_like(coeffs)
+    for d, (pivots, T) in reduction.items():
+        idx = algebra.elements_of_degree(d)
+        out[pivots] = T @ coeffs[idx]
+    return out
+
+
+def synthesize_moves(algebra: FreeNilpotentLieAlgebra, h, reduction=None, correct: bool = True):
     """Moves realising ``S = e^{h_s B_s} ... e^{h_1 B_1}`` (backward P. Hall coordinates h).
 
-    ``active[i]`` False marks Hall elements whose vector field vanishes identically: their
-    components are not realised (exact, since they generate an ideal that acts trivially).
+    ``reduction`` (optional) maps a degree d to ``(pivots, T)``: the vector fields of the Hall
+    elements of degree d satisfy constant-coefficient linear relations (some vanish, some repeat
+    others, e.g. [X,[X,Y]] = -[Y,[X,Y]]), and ``T @ c`` rewrites a degree-d combination ``c`` on the
+    independent elements ``pivots`` with the same field. Realising only that representative is exact:
+    the relations span the degree-d part of the kernel of the evaluation map, an ideal that acts
+    trivially. It also spares the moves that a dependent direction would cost.
     With ``correct=False`` only the leading words are used (the paper's order-2 recipe).
     Returns a list of :class:`Move`.
     """
     h = np.asarray(h, dtype=float)
-    if active is None:
-        active = np.ones(algebra.dim, dtype=bool)
+    first = _reduced(algebra, h, reduction)  # only the first guess; the target keeps h itself
     word = []
     for i in reversed(range(algebra.dim)):
         # leading words for degrees 1 and 2 (the paper's recipe); higher degrees are left to the
         # graded correction, which realises them once instead of twice (fewer moves)
-        if algebra.basis[i].degree <= 2 and active[i] and abs(h[i]) > RESIDUAL_TOL:
-            word += word_for(algebra, i, h[i])
+        if algebra.basis[i].degree <= 2 and abs(first[i]) > RESIDUAL_TOL:
+            word += word_for(algebra, i, first[i])
     word = merge_moves(word)
     if correct:
         target = algebra.from_backward(h)
         produced = algebra.moves_to_group(word)
         for d in range(1, algebra.k + 1):
             residual = algebra.first_kind(algebra.multiply(algebra.inverse(produced), target))
+            residual = _reduced(algebra, residual, reduction)
             extra = []
             for i in algebra.elements_of_degree(d):
-                if active[i] and abs(residual[i]) > RESIDUAL_TOL:
+                if abs(residual[i]) > RESIDUAL_TOL:
                     extra += word_for(algebra, i, residual[i])
             if extra:
                 extra = merge_moves(extra)

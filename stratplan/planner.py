@@ -24,6 +24,8 @@ from .replay import replay_moves
 __all__ = ["PlannedMove", "PassRecord", "PlanResult", "plan", "plan_pass", "backward_coordinates", "extended_system",
            "MOVE_DURATION", "COORD_RTOL"]
 
+#: the largest order ``--order auto`` tries, and that a failing order's message searches up to
+MAX_AUTO_ORDER = 6
 #: each move holds its input for this long
 MOVE_DURATION = 1.0
 #: tolerances for integrating h' = A(h) v
@@ -89,15 +91,56 @@ def extended_system(robot: Robot, strata, orders: dict) -> ExtendedSystem:
     return cache[key]
 
 
-def backward_coordinates(ext: ExtendedSystem, gamma) -> list:
+def choose_extended_system(robot: Robot, strata, problem: PlanningProblem) -> ExtendedSystem:
+    """The extended system at the problem's order (``"auto"``: the smallest uniform order up to
+    :data:`MAX_AUTO_ORDER` that spans along the path). PlanningError when the order cannot span,
+    naming the missing directions and the smallest order that would."""
+    if problem.order == "auto":
+        candidates = range(1, MAX_AUTO_ORDER + 1)
+    else:
+        orders = {s.name: problem.order if problem.order is not None else s.order for s in strata}
+        ext = extended_system(robot, strata, orders)
+        failure = ext.rank_failure(problem.path)
+        if failure is None:
+            return ext
+        candidates = range(max(orders.values()) + 1, MAX_AUTO_ORDER + 1)
+    for k in candidates:
+        higher = extended_system(robot, strata, {s.name: k for s in strata})
+        if higher.rank_failure(problem.path) is None:
+            if problem.order == "auto":
+                return higher
+            t, x = failure
+            raise PlanningError(f"at the chosen order {_order_text(orders)} {ext.rank_message(x, t, hint=False)}; the "
+                                f"smallest order that spans along the path is {k}: use --order {k} "
+                                "(or --order auto)")
+        if problem.order == "auto":
+            ext, failure = higher, higher.rank_failure(problem.path)
+    t, x = failure
+    from .analysis import check_controllability
+
+    at = dict(zip(robot.state, map(float, x)))
+    rep = check_controllability(robot, at=at, depth=MAX_AUTO_ORDER)
+    verdict = ("controllable there" if rep.controllable else
+               f"not controllable there (rank {rep.rank} of {rep.dimension}, missing: {'; '.join(rep.missing)})")
+    raise PlanningError(f"{ext.rank_message(x, t, hint=False)}; no order up to {MAX_AUTO_ORDER} spans along the path; "
+                        f"check-controllability at that state: {verdict}")
+
+
+def _order_text(orders: dict) -> str:
+    values = set(orders.values())
+    return str(values.pop()) if len(values) == 1 else ", ".join(f"{k}={v}" for k, v in orders.items())
+
+
+def backward_coordinates(ext: ExtendedSystem, gamma, degree: int | None = None) -> list:
     """h(1) per stratum: integrate h' = A(h) v (Eq. 7) with the fictitious inputs v(t) of Eq. 4
-    along gamma; every coordinate is integrated, also those whose input is zero."""
+    along gamma (on the fields of degree <= ``degree``); every coordinate is integrated, also those
+    whose input is zero."""
     dims = ext.block_dims
     offsets = np.cumsum([0] + dims)
     algebras = ext.algebras
 
     def rates(t, H):
-        v = ext.split(ext.fictitious_inputs(gamma.point(t), gamma.velocity(t), t))
+        v = ext.split(ext.fictitious_inputs(gamma.point(t), gamma.velocity(t), t, degree))
         return np.concatenate([algebras[b].backward_rates(H[offsets[b]:offsets[b + 1]], v[b])
                                for b in range(len(dims))])
 
@@ -109,13 +152,13 @@ def backward_coordinates(ext: ExtendedSystem, gamma) -> list:
     return [H[offsets[b]:offsets[b + 1]] for b in range(len(dims))]
 
 
-def plan_pass(ext: ExtendedSystem, gamma) -> list:
+def plan_pass(ext: ExtendedSystem, gamma, degree: int | None = None) -> list:
     """One pass of the algorithm along gamma (s in [0, 1]): per stratum, in blocks, the moves
     (stratum, input, amplitude) realising its backward P. Hall product."""
     out = []
-    for b, h in enumerate(backward_coordinates(ext, gamma)):
+    for b, h in enumerate(backward_coordinates(ext, gamma, degree)):
         stratum = ext.strata[b]
-        for mv in synthesize_moves(ext.algebras[b], h, active=ext.hall[b].active):
+        for mv in synthesize_moves(ext.algebras[b], h, ext.reductions[b]):
             out.append((stratum.name, stratum.inputs[mv.generator], float(mv.amplitude)))
     return out
 
@@ -140,8 +183,9 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
                             "start and goal must lie on the same bottom stratum (put the goal's "
                             "contacts down)")
     strata = robot.strata_around(bottom)
-    orders = {s.name: problem.order if problem.order is not None else s.order for s in strata}
-    ext = extended_system(robot, strata, orders)
+    ext = choose_extended_system(robot, strata, problem)
+    orders = ext.orders
+    input_degree = ext.spanning_degree(problem.path)
     seconds["analysis"] += time.perf_counter() - t
 
     x = problem.start.copy()
@@ -159,7 +203,7 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
                 break
             gamma = PathPiece(problem.path, t0, t1, x) if it == 0 else StraightPath(x, target)
             tp = time.perf_counter()
-            step = plan_pass(ext, gamma)
+            step = plan_pass(ext, gamma, input_degree)
             seconds["planning"] += time.perf_counter() - tp
             new = [PlannedMove(seg + 1, it + 1, s, u, a) for s, u, a in step]
             tr = time.perf_counter()
@@ -177,7 +221,7 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
         if err > problem.tol:
             converged = False
     final_error = float(np.linalg.norm(x - problem.goal))
-    labels = [c.label for c in ext.columns]
+    labels = [c.label for c, d in zip(ext.columns, ext.column_degree) if d <= input_degree]
     return PlanResult(robot, problem, moves, passes, x, final_error, converged,
                       np.concatenate(times), np.concatenate(states), np.concatenate(owner),
                       orders, labels, seconds)

@@ -25,7 +25,7 @@ class PlanningProblem:
     goal: np.ndarray
     path: object  # StraightPath or ExpressionPath, from start to goal
     segments: int
-    order: int | None  # None: each stratum's own order
+    order: int | str | None  # None: each stratum's own order; "auto": the smallest that spans
     tol: float
     iterations: int
     path_exprs: dict  # coordinate -> expression text, for the summary
@@ -165,7 +165,7 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
     segments = pick(segments, spec_task.segments if spec_task else None, DEFAULTS["segments"], "segments",
                     lambda v: isinstance(v, int) and v >= 1)
     order = pick(order, spec_task.order if spec_task else None, None, "order",
-                 lambda v: isinstance(v, int) and 1 <= v <= 8)
+                 lambda v: v == "auto" or (isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 8))
     tol = pick(tol, spec_task.tol if spec_task else None, DEFAULTS["tol"], "tol", lambda v: v > 0)
     iterations = pick(iterations, spec_task.iterations if spec_task else None, DEFAULTS["iterations"],
                       "iterations", lambda v: isinstance(v, int) and v >= 1)

@@ -317,8 +317,10 @@ def _read_task(r: _Reader, name, value, mark, state, parameter_symbols) -> TaskS
         raise r.err(f"task {name!r} needs a goal or a path", t.mark)
     segments = r.integer(t["segments"], t.value_marks["segments"], f"segments of task {name!r}", 1, 100000) \
         if "segments" in t else None
-    order = r.integer(t["order"], t.value_marks["order"], f"order of task {name!r}", 1, MAX_ORDER) \
-        if "order" in t else None
+    order = None
+    if "order" in t:
+        order = "auto" if t["order"] == "auto" else \
+            r.integer(t["order"], t.value_marks["order"], f"order of task {name!r} (or auto)", 1, MAX_ORDER)
     iterations = r.integer(t["iterations"], t.value_marks["iterations"], f"iterations of task {name!r}", 1, 1000) \
         if "iterations" in t else None
     tol = r.positive(t["tol"], t.value_marks["tol"], f"tol of task {name!r}") if "tol" in t else None
