@@ -113,11 +113,16 @@ def check_decoupling_cmd(robot, param, as_json):
               "the smallest that spans along the path (up to 6).")
 @click.option("--tol", type=float, help="Target error (default 1e-6).")
 @click.option("--iterations", type=int, help="Passes per segment (default 10; 1 is the paper's single pass).")
+@click.option("--switching", metavar="blocks|rapid:K|exact",
+              help="How strata alternate: blocks (the paper, exact when decoupled), rapid:K (K rounds of "
+                   "blocks per pass) or exact (one algebra over all strata). Default: from the decoupling verdict.")
+@click.option("--clearance", type=float, help="Lift free contacts this high during a swing (default 0.05; 0 disables).")
 @PARAM
 @click.option("--out", "out", type=click.Path(file_okay=False), help="Output folder (default outputs/<robot>/<task>).")
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors.")
-def plan_cmd(robot, task, start, goal, path, segments, order, tol, iterations, param, out, no_plots, quiet):
+def plan_cmd(robot, task, start, goal, path, segments, order, tol, iterations, switching, clearance, param, out,
+             no_plots, quiet):
     """Plan controls, replay them on the true equations and write CSV, JSON and PNG outputs.
 
     Exit 0 when the goal is reached within --tol, 1 when not (outputs are still written).
@@ -135,14 +140,17 @@ def plan_cmd(robot, task, start, goal, path, segments, order, tol, iterations, p
     model = load_robot(robot, _params(param))
     result = run_plan(model, task, start=parse_assignments(start, "--start"),
                       goal=parse_assignments(goal, "--goal"), path=parse_assignments(path, "--path"),
-                      segments=segments, order=order, tol=tol, iterations=iterations)
+                      segments=segments, order=order, tol=tol, iterations=iterations, switching=switching,
+                      clearance=clearance)
     out_dir = out if out is not None else default_out_dir(result)
     write_outputs(result, out_dir, plots=not no_plots)
     if not quiet:
         status = "converged" if result.converged else "NOT converged"
         click.echo(f"{model.name}/{result.problem.task}: {status}, error {result.error:.3e}, "
                    f"{len(result.moves)} moves in {result.iterations} passes over {result.problem.segments} "
-                   f"segment(s); outputs in {out_dir}")
+                   f"segment(s), {result.switching} switching; outputs in {out_dir}")
+        for note in result.notes:
+            click.echo(f"note: {note}")
     sys.exit(0 if result.converged else 1)
 
 

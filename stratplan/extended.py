@@ -17,25 +17,62 @@ from .brackets import HallFields, _sample_points
 from .errors import PlanningError
 from .model import compile_vector
 
-__all__ = ["ExtendedColumn", "ExtendedSystem", "stratum_hall_fields", "RANK_RTOL"]
+__all__ = ["Block", "stratum_block", "merged_block", "ExtendedColumn", "ExtendedSystem", "block_hall_fields",
+           "RANK_RTOL"]
 
 RANK_RTOL = 1e-8
 
 
-def stratum_hall_fields(robot, stratum, k: int) -> HallFields:
-    """The stratum's P. Hall fields up to degree k, computed once per robot and reused across orders."""
+@dataclass(frozen=True)
+class Block:
+    """Generators of one free nilpotent Lie algebra: fields given as (stratum, input) pairs.
+
+    The paper's block structure has one block per stratum; exact steering of coupled strata uses one
+    block whose generators are the merged fields of all strata (moves then alternate strata)."""
+
+    name: str
+    generators: tuple  # ((stratum name, input name), ...)
+    order: int
+
+    def labels(self, single_stratum: bool):
+        return tuple(i if single_stratum else f"{s}.{i}" for s, i in self.generators)
+
+
+def stratum_block(stratum, order: int) -> Block:
+    return Block(stratum.name, tuple((stratum.name, i) for i in stratum.inputs), order)
+
+
+def merged_block(robot, strata, order: int) -> Block:
+    """One block over the fields of all these strata, each equal field once (owned by the stratum
+    with the most contacts, as :func:`stratplan.analysis.field_owners` merges them)."""
+    from .analysis import field_owners
+
+    owners = field_owners(robot, strata)
+    gens = []
+    for s in strata:
+        for i in s.inputs:
+            if owners[(s.name, i)] == (s.name, i):
+                gens.append((s.name, i))
+    return Block("merged", tuple(gens), order)
+
+
+def block_hall_fields(robot, block: Block) -> HallFields:
+    """The block's P. Hall fields up to its order, computed once per robot and reused across orders."""
     cache = robot.__dict__.setdefault("_hall_cache", {})
-    have = cache.get(stratum.name)
-    if have is None or have.k < k:
-        have = HallFields(stratum.fields, robot.x, k, stratum.inputs, reuse=have)
-        cache[stratum.name] = have
-    return have if have.k == k else have.truncated(k)
+    key = block.generators
+    have = cache.get(key)
+    if have is None or have.k < block.order:
+        fields = [robot.stratum(s).fields[robot.stratum(s).inputs.index(i)] for s, i in block.generators]
+        single = len({s for s, _ in block.generators}) == 1
+        have = HallFields(fields, robot.x, block.order, block.labels(single), reuse=have)
+        cache[key] = have
+    return have if have.k == block.order else have.truncated(block.order)
 
 
 @dataclass(frozen=True)
 class ExtendedColumn:
-    block: int  # index into ExtendedSystem.strata
-    element: int  # index of the Hall element in that stratum's basis
+    block: int  # index into ExtendedSystem.blocks
+    element: int  # index of the Hall element in that block's basis
     label: str  # e.g. "S12:[u1,u2]"
 
 
@@ -79,13 +116,13 @@ def field_relations(hf: HallFields, n: int, seed: int = 11) -> dict:
 
 
 class ExtendedSystem:
-    """Extended fields of the strata around a bottom stratum, compiled for numeric use."""
+    """Extended fields of a list of blocks (strata, or merged strata), compiled for numeric use."""
 
-    def __init__(self, robot, strata, orders: dict):
+    def __init__(self, robot, blocks):
         self.robot = robot
-        self.strata = list(strata)
-        self.orders = dict(orders)
-        self.hall = [stratum_hall_fields(robot, s, orders[s.name]) for s in self.strata]
+        self.blocks = list(blocks)
+        self.orders = {b.name: b.order for b in self.blocks}
+        self.hall = [block_hall_fields(robot, b) for b in self.blocks]
         candidates = []
         for b, hf in enumerate(self.hall):
             for i in range(len(hf.basis)):
@@ -98,7 +135,7 @@ class ExtendedSystem:
         columns, kept = [], []
         self.merged = {}  # (block, element) -> column label it was merged into
         for j, (b, i, _) in enumerate(candidates):
-            label = f"{self.strata[b].name}:{self.hall[b].label(i)}"
+            label = f"{self.blocks[b].name}:{self.hall[b].label(i)}"
             same = next((c for c, kj in zip(columns, kept)
                          if np.allclose(prints[:, :, kj], prints[:, :, j], rtol=1e-10, atol=1e-10)
                          and np.all(np.isfinite(prints[:, :, j]))), None)

@@ -111,20 +111,29 @@ class Robot:
         """The contacts whose expression is 0 (within tol) at x."""
         return frozenset(c for c, v in self.contact_values(x).items() if abs(v) <= tol)
 
+    def stratum_with(self, contacts) -> Stratum | None:
+        """The stratum whose contacts are exactly ``contacts``, or None."""
+        contacts = frozenset(contacts)
+        for s in self.strata:
+            if frozenset(s.contacts) == contacts:
+                return s
+        return None
+
     def bottom_stratum(self, x, tol: float = CONTACT_TOL) -> Stratum:
         """The stratum whose contacts are exactly those touching at x (the paper's bottom stratum)."""
         touching = self.touching(x, tol)
-        for s in self.strata:
-            if frozenset(s.contacts) == touching:
-                return s
-        names = ", ".join(sorted(touching)) or "none"
-        raise UsageError(f"no stratum of {self.name} has exactly the contacts touching at this state "
-                         f"({names}); add that stratum or move the start/goal onto a listed one")
+        found = self.stratum_with(touching)
+        if found is None:
+            names = ", ".join(sorted(touching)) or "none"
+            raise UsageError(f"no stratum of {self.name} has exactly the contacts touching at this state "
+                             f"({names}); add that stratum or move the start/goal onto a listed one")
+        return found
 
-    def strata_around(self, bottom: Stratum) -> list:
-        """The bottom stratum and the higher strata that contain it, bottom first, then by
-        decreasing number of contacts (file order breaks ties)."""
-        inside = [s for s in self.strata if set(s.contacts) <= set(bottom.contacts)]
+    def strata_around(self, bottom: Stratum, max_lifted: int | None = None) -> list:
+        """The bottom stratum and the higher strata that contain it (at most ``max_lifted`` of the
+        bottom's contacts lifted), bottom first, then by decreasing number of contacts."""
+        inside = [s for s in self.strata if set(s.contacts) <= set(bottom.contacts)
+                  and (max_lifted is None or len(bottom.contacts) - len(s.contacts) <= max_lifted)]
         return sorted(inside, key=lambda s: (s is not bottom, -len(s.contacts), s.index))
 
     # ---- load-time check ----------------------------------------------------------------------

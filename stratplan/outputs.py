@@ -43,10 +43,10 @@ def trajectory_csv(result) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["t", "segment", "stratum", *result.robot.state])
-    bottom = result.robot.bottom_stratum(result.problem.start).name
+    first = result.robot.bottom_stratum(result.problem.start).name
     for t, k, x in zip(result.times, result.move_of_sample, result.states):
         if k < 0:
-            seg, stratum = 1, bottom
+            seg, stratum = 1, first
         else:
             seg, stratum = result.moves[k].segment, result.moves[k].stratum
         w.writerow([_num(t), seg, stratum, *(_num(v) for v in x)])
@@ -75,6 +75,11 @@ def summary(result) -> dict:
         "iterations": result.iterations,
         "moves": len(result.moves),
         "order": result.orders,
+        "bottom_stratum": result.bottom,
+        "strata": result.strata,
+        "switching": result.switching,
+        "clearance": result.clearance,
+        "notes": result.notes,
         "extended_fields": result.extended_fields,
         "passes": [{"segment": p.segment, "iteration": p.iteration, "error": p.error, "moves": p.moves}
                    for p in result.passes],

@@ -6,7 +6,7 @@ import sympy
 
 from .model import compile_vector
 
-__all__ = ["StraightPath", "ExpressionPath", "PathPiece"]
+__all__ = ["StraightPath", "ExpressionPath", "PathPiece", "ShiftedPath"]
 
 
 class StraightPath:
@@ -51,3 +51,18 @@ class PathPiece:
 
     def velocity(self, s):
         return (self.t1 - self.t0) * self.path.velocity(self.t0 + s * (self.t1 - self.t0)) - self.offset
+
+
+class ShiftedPath:
+    """``path`` moved so that it runs from ``p`` to ``q``: offsets at both ends, blended linearly."""
+
+    def __init__(self, path, p, q):
+        self.path = path
+        self.d0 = np.asarray(p, float) - path.point(0.0)
+        self.d1 = np.asarray(q, float) - path.point(1.0)
+
+    def point(self, t):
+        return self.path.point(t) + (1 - t) * self.d0 + t * self.d1
+
+    def velocity(self, t):
+        return self.path.velocity(t) - self.d0 + self.d1

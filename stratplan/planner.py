@@ -8,18 +8,19 @@ replay really reaches, and a path is tracked in segments, each planned from wher
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .errors import PlanningError
-from .extended import ExtendedSystem
+from .errors import PlanningError, UsageError
+from .extended import ExtendedSystem, merged_block, stratum_block
 from .model import Robot
 from .moves import synthesize_moves
-from .paths import PathPiece, StraightPath
+from .paths import PathPiece, ShiftedPath, StraightPath
 from .problem import PlanningProblem, resolve_problem
 from .replay import replay_moves
+from .transitions import DEFAULT_CLEARANCE, add_clearance, lift_to, lower_contacts
 
 __all__ = ["PlannedMove", "PassRecord", "PlanResult", "plan", "plan_pass", "backward_coordinates", "extended_system",
            "MOVE_DURATION", "COORD_RTOL"]
@@ -82,16 +83,23 @@ class PlanResult:
         return [out[k] for k in sorted(out)]
 
 
-def extended_system(robot: Robot, strata, orders: dict) -> ExtendedSystem:
-    """The extended system for these strata and orders, built once per robot (cached)."""
+def extended_system(robot: Robot, strata, orders: dict, switching: str = "blocks") -> ExtendedSystem:
+    """The extended system for these strata and orders, built once per robot (cached).
+
+    ``switching="exact"`` merges the fields of all strata into one block (a single order: the
+    largest of ``orders``); otherwise there is one block per stratum."""
     cache = robot.__dict__.setdefault("_extended_cache", {})
-    key = (tuple(s.name for s in strata), tuple(sorted(orders.items())))
+    key = (tuple(s.name for s in strata), tuple(sorted(orders.items())), switching == "exact")
     if key not in cache:
-        cache[key] = ExtendedSystem(robot, strata, orders)
+        if switching == "exact":
+            blocks = [merged_block(robot, strata, max(orders.values()))]
+        else:
+            blocks = [stratum_block(s, orders[s.name]) for s in strata]
+        cache[key] = ExtendedSystem(robot, blocks)
     return cache[key]
 
 
-def choose_extended_system(robot: Robot, strata, problem: PlanningProblem) -> ExtendedSystem:
+def choose_extended_system(robot: Robot, strata, problem: PlanningProblem, switching: str = "blocks"):
     """The extended system at the problem's order (``"auto"``: the smallest uniform order up to
     :data:`MAX_AUTO_ORDER` that spans along the path). PlanningError when the order cannot span,
     naming the missing directions and the smallest order that would."""
@@ -99,13 +107,13 @@ def choose_extended_system(robot: Robot, strata, problem: PlanningProblem) -> Ex
         candidates = range(1, MAX_AUTO_ORDER + 1)
     else:
         orders = {s.name: problem.order if problem.order is not None else s.order for s in strata}
-        ext = extended_system(robot, strata, orders)
+        ext = extended_system(robot, strata, orders, switching)
         failure = ext.rank_failure(problem.path)
         if failure is None:
             return ext
         candidates = range(max(orders.values()) + 1, MAX_AUTO_ORDER + 1)
     for k in candidates:
-        higher = extended_system(robot, strata, {s.name: k for s in strata})
+        higher = extended_system(robot, strata, {s.name: k for s in strata}, switching)
         if higher.rank_failure(problem.path) is None:
             if problem.order == "auto":
                 return higher
@@ -124,6 +132,35 @@ def choose_extended_system(robot: Robot, strata, problem: PlanningProblem) -> Ex
                f"not controllable there (rank {rep.rank} of {rep.dimension}, missing: {'; '.join(rep.missing)})")
     raise PlanningError(f"{ext.rank_message(x, t, hint=False)}; no order up to {MAX_AUTO_ORDER} spans along the path; "
                         f"check-controllability at that state: {verdict}")
+
+
+def choose_strata(robot: Robot, bottom, problem: PlanningProblem):
+    """The bottom stratum and as few levels of higher strata around it as make the extended system
+    span (a level: the strata with one more contact lifted); strata never needed cost nothing."""
+    levels = len(bottom.contacts)
+    for lifted in range(levels + 1):
+        strata = robot.strata_around(bottom, lifted)
+        if lifted < levels:
+            try:
+                choose_extended_system(robot, strata, problem)
+            except PlanningError:
+                continue
+        return strata
+    return robot.strata_around(bottom)
+
+
+def resolve_switching(robot: Robot, strata, requested: str | None) -> tuple[str, int]:
+    """("blocks" | "rapid" | "exact", K): the requested scheme, or by default blocks when the strata
+    are decoupled (the paper) and exact steering of the merged fields when they are not."""
+    if requested is None:
+        from .analysis import check_decoupling
+
+        return ("blocks" if len(strata) == 1 or check_decoupling(robot, strata).decoupled else "exact"), 1
+    if requested in ("blocks", "exact"):
+        return requested, 1
+    if requested.startswith("rapid:") and requested[6:].isdigit() and int(requested[6:]) >= 1:
+        return "rapid", int(requested[6:])
+    raise UsageError(f"--switching must be blocks, exact or rapid:K with K >= 1 (got {requested!r})")
 
 
 def _order_text(orders: dict) -> str:
@@ -152,21 +189,31 @@ def backward_coordinates(ext: ExtendedSystem, gamma, degree: int | None = None) 
     return [H[offsets[b]:offsets[b + 1]] for b in range(len(dims))]
 
 
-def plan_pass(ext: ExtendedSystem, gamma, degree: int | None = None) -> list:
-    """One pass of the algorithm along gamma (s in [0, 1]): per stratum, in blocks, the moves
-    (stratum, input, amplitude) realising its backward P. Hall product."""
+def plan_pass(ext: ExtendedSystem, gamma, degree: int | None = None, rapid: int = 1) -> list:
+    """One pass of the algorithm along gamma (s in [0, 1]): per block, the moves (stratum, input,
+    amplitude) realising its backward P. Hall product, blocks one after another. With ``rapid`` = K
+    the pass is K such rounds along K equal pieces of gamma (the paper's frequent switching)."""
     out = []
-    for b, h in enumerate(backward_coordinates(ext, gamma, degree)):
-        stratum = ext.strata[b]
-        for mv in synthesize_moves(ext.algebras[b], h, ext.reductions[b]):
-            out.append((stratum.name, stratum.inputs[mv.generator], float(mv.amplitude)))
+    for r in range(rapid):
+        piece = gamma if rapid == 1 else PathPiece(gamma, r / rapid, (r + 1) / rapid, gamma.point(r / rapid))
+        for b, h in enumerate(backward_coordinates(ext, piece, degree)):
+            gens = ext.blocks[b].generators
+            for mv in synthesize_moves(ext.algebras[b], h, ext.reductions[b]):
+                out.append((*gens[mv.generator], float(mv.amplitude)))
     return out
 
 
 def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=None, segments=None,
-         order=None, tol=None, iterations=None, samples_per_move: int = 8,
+         order=None, tol=None, iterations=None, switching: str | None = None,
+         clearance: float | None = None, samples_per_move: int = 8,
          problem: PlanningProblem | None = None) -> PlanResult:
     """Plan controls for a task of the robot file or an explicit start/goal/path.
+
+    ``switching``: "blocks" (one block per stratum, the paper's decoupled case), "rapid:K" (K rounds
+    of blocks per pass) or "exact" (one free nilpotent algebra over the merged fields of all strata);
+    default: blocks when decoupled, else exact. ``clearance``: height to lift the free contacts during
+    a swing on a higher stratum (default 0.05, 0 to disable). A start or goal with contacts lifted is
+    joined to the lowest stratum both reach by lowering/lifting moves.
 
     >>> robot = load_robot("robots/hexapod.yaml")            # doctest: +SKIP
     >>> result = plan(robot, "straight")                     # doctest: +SKIP
@@ -174,54 +221,91 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
     """
     if problem is None:
         problem = resolve_problem(robot, task, start, goal, path, segments, order, tol, iterations)
+    clearance = DEFAULT_CLEARANCE if clearance is None else float(clearance)
+    if clearance < 0:
+        raise UsageError("--clearance must be 0 or positive")
     seconds = {"analysis": 0.0, "planning": 0.0, "replay": 0.0}
+    notes: set = set()
     t = time.perf_counter()
-    bottom = robot.bottom_stratum(problem.start)
-    goal_stratum = robot.bottom_stratum(problem.goal)
-    if goal_stratum is not bottom:
-        raise PlanningError(f"start is on stratum {bottom.name} but the goal is on {goal_stratum.name}; "
-                            "start and goal must lie on the same bottom stratum (put the goal's "
-                            "contacts down)")
-    strata = robot.strata_around(bottom)
-    ext = choose_extended_system(robot, strata, problem)
-    orders = ext.orders
-    input_degree = ext.spanning_degree(problem.path)
+    start_touch, goal_touch = robot.touching(problem.start), robot.touching(problem.goal)
+    for what, touch in (("start", start_touch), ("goal", goal_touch)):
+        if robot.stratum_with(touch) is None:
+            robot.bottom_stratum(problem.start if what == "start" else problem.goal)  # raises, naming them
+    # the lowest stratum both reach: the most contacts down, including all that touch at either end
+    below = [s for s in robot.strata if set(s.contacts) >= start_touch | goal_touch]
+    bottom = max(below, key=lambda s: (len(s.contacts), -s.index)) if below else None
+    if bottom is None:
+        raise PlanningError(f"the start touches {', '.join(sorted(start_touch)) or 'nothing'} and the goal "
+                            f"{', '.join(sorted(goal_touch)) or 'nothing'}, but no stratum has all of "
+                            f"{', '.join(sorted(start_touch | goal_touch))} touching to move between them")
+
+    def replay_one(stratum, inp, a, x):
+        return replay_moves(robot, x, [PlannedMove(0, 0, stratum, inp, a)]).final
+
+    down, x_low = lower_contacts(robot, problem.start, bottom, replay_one)
+    goal_low, up = lift_to(robot, problem.goal, bottom, replay_one)
+    path = problem.path
+    if down or up:
+        path = (StraightPath(x_low, goal_low) if not problem.path_exprs
+                else ShiftedPath(problem.path, x_low, goal_low))
+    bottom_problem = replace(problem, start=x_low, goal=goal_low, path=path)
+    strata = choose_strata(robot, bottom, bottom_problem)
+    scheme, rapid = resolve_switching(robot, strata, switching)
+    ext = choose_extended_system(robot, strata, bottom_problem, "exact" if scheme == "exact" else "blocks")
+    input_degree = ext.spanning_degree(path)
     seconds["analysis"] += time.perf_counter() - t
 
     x = problem.start.copy()
     moves, passes = [], []
     times, states, owner = [np.array([0.0])], [x[None, :].copy()], [np.array([-1])]
     clock = 0.0
+
+    def execute(step, segment, iteration):
+        nonlocal x, clock
+        new = [PlannedMove(segment, iteration, s, u, a) for s, u, a in step]
+        tr = time.perf_counter()
+        rep = replay_moves(robot, x, new, samples_per_move, t0=clock, check_contacts=True)
+        seconds["replay"] += time.perf_counter() - tr
+        owner.append(rep.move_index[1:] + len(moves))
+        moves.extend(new)
+        times.append(rep.times[1:])
+        states.append(rep.states[1:])
+        clock += sum(m.duration for m in new)
+        x = rep.final
+        return len(new)
+
+    if down:
+        execute(down, 1, 0)
     converged = True
     n_seg = problem.segments
     for seg in range(n_seg):
         t0, t1 = seg / n_seg, (seg + 1) / n_seg
-        target = problem.path.point(t1)
+        target = path.point(t1)
         err = float(np.linalg.norm(x - target))
         for it in range(problem.iterations):
             if err <= problem.tol:
                 break
-            gamma = PathPiece(problem.path, t0, t1, x) if it == 0 else StraightPath(x, target)
+            gamma = PathPiece(path, t0, t1, x) if it == 0 else StraightPath(x, target)
             tp = time.perf_counter()
-            step = plan_pass(ext, gamma, input_degree)
+            step = plan_pass(ext, gamma, input_degree, rapid)
+            step = add_clearance(robot, bottom, step, x, clearance, notes)
             seconds["planning"] += time.perf_counter() - tp
-            new = [PlannedMove(seg + 1, it + 1, s, u, a) for s, u, a in step]
-            tr = time.perf_counter()
-            rep = replay_moves(robot, x, new, samples_per_move, t0=clock)
-            seconds["replay"] += time.perf_counter() - tr
-            base = len(moves)
-            moves.extend(new)
-            times.append(rep.times[1:])
-            states.append(rep.states[1:])
-            owner.append(rep.move_index[1:] + base)
-            clock += sum(m.duration for m in new)
-            x = rep.final
+            count = execute(step, seg + 1, it + 1)
             err = float(np.linalg.norm(x - target))
-            passes.append(PassRecord(seg + 1, it + 1, target, x.copy(), err, len(new)))
+            passes.append(PassRecord(seg + 1, it + 1, target, x.copy(), err, count))
         if err > problem.tol:
             converged = False
+    if up:
+        execute(up, n_seg, problem.iterations + 1)
     final_error = float(np.linalg.norm(x - problem.goal))
+    converged = converged and final_error <= problem.tol
     labels = [c.label for c, d in zip(ext.columns, ext.column_degree) if d <= input_degree]
-    return PlanResult(robot, problem, moves, passes, x, final_error, converged,
-                      np.concatenate(times), np.concatenate(states), np.concatenate(owner),
-                      orders, labels, seconds)
+    result = PlanResult(robot, problem, moves, passes, x, final_error, converged,
+                        np.concatenate(times), np.concatenate(states), np.concatenate(owner),
+                        ext.orders, labels, seconds)
+    result.switching = scheme if scheme != "rapid" else f"rapid:{rapid}"
+    result.strata = [s.name for s in strata]
+    result.bottom = bottom.name
+    result.clearance = clearance
+    result.notes = sorted(notes)
+    return result

@@ -12,6 +12,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .errors import PlanningError
+from .model import CONTACT_TOL
 
 __all__ = ["ReplayResult", "replay_moves", "RTOL", "ATOL"]
 
@@ -27,10 +28,13 @@ class ReplayResult:
     move_index: np.ndarray  # which move each sample belongs to
 
 
-def replay_moves(robot, start, moves, samples_per_move: int = 0, t0: float = 0.0) -> ReplayResult:
+def replay_moves(robot, start, moves, samples_per_move: int = 0, t0: float = 0.0,
+                 check_contacts: bool = False) -> ReplayResult:
     """Replay moves (objects with ``stratum``, ``input``, ``amplitude``, ``duration``) from ``start``.
 
     With ``samples_per_move`` > 0 the trajectory is sampled densely (including each move's end).
+    With ``check_contacts`` every move must begin with its stratum's contacts touching (within
+    :data:`~stratplan.model.CONTACT_TOL`): a plan that fails it is not physically executable.
     """
     x = np.array(start, dtype=float)
     times, states, index = [t0], [x.copy()], [0]
@@ -41,6 +45,12 @@ def replay_moves(robot, start, moves, samples_per_move: int = 0, t0: float = 0.0
             j = stratum.inputs.index(mv.input)
         except ValueError:
             raise PlanningError(f"move {k + 1}: input {mv.input!r} is not defined on stratum {mv.stratum!r}") from None
+        if check_contacts and stratum.contacts:
+            values = robot.contact_values(x)
+            off = [c for c in stratum.contacts if abs(values[c]) > CONTACT_TOL]
+            if off:
+                raise PlanningError(f"move {k + 1} on stratum {mv.stratum!r} would begin with contact "
+                                    f"{off[0]!r} off the ground ({values[off[0]]:.3g}); the plan is not executable")
         u, dur = float(mv.amplitude), float(mv.duration)
         ts = np.linspace(0.0, dur, samples_per_move + 1)[1:] if samples_per_move else np.array([dur])
         with np.errstate(all="ignore"):
