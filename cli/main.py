@@ -154,6 +154,16 @@ def plan_cmd(robot, task, start, goal, path, segments, order, tol, iterations, s
     sys.exit(0 if result.converged else 1)
 
 
+@cli.command("expand")
+@ROBOT
+def expand_cmd(robot):
+    """Print the robot file in the explicit format, every stratum listed (expands a leg template)."""
+    from stratplan.expand import expand_spec
+    from stratplan.spec import load_spec
+
+    click.echo(expand_spec(load_spec(robot)), nl=False)
+
+
 def main(argv=None):
     """Entry point: run the command, turning every input error into one line and exit code 2."""
     try:

@@ -15,6 +15,8 @@ __all__ = ["ControllabilityReport", "StratumClosure", "check_controllability", "
 
 #: analysis stops adding brackets past this many non-zero ones per stratum
 MAX_BRACKETS = 3000
+#: check-decoupling looks at every stratum up to this many; past it, at the strata with one contact lifted
+MAX_DECOUPLING_STRATA = 256
 
 
 def rank(vectors, n: int, rtol: float = 1e-9) -> int:
@@ -95,9 +97,13 @@ def _point(robot: Robot, at) -> np.ndarray:
 
 def closure_at(robot: Robot, stratum, x0, depth: int) -> StratumClosure:
     """Rank at x0 of the involutive closure of the stratum's distribution, from its P. Hall basis
-    up to ``depth``; stops early when the rank is full or a whole degree vanishes (nilpotent)."""
+    degree by degree up to ``depth``. Stops early, with the closure complete, when the rank is full,
+    when a whole degree vanishes (nilpotent), or when a degree adds no direction at x0 nor at random
+    points (the distribution spanned so far is then involutive there)."""
     hf = HallFields(stratum.fields, robot.x, depth, stratum.inputs, upto=1)
-    vectors, count, complete, d = [], 0, False, 1
+    generic = np.random.default_rng(3).uniform(-1.1, 1.1, size=(3, robot.n))
+    vectors, at_generic, count, complete, d = [], [[] for _ in generic], 0, False, 1
+    ranks = (0, (0,) * len(generic))
     for d in range(1, depth + 1):
         hf.extend_to(d)
         new = [i for i in hf.indices_of_degree(d) if not hf.zero[i]]
@@ -107,10 +113,15 @@ def closure_at(robot: Robot, stratum, x0, depth: int) -> StratumClosure:
             break
         f = compile_vector(sympy.Matrix.hstack(*[hf.fields[i] for i in new]), robot.x)
         vectors += list(np.asarray(f(x0), float).T)
+        with np.errstate(all="ignore"):
+            for vs, p in zip(at_generic, generic):
+                vs += [v for v in np.asarray(f(p), float).T if np.all(np.isfinite(v))]
         count += len(new)
-        if rank(vectors, robot.n) == robot.n:
+        now = (rank(vectors, robot.n), tuple(rank(vs, robot.n) for vs in at_generic))
+        if now[0] == robot.n or (d > 1 and now == ranks):
             complete = True
             break
+        ranks = now
         if count > MAX_BRACKETS:
             break
     return StratumClosure(stratum.name, stratum.contacts, rank(vectors, robot.n), d, count, complete, vectors)
@@ -127,11 +138,18 @@ def check_controllability(robot: Robot, at: dict | None = None, depth: int | Non
     if depth < 1:
         raise UsageError("--depth must be at least 1")
     touching = robot.touching(x0)
-    strata = [s for s in robot.strata if set(s.contacts) <= touching]
-    if not strata:
+    if not robot.strata_within(touching, 0) and not robot.strata_within(touching):
         raise UsageError(f"no stratum of {robot.name} is defined at this point (touching contacts: "
                          f"{', '.join(sorted(touching)) or 'none'})")
-    closures = [closure_at(robot, s, x0, depth) for s in strata]
+    # level by level (one more contact lifted each time) until the sum is full or all are in
+    closures, done = [], set()
+    for lifted in range(len(touching) + 1):
+        for s in robot.strata_within(touching, lifted):
+            if s.name not in done:
+                done.add(s.name)
+                closures.append(closure_at(robot, s, x0, depth))
+        if rank([v for c in closures for v in c.vectors], robot.n) == robot.n:
+            break
     allv = [v for c in closures for v in c.vectors]
     total = rank(allv, robot.n)
     missing = [describe_direction(v, robot.state) for v in complement(allv, robot.n)]
@@ -176,7 +194,9 @@ def field_owners(robot: Robot, strata) -> dict:
 
 def check_decoupling(robot: Robot, strata=None) -> DecouplingReport:
     """Strata decoupling: brackets between fields owned by different strata must vanish."""
-    strata = robot.strata if strata is None else strata
+    if strata is None:
+        strata = robot.strata if robot.stratum_count() <= MAX_DECOUPLING_STRATA else \
+            robot.strata_within(robot.lowest_containing(()).contacts, 1)
     owners = field_owners(robot, strata)
     owned = []  # unique fields after the merge, with their owning stratum
     for s in strata:

@@ -69,7 +69,7 @@ class HallFields:
         self.x = list(x)
         self.k = k
         self.generators = [sympy.Matrix(f) for f in fields]
-        self.basis = hall_basis(len(self.generators), k)
+        self.basis = hall_basis(len(self.generators), min(k, upto) if upto is not None else k)
         self.input_names = tuple(input_names)
         self.fields: list = [None] * len(self.basis)
         self.zero = np.zeros(len(self.basis), dtype=bool)
@@ -88,6 +88,11 @@ class HallFields:
 
     def extend_to(self, degree: int):
         """Compute the fields of all Hall elements up to ``degree`` (at most k)."""
+        degree = min(degree, self.k)
+        if len(self.basis) < len(hall_basis(len(self.generators), degree)):
+            self.basis = hall_basis(len(self.generators), degree)
+            self.fields += [None] * (len(self.basis) - len(self.fields))
+            self.zero = np.concatenate([self.zero, np.zeros(len(self.basis) - len(self.zero), dtype=bool)])
         for b in self.basis:
             if b.degree <= self.computed_degree or b.degree > degree:  # done, or not asked for
                 continue

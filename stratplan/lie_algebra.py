@@ -74,18 +74,20 @@ def hall_basis(m: int, k: int) -> tuple[HallElement, ...]:
     """The P. Hall basis of the free Lie algebra on m generators up to degree k (formal words)."""
     if m < 1 or k < 1:
         raise ValueError("hall_basis needs m >= 1 generators and degree k >= 1")
-    basis: list[HallElement] = [HallElement(i, 1, generator=i) for i in range(m)]
-    for d in range(2, k + 1):
-        new = []
-        for i, bi in enumerate(basis):
-            for j in range(i + 1, len(basis)):
-                bj = basis[j]
-                if bi.degree + bj.degree != d:
-                    continue
-                if bj.is_generator or bj.left <= i:
-                    new.append((i, j))
-        for i, j in sorted(new):
-            basis.append(HallElement(len(basis), d, left=i, right=j))
+    if k == 1:
+        return tuple(HallElement(i, 1, generator=i) for i in range(m))
+    basis = list(hall_basis(m, k - 1))  # the basis up to k-1 is a prefix
+    by_degree: dict = {}
+    for b in basis:
+        by_degree.setdefault(b.degree, []).append(b)
+    new = []
+    for a in range(1, k // 2 + 1):
+        for bi in by_degree.get(a, []):
+            for bj in by_degree.get(k - a, []):
+                if bi.index < bj.index and (bj.is_generator or bj.left <= bi.index):
+                    new.append((bi.index, bj.index))
+    for i, j in sorted(new):
+        basis.append(HallElement(len(basis), k, left=i, right=j))
     return tuple(basis)
 
 

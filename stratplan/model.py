@@ -81,26 +81,85 @@ class Robot:
         self.inputs = spec.inputs
         self.order = spec.order
         self.tasks = spec.tasks
-        self.strata = []
-        for i, st in enumerate(spec.strata):
-            fields = [sympy.Matrix([c.subs(subs) for c in comps]) for comps in st.fields.values()]
-            stratum = Stratum(st.name, i, st.contacts, tuple(st.fields), fields,
-                              st.order if st.order is not None else spec.order)
-            stratum._matrix_fn = compile_vector(sympy.Matrix.hstack(*fields), self.x)
-            stratum._field_fns = [compile_vector(g, self.x) for g in fields]
-            stratum.constant = [not (g.free_symbols & set(self.x)) for g in fields]
-            self.strata.append(stratum)
+        self.template = spec.template
+        self._built: dict = {}  # frozenset of contacts -> Stratum
+        if self.template is None:
+            for i, st in enumerate(spec.strata):
+                self._build(st, i)
         names = list(self.contacts)
         self._contact_fn = compile_vector([self.contacts[c] for c in names], self.x) if names else None
         self._contact_names = names
-        self._check_fields_keep_contacts()
+        if self.template is None:
+            for st in self._built.values():
+                self._check_fields_keep_contacts(st)
 
-    # ---- contacts and strata ----------------------------------------------------------------
+    # ---- strata, built when first needed ---------------------------------------------------------
+    def _build(self, st, index):
+        subs = self.subs
+        fields = [sympy.Matrix([c.subs(subs) for c in comps]) for comps in st.fields.values()]
+        stratum = Stratum(st.name, index, tuple(st.contacts), tuple(st.fields), fields,
+                          st.order if st.order is not None else self.spec.order)
+        stratum._matrix_fn = compile_vector(sympy.Matrix.hstack(*fields), self.x)
+        stratum._field_fns = [compile_vector(g, self.x) for g in fields]
+        stratum.constant = [not (g.free_symbols & set(self.x)) for g in fields]
+        stratum._spec_mark = st.mark
+        self._built[frozenset(st.contacts)] = stratum
+        return stratum
+
+    def _template_stratum(self, down):
+        from .spec import StratumSpec
+        from .templates import stratum_name
+
+        down = frozenset(down)
+        if down not in self._built:
+            t = self.template
+            spec = StratumSpec(stratum_name(t.legs, down), tuple(g for g in t.legs if g in down),
+                               t.stratum_fields(down), None, t.mark)
+            self._check_fields_keep_contacts(self._build(spec, t.sort_key(down)))
+        return self._built[down]
+
+    @property
+    def strata(self) -> list:
+        """Every stratum (for a leg template: every allowed one, built now)."""
+        if self.template is not None:
+            for down in self.template.all_sets():
+                self._template_stratum(down)
+        return sorted(self._built.values(), key=lambda s: s.index)
+
+    def stratum_count(self) -> int:
+        return len(self._built) if self.template is None else self.template.count()
+
     def stratum(self, name: str) -> Stratum:
-        for s in self.strata:
+        for s in self._built.values():
             if s.name == name:
                 return s
-        raise UsageError(f"unknown stratum {name!r} (strata: {', '.join(s.name for s in self.strata)})")
+        if self.template is not None:
+            for s in self.strata:
+                if s.name == name:
+                    return s
+        names = ", ".join(s.name for s in self._built.values())
+        raise UsageError(f"unknown stratum {name!r} (strata: {names})")
+
+    def lowest_containing(self, touching) -> Stratum | None:
+        """The stratum with the most contacts down among those whose contacts include ``touching``."""
+        touching = frozenset(touching)
+        if self.template is not None:
+            down = self.template.lowest_containing(touching)
+            return None if down is None else self._template_stratum(down)
+        below = [s for s in self._built.values() if set(s.contacts) >= touching]
+        return max(below, key=lambda s: (len(s.contacts), -s.index)) if below else None
+
+    def strata_within(self, touching, max_lifted: int | None = None) -> list:
+        """The strata whose contacts all touch (are in ``touching``), most contacts first."""
+        touching = frozenset(touching)
+        if self.template is not None:
+            found = [self._template_stratum(d) for d in self.template.subsets(touching, max_lifted)]
+        else:
+            found = [s for s in self._built.values() if set(s.contacts) <= touching and
+                     (max_lifted is None or len(touching) - len(s.contacts) <= max_lifted)]
+        return sorted(found, key=lambda s: (-len(s.contacts), s.index))
+
+    # ---- contacts ------------------------------------------------------------------------------
 
     def contact_values(self, x) -> dict:
         if self._contact_fn is None:
@@ -114,10 +173,9 @@ class Robot:
     def stratum_with(self, contacts) -> Stratum | None:
         """The stratum whose contacts are exactly ``contacts``, or None."""
         contacts = frozenset(contacts)
-        for s in self.strata:
-            if frozenset(s.contacts) == contacts:
-                return s
-        return None
+        if self.template is not None and self.template.allowed(contacts):
+            return self._template_stratum(contacts)
+        return self._built.get(contacts)
 
     def bottom_stratum(self, x, tol: float = CONTACT_TOL) -> Stratum:
         """The stratum whose contacts are exactly those touching at x (the paper's bottom stratum)."""
@@ -132,17 +190,14 @@ class Robot:
     def strata_around(self, bottom: Stratum, max_lifted: int | None = None) -> list:
         """The bottom stratum and the higher strata that contain it (at most ``max_lifted`` of the
         bottom's contacts lifted), bottom first, then by decreasing number of contacts."""
-        inside = [s for s in self.strata if set(s.contacts) <= set(bottom.contacts)
-                  and (max_lifted is None or len(bottom.contacts) - len(s.contacts) <= max_lifted)]
+        inside = self.strata_within(bottom.contacts, max_lifted)
         return sorted(inside, key=lambda s: (s is not bottom, -len(s.contacts), s.index))
 
     # ---- load-time check ----------------------------------------------------------------------
-    def _check_fields_keep_contacts(self):
+    def _check_fields_keep_contacts(self, s):
         """Every field of a stratum keeps that stratum's contacts touching: L_g c = 0 where c = 0."""
         rng = np.random.default_rng(12345)
-        for s in self.strata:
-            if not s.contacts:
-                continue
+        if s.contacts:
             cs = [self.contacts[c] for c in s.contacts]
             c_fn = compile_vector(cs, self.x)
             jac_fn = compile_vector(sympy.Matrix(cs).jacobian(self.x), self.x)
@@ -158,11 +213,10 @@ class Robot:
                         val = d(p).ravel()
                     bad = [c for c, v in zip(s.contacts, val) if np.isfinite(v) and abs(v) > 1e-7]
                     if bad:
-                        st = self.spec.strata[s.index]
                         raise SpecError(
                             f"field {name!r} of stratum {s.name!r} moves contact {bad[0]!r}, which touches "
                             f"on that stratum; a field there must keep {bad[0]!r} at 0 (move it to a "
-                            f"stratum without {bad[0]!r})", self.source, *st.mark)
+                            f"stratum without {bad[0]!r})", self.source, *s._spec_mark)
 
 
 def _project_onto(c_fn, jac_fn, x, iterations=50):

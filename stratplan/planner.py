@@ -232,8 +232,7 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
         if robot.stratum_with(touch) is None:
             robot.bottom_stratum(problem.start if what == "start" else problem.goal)  # raises, naming them
     # the lowest stratum both reach: the most contacts down, including all that touch at either end
-    below = [s for s in robot.strata if set(s.contacts) >= start_touch | goal_touch]
-    bottom = max(below, key=lambda s: (len(s.contacts), -s.index)) if below else None
+    bottom = robot.lowest_containing(start_touch | goal_touch)
     if bottom is None:
         raise PlanningError(f"the start touches {', '.join(sorted(start_touch)) or 'nothing'} and the goal "
                             f"{', '.join(sorted(goal_touch)) or 'nothing'}, but no stratum has all of "

@@ -23,7 +23,10 @@ RESERVED_COLUMNS = {"segment", "move", "stratum", "t_start", "duration", "t"}
 MAX_ORDER = 8
 
 TOP_KEYS = {"name": True, "description": False, "parameters": False, "state": True,
-            "contacts": False, "order": False, "strata": True, "tasks": False}
+            "contacts": False, "order": False, "strata": False, "legs": False, "inputs": False,
+            "tasks": False}
+LEG_KEYS = {"names": True, "parameters": False, "coordinates": True, "contact": True, "inputs": True,
+            "allowed": True, "description": False}
 STRATUM_KEYS = {"name": True, "contacts": False, "fields": True, "order": False, "description": False}
 TASK_KEYS = {"start": False, "goal": False, "path": False, "segments": False, "order": False,
              "iterations": False, "tol": False, "description": False}
@@ -65,6 +68,7 @@ class RobotSpec:
     inputs: tuple[str, ...]
     state_symbols: tuple = field(default=())
     parameter_symbols: dict = field(default_factory=dict)
+    template: object = None  # a LegTemplate when the file describes legs instead of strata
 
     @property
     def symbols(self) -> dict:
@@ -216,68 +220,85 @@ def parse_spec(text: str, source: str = "<robot>") -> RobotSpec:
     if "order" in doc:
         order = r.integer(doc["order"], vm["order"], "order", 1, MAX_ORDER)
 
-    strata_list = r.sequence(doc["strata"], vm["strata"], "strata")
-    if not strata_list:
-        raise r.err("strata must list at least one stratum", vm["strata"])
-    strata, inputs, seen_contact_sets = [], [], {}
-    for item, mark in zip(strata_list, strata_list.marks):
-        st = r.mapping(item, mark, "each stratum")
-        r.check_keys(st, STRATUM_KEYS, "a stratum")
-        sname = r.name(st["name"], st.value_marks["name"], "stratum name")
-        if any(s.name == sname for s in strata):
-            raise r.err(f"stratum {sname!r} is defined twice", st.value_marks["name"])
-        ccs = []
-        if st.get("contacts") is not None:
-            cl = r.sequence(st["contacts"], st.value_marks["contacts"], f"contacts of stratum {sname!r}")
-            for c, cmark in zip(cl, cl.marks):
-                if not isinstance(c, str) or c not in contacts:
-                    known = ", ".join(contacts) or "none declared"
-                    raise r.err(f"stratum {sname!r} names unknown contact {c!r} (contacts: {known}); "
-                                "declare it under 'contacts'", cmark)
-                if c in ccs:
-                    raise r.err(f"contact {c!r} listed twice in stratum {sname!r}", cmark)
-                ccs.append(c)
-        key = frozenset(ccs)
-        if key in seen_contact_sets:
-            raise r.err(f"strata {seen_contact_sets[key]!r} and {sname!r} have the same contacts; "
-                        "a stratum is defined by which contacts touch", st.mark)
-        seen_contact_sets[key] = sname
-        fields_map = r.mapping(st["fields"], st.value_marks["fields"], f"fields of stratum {sname!r}")
-        if not fields_map:
-            raise r.err(f"stratum {sname!r} has no fields", st.value_marks["fields"])
-        fields = {}
-        for iname, fval in fields_map.items():
-            iname = r.name(iname, fields_map.key_marks[iname], "input name")
-            if iname in symbols or iname in RESERVED_COLUMNS or iname in contacts:
-                raise r.err(f"input name {iname!r} clashes with a state, parameter, contact or "
-                            "output column name; rename the input", fields_map.key_marks[iname])
-            fmark = fields_map.value_marks[iname]
-            what = f"field {iname!r} of stratum {sname!r}"
-            if isinstance(fval, LocatedList):
-                if len(fval) != len(state):
-                    raise r.err(f"{what} has {len(fval)} components but the state has {len(state)} "
-                                f"({', '.join(state)}); give one per coordinate", fmark)
-                comps = tuple(r.expr(v, symbols, m, f"{what}, component {state[i]}")
-                              for i, (v, m) in enumerate(zip(fval, fval.marks)))
-            elif isinstance(fval, LocatedMap):
-                for k in fval:
-                    if k not in state:
-                        close = difflib.get_close_matches(str(k), state, n=1)
-                        hint = f"; did you mean {close[0]!r}?" if close else ""
-                        raise r.err(f"{what} names {k!r}, which is not a state coordinate{hint}",
-                                    fval.key_marks[k])
-                comps = tuple(r.expr(fval[s], symbols, fval.value_marks[s], f"{what}, component {s}")
-                              if s in fval else sympy.Integer(0) for s in state)
-            else:
-                raise r.err(f"{what} must be a list over the state or a mapping state: expression, "
-                            f"got {_kind(fval)}", fmark)
-            fields[iname] = comps
-            if iname not in inputs:
-                inputs.append(iname)
-        sorder = None
-        if "order" in st:
-            sorder = r.integer(st["order"], st.value_marks["order"], f"order of stratum {sname!r}", 1, MAX_ORDER)
-        strata.append(StratumSpec(sname, tuple(ccs), fields, sorder, st.mark))
+    if ("strata" in doc) == ("legs" in doc):
+        raise r.err("give either 'strata' (every stratum listed) or 'legs' (a leg template), not "
+                    + ("both" if "strata" in doc else "neither"), doc.mark)
+    strata, inputs, template = [], [], None
+    if "legs" in doc:
+        if contacts:
+            raise r.err("with a leg template the contacts are the legs; remove 'contacts'", vm["contacts"])
+        template, state, state_symbols, extra = _read_legs(r, doc["legs"], vm["legs"], state, parameters,
+                                                           parameter_symbols, contacts, order)
+        inputs = [f"{kind}_{leg}" for leg in template.legs for kind in template.inputs]
+    else:
+        strata_list = r.sequence(doc["strata"], vm["strata"], "strata")
+        if not strata_list:
+            raise r.err("strata must list at least one stratum", vm["strata"])
+        seen_contact_sets = {}
+        for item, mark in zip(strata_list, strata_list.marks):
+            st = r.mapping(item, mark, "each stratum")
+            r.check_keys(st, STRATUM_KEYS, "a stratum")
+            sname = r.name(st["name"], st.value_marks["name"], "stratum name")
+            if any(s.name == sname for s in strata):
+                raise r.err(f"stratum {sname!r} is defined twice", st.value_marks["name"])
+            ccs = []
+            if st.get("contacts") is not None:
+                cl = r.sequence(st["contacts"], st.value_marks["contacts"], f"contacts of stratum {sname!r}")
+                for c, cmark in zip(cl, cl.marks):
+                    if not isinstance(c, str) or c not in contacts:
+                        known = ", ".join(contacts) or "none declared"
+                        raise r.err(f"stratum {sname!r} names unknown contact {c!r} (contacts: {known}); "
+                                    "declare it under 'contacts'", cmark)
+                    if c in ccs:
+                        raise r.err(f"contact {c!r} listed twice in stratum {sname!r}", cmark)
+                    ccs.append(c)
+            key = frozenset(ccs)
+            if key in seen_contact_sets:
+                raise r.err(f"strata {seen_contact_sets[key]!r} and {sname!r} have the same contacts; "
+                            "a stratum is defined by which contacts touch", st.mark)
+            seen_contact_sets[key] = sname
+            fields_map = r.mapping(st["fields"], st.value_marks["fields"], f"fields of stratum {sname!r}")
+            if not fields_map:
+                raise r.err(f"stratum {sname!r} has no fields", st.value_marks["fields"])
+            fields = {}
+            for iname, fval in fields_map.items():
+                iname = r.name(iname, fields_map.key_marks[iname], "input name")
+                if iname in symbols or iname in RESERVED_COLUMNS or iname in contacts:
+                    raise r.err(f"input name {iname!r} clashes with a state, parameter, contact or "
+                                "output column name; rename the input", fields_map.key_marks[iname])
+                fmark = fields_map.value_marks[iname]
+                what = f"field {iname!r} of stratum {sname!r}"
+                if isinstance(fval, LocatedList):
+                    if len(fval) != len(state):
+                        raise r.err(f"{what} has {len(fval)} components but the state has {len(state)} "
+                                    f"({', '.join(state)}); give one per coordinate", fmark)
+                    comps = tuple(r.expr(v, symbols, m, f"{what}, component {state[i]}")
+                                  for i, (v, m) in enumerate(zip(fval, fval.marks)))
+                elif isinstance(fval, LocatedMap):
+                    for k in fval:
+                        if k not in state:
+                            close = difflib.get_close_matches(str(k), state, n=1)
+                            hint = f"; did you mean {close[0]!r}?" if close else ""
+                            raise r.err(f"{what} names {k!r}, which is not a state coordinate{hint}",
+                                        fval.key_marks[k])
+                    comps = tuple(r.expr(fval[s], symbols, fval.value_marks[s], f"{what}, component {s}")
+                                  if s in fval else sympy.Integer(0) for s in state)
+                else:
+                    raise r.err(f"{what} must be a list over the state or a mapping state: expression, "
+                                f"got {_kind(fval)}", fmark)
+                fields[iname] = comps
+                if iname not in inputs:
+                    inputs.append(iname)
+            sorder = None
+            if "order" in st:
+                sorder = r.integer(st["order"], st.value_marks["order"], f"order of stratum {sname!r}", 1, MAX_ORDER)
+            strata.append(StratumSpec(sname, tuple(ccs), fields, sorder, st.mark))
+
+    if doc.get("inputs") is not None:  # optional: the order of the inputs (controls.csv columns)
+        il = r.sequence(doc["inputs"], vm["inputs"], "inputs")
+        if sorted(map(str, il)) != sorted(inputs) or len(set(map(str, il))) != len(il):
+            raise r.err(f"inputs must list each input of the strata once ({', '.join(inputs)})", vm["inputs"])
+        inputs = [str(i) for i in il]
 
     tasks = {}
     if doc.get("tasks") is not None:
@@ -287,7 +308,132 @@ def parse_spec(text: str, source: str = "<robot>") -> RobotSpec:
             tasks[tname] = _read_task(r, tname, tval, tmap.value_marks[tname], state, parameter_symbols)
 
     return RobotSpec(source, name, description, parameters, tuple(state), contacts, order, strata,
-                     tasks, tuple(inputs), state_symbols, parameter_symbols)
+                     tasks, tuple(inputs), tuple(state_symbols), parameter_symbols, template)
+
+
+def _read_legs(r: _Reader, value, mark, body_state, parameters, parameter_symbols, contacts, order):
+    """Parse a leg template; extends parameters, parameter_symbols and contacts in place and returns
+    (template, full state, full state symbols, None)."""
+    from .templates import LegTemplate
+
+    t = r.mapping(value, mark, "legs")
+    r.check_keys(t, LEG_KEYS, "legs")
+    tm = t.value_marks
+    names_list = r.sequence(t["names"], tm["names"], "legs: names")
+    legs = []
+    for item, m in zip(names_list, names_list.marks):
+        leg = r.name(item, m, "leg name")
+        if leg in legs:
+            raise r.err(f"leg {leg!r} is listed twice", m)
+        legs.append(leg)
+    if not legs:
+        raise r.err("legs: names must list at least one leg", tm["names"])
+    template_symbols = {}
+    leg_parameters = {}
+    if t.get("parameters") is not None:
+        pm = r.mapping(t["parameters"], tm["parameters"], "legs: parameters")
+        for key, vals in pm.items():
+            base = r.name(key, pm.key_marks[key], "leg parameter name")
+            vl = r.sequence(vals, pm.value_marks[key], f"leg parameter {base!r}")
+            if len(vl) != len(legs):
+                raise r.err(f"leg parameter {base!r} has {len(vl)} values for {len(legs)} legs; give one per leg",
+                            pm.value_marks[key])
+            try:
+                leg_parameters[base] = tuple(to_number(v, f"leg parameter {base!r}") for v in vl)
+            except SpecError as exc:
+                raise r.err(exc.message, pm.value_marks[key]) from None
+            template_symbols[base] = sympy.Symbol(base, real=True)
+    coord_list = r.sequence(t["coordinates"], tm["coordinates"], "legs: coordinates")
+    coordinates = []
+    for item, m in zip(coord_list, coord_list.marks):
+        c = r.name(item, m, "leg coordinate name")
+        if c in coordinates or c in template_symbols:
+            raise r.err(f"leg coordinate {c!r} is defined twice", m)
+        coordinates.append(c)
+        template_symbols[c] = sympy.Symbol(c, real=True)
+    for base in template_symbols:
+        if base in body_state or base in parameters:
+            raise r.err(f"leg name {base!r} clashes with a body coordinate or parameter; rename it", mark)
+    state = list(body_state)
+    for c in coordinates:
+        for leg in legs:
+            full = f"{c}_{leg}"
+            if full in state or full in parameters:
+                raise r.err(f"the per-leg coordinate {full!r} clashes with another name; rename it", mark)
+            state.append(full)
+    state_symbols = tuple(sympy.Symbol(x, real=True) for x in state)
+    for base, vals in leg_parameters.items():
+        for leg, v in zip(legs, vals):
+            full = f"{base}_{leg}"
+            if full in parameters or full in state:
+                raise r.err(f"the per-leg parameter {full!r} clashes with another name; rename it", mark)
+            parameters[full] = v
+            parameter_symbols[full] = sympy.Symbol(full, real=True)
+    symbols = {k: v for k, v in parameter_symbols.items() if k in parameters and not any(
+        k == f"{b}_{leg}" for b in leg_parameters for leg in legs)}
+    symbols.update({x: sympy.Symbol(x, real=True) for x in body_state})
+    symbols.update(template_symbols)
+    contact_expr = r.expr(t["contact"], symbols, tm["contact"], "legs: contact")
+    if not any(contact_expr.has(template_symbols[c]) for c in coordinates):
+        raise r.err("legs: contact must depend on the leg's coordinates (it is 0 while the leg touches)",
+                    tm["contact"])
+    inputs = {}
+    im = r.mapping(t["inputs"], tm["inputs"], "legs: inputs")
+    targets = list(body_state) + coordinates
+    for kind, forms in im.items():
+        kind = r.name(kind, im.key_marks[kind], "leg input name")
+        fm = r.mapping(forms, im.value_marks[kind], f"leg input {kind!r}")
+        r.check_keys(fm, {"stance": False, "air": False}, f"leg input {kind!r}")
+        parsed = {"stance": None, "air": None}
+        for phase in ("stance", "air"):
+            if fm.get(phase) is None:
+                continue
+            field_map = r.mapping(fm[phase], fm.value_marks[phase], f"leg input {kind!r}, {phase}")
+            out = {}
+            for target, e in field_map.items():
+                if target not in targets:
+                    close = difflib.get_close_matches(str(target), targets, n=1)
+                    hint = f"; did you mean {close[0]!r}?" if close else f" (allowed: {', '.join(targets)})"
+                    raise r.err(f"leg input {kind!r}, {phase}: {target!r} is not a body or leg coordinate{hint}",
+                                field_map.key_marks[target])
+                out[target] = r.expr(e, symbols, field_map.value_marks[target], f"leg input {kind!r}, {phase}, {target}")
+            parsed[phase] = out
+        if parsed["stance"] is None and parsed["air"] is None:
+            raise r.err(f"leg input {kind!r} needs a stance or an air field", im.value_marks[kind])
+        inputs[kind] = parsed
+    if not inputs:
+        raise r.err("legs: inputs must define at least one input", tm["inputs"])
+    min_down, allowed_sets = None, None
+    allowed = t["allowed"]
+    if isinstance(allowed, LocatedMap):
+        r.check_keys(allowed, {"min_down": True}, "legs: allowed")
+        min_down = r.integer(allowed["min_down"], allowed.value_marks["min_down"], "legs: allowed: min_down",
+                             0, len(legs))
+    elif isinstance(allowed, LocatedList):
+        sets = []
+        for item, m in zip(allowed, allowed.marks):
+            down = r.sequence(item, m, "each allowed set of legs down")
+            for g, gm in zip(down, down.marks):
+                if g not in legs:
+                    raise r.err(f"allowed set names unknown leg {g!r} (legs: {', '.join(legs)})", gm)
+            if frozenset(down) in sets:
+                raise r.err("this allowed set of legs is listed twice", m)
+            sets.append(frozenset(down))
+        if frozenset(legs) not in sets:
+            sets.insert(0, frozenset(legs))  # all legs down is always allowed
+        allowed_sets = tuple(sets)
+    else:
+        raise r.err("legs: allowed must be {min_down: K} or a list of the sets of legs that may be down",
+                    tm["allowed"])
+    for leg in legs:
+        sub = {}
+        for base, sym in template_symbols.items():
+            sub[sym] = state_symbols[state.index(f"{base}_{leg}")] if base in coordinates \
+                else parameter_symbols[f"{base}_{leg}"]
+        contacts[leg] = contact_expr.subs(sub, simultaneous=True)
+    template = LegTemplate(tuple(legs), tuple(coordinates), leg_parameters, inputs, template_symbols,
+                           tuple(state), state_symbols, parameter_symbols, min_down, allowed_sets, order, t.mark)
+    return template, state, state_symbols, None
 
 
 def _read_task(r: _Reader, name, value, mark, state, parameter_symbols) -> TaskSpec:

@@ -54,7 +54,7 @@ def test_errors_name_file_line_and_column(old, new, message, where):
 def test_not_a_mapping_and_empty():
     assert "must be a mapping" in err("- a\n- b\n")
     assert "empty" in err("")
-    assert "missing the required key 'strata'" in err("name: a\nstate: [x]\n")
+    assert "give either 'strata'" in err("name: a\nstate: [x]\n")
 
 
 @pytest.mark.parametrize("text", [
