@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import sympy
 
-from .brackets import HallFields, display_field, fields_equal, is_zero_field, lie_bracket
+from .brackets import HallFields, display_field, is_zero_field, lie_bracket
 from .errors import UsageError
 from .model import Robot, compile_vector
 
@@ -177,17 +177,31 @@ class DecouplingReport:
 
 def field_owners(robot: Robot, strata) -> dict:
     """Merge equal fields: each field belongs to the stratum with the most contacts that has the
-    same field (ERRATA Section 5: g_S12,1 = g_S1,1 belongs to S12). Returns (stratum, input) -> owner."""
+    same field (ERRATA Section 5: g_S12,1 = g_S1,1 belongs to S12). Returns (stratum, input) -> owner.
+
+    Fields are compared by their values at random points (the test of :func:`is_zero_field`)."""
+    from .brackets import _sample_points
+
+    points = _sample_points(robot.n)
+    prints = {}
+    with np.errstate(all="ignore"):
+        for s in strata:
+            values = np.array([s.field_matrix(p) for p in points])  # (points, n, m)
+            for j, name in enumerate(s.inputs):
+                prints[(s.name, name)] = values[:, :, j]
     ranked = sorted(strata, key=lambda s: (-len(s.contacts), s.index))
     owners = {}
     for s in strata:
-        for name, g in zip(s.inputs, s.fields):
+        for name in s.inputs:
+            mine = prints[(s.name, name)]
             owner = (s.name, name)
-            for r in ranked:
-                hit = next((rn for rn, rg in zip(r.inputs, r.fields) if fields_equal(g, rg, robot.x)), None)
-                if hit is not None:
-                    owner = (r.name, hit)
-                    break
+            if np.all(np.isfinite(mine)):
+                for r in ranked:
+                    hit = next((rn for rn in r.inputs
+                                if np.allclose(prints[(r.name, rn)], mine, rtol=1e-10, atol=1e-12)), None)
+                    if hit is not None:
+                        owner = (r.name, hit)
+                        break
             owners[(s.name, name)] = owner
     return owners
 

@@ -17,9 +17,18 @@ _SIMPLIFY_OPS = 150
 
 
 def lie_bracket(f, g, x):
-    """The Lie bracket [f, g] = (dg/dx) f - (df/dx) g of two column fields over symbols x."""
-    f, g = sympy.Matrix(f), sympy.Matrix(g)
-    return simplify_field(g.jacobian(x) * f - f.jacobian(x) * g)
+    """The Lie bracket [f, g] = (dg/dx) f - (df/dx) g of two column fields over symbols x.
+
+    Computed on the non-zero components only (fields of legged robots are sparse)."""
+    f, g = list(sympy.Matrix(f)), list(sympy.Matrix(g))
+    fs = [(x[j], f[j]) for j in range(len(x)) if f[j] != 0]
+    gs = [(x[j], g[j]) for j in range(len(x)) if g[j] != 0]
+    out = []
+    for gi, fi in zip(g, f):
+        a = sum((gi.diff(xj) * fj for xj, fj in fs if gi.has(xj)), sympy.Integer(0)) if gi != 0 else 0
+        b = sum((fi.diff(xj) * gj for xj, gj in gs if fi.has(xj)), sympy.Integer(0)) if fi != 0 else 0
+        out.append(sympy.expand(a - b))
+    return sympy.Matrix(out)
 
 
 def simplify_field(v):
@@ -43,16 +52,22 @@ def _sample_points(n, count=4, seed=7):
 def is_zero_field(v, x) -> bool:
     """Whether the field vanishes identically: symbolic zero, else zero at random points
     (an analytic function that vanishes at random points is zero with probability one)."""
-    v = sympy.Matrix(v)
-    if all(e == 0 for e in v):
+    comps = [e for e in sympy.Matrix(v) if e != 0]
+    if not comps:
         return True
-    f = sympy.lambdify([list(x)], v, modules="numpy")
-    with np.errstate(all="ignore"):
-        vals = [np.asarray(f(p), dtype=float) for p in _sample_points(len(x))]
-    vals = np.array(vals)
-    if not np.all(np.isfinite(vals)):
-        return all(sympy.simplify(e) == 0 for e in v)
-    return bool(np.abs(vals).max() < 1e-10)
+    x = list(x)
+    for p in _sample_points(len(x)):
+        point = {xi: sympy.Float(pi, 30) for xi, pi in zip(x, p)}
+        for e in comps:
+            try:
+                value = complex(e.xreplace(point).evalf(30))
+            except (TypeError, ValueError):
+                return all(sympy.simplify(c) == 0 for c in comps)
+            if not np.isfinite(value) or abs(value) > 1e-10:
+                if not np.isfinite(value):
+                    return all(sympy.simplify(c) == 0 for c in comps)
+                return False
+    return True
 
 
 def fields_equal(f, g, x) -> bool:

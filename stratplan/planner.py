@@ -138,24 +138,42 @@ def choose_strata(robot: Robot, bottom, problem: PlanningProblem):
     """The bottom stratum and as few levels of higher strata around it as make the extended system
     span (a level: the strata with one more contact lifted); strata never needed cost nothing."""
     levels = len(bottom.contacts)
-    for lifted in range(levels + 1):
+    for lifted in range(levels):
         strata = robot.strata_around(bottom, lifted)
-        if lifted < levels:
-            try:
-                choose_extended_system(robot, strata, problem)
-            except PlanningError:
-                continue
-        return strata
+        order = problem.order if isinstance(problem.order, int) else None
+        orders = {s.name: order or s.order for s in strata}
+        if extended_system(robot, strata, orders).rank_failure(problem.path) is None:
+            return strata
     return robot.strata_around(bottom)
 
 
-def resolve_switching(robot: Robot, strata, requested: str | None) -> tuple[str, int]:
-    """("blocks" | "rapid" | "exact", K): the requested scheme, or by default blocks when the strata
-    are decoupled (the paper) and exact steering of the merged fields when they are not."""
-    if requested is None:
-        from .analysis import check_decoupling
+#: the default switching takes "exact" only while the merged algebra has at most this many elements
+MAX_EXACT_DIM = 160
+#: ... and otherwise rapid switching with this many rounds
+FALLBACK_RAPID = 4
 
-        return ("blocks" if len(strata) == 1 or check_decoupling(robot, strata).decoupled else "exact"), 1
+
+def resolve_switching(robot: Robot, strata, requested: str | None, order: int = 2,
+                      notes: set | None = None) -> tuple[str, int]:
+    """("blocks" | "rapid" | "exact", K): the requested scheme, or by default blocks when the strata
+    are decoupled (the paper) and exact steering of the merged fields when they are not (rapid
+    switching when the merged free nilpotent algebra would be too large)."""
+    if requested is None:
+        from .analysis import check_decoupling, field_owners
+        from .lie_algebra import witt_dimension
+
+        if len(strata) == 1 or check_decoupling(robot, strata).decoupled:
+            return "blocks", 1
+        owners = field_owners(robot, strata)
+        m = len({o for o in owners.values()})
+        dim = sum(witt_dimension(m, d) for d in range(1, order + 1))
+        if dim <= MAX_EXACT_DIM:
+            return "exact", 1
+        if notes is not None:
+            notes.add(f"strata coupled; exact switching would need a free algebra of dimension {dim} "
+                      f"({m} merged fields, order {order}), so rapid:{FALLBACK_RAPID} is used; "
+                      "ask for --switching exact to override")
+        return "rapid", FALLBACK_RAPID
     if requested in ("blocks", "exact"):
         return requested, 1
     if requested.startswith("rapid:") and requested[6:].isdigit() and int(requested[6:]) >= 1:
@@ -249,7 +267,8 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
                 else ShiftedPath(problem.path, x_low, goal_low))
     bottom_problem = replace(problem, start=x_low, goal=goal_low, path=path)
     strata = choose_strata(robot, bottom, bottom_problem)
-    scheme, rapid = resolve_switching(robot, strata, switching)
+    top = problem.order if isinstance(problem.order, int) else max(s.order for s in strata)
+    scheme, rapid = resolve_switching(robot, strata, switching, top, notes)
     ext = choose_extended_system(robot, strata, bottom_problem, "exact" if scheme == "exact" else "blocks")
     input_degree = ext.spanning_degree(path)
     seconds["analysis"] += time.perf_counter() - t

@@ -4,7 +4,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from independent_replay import replay_controls
+from independent_replay import contact_values, replay_controls, stratum_contacts
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ROOT / "robots"
@@ -23,3 +23,17 @@ def replayed_error(out_dir: Path, robot_path: Path, params=None):
     goal = np.array([summary["goal"][k] for k in state])
     final, _ = replay_controls((out_dir / "controls.csv").read_text(), Path(robot_path).read_text(), x0, params)
     return final, float(np.linalg.norm(final - goal)), summary
+
+
+def assert_moves_start_touching(out_dir: Path, robot_path: Path, params=None):
+    """Every move of controls.csv begins with its stratum's contacts touching (within 1e-9)."""
+    summary = json.loads((out_dir / "summary.json").read_text())
+    x0 = [summary["start"][k] for k in summary["start"]]
+    text = Path(robot_path).read_text()
+    _, starts = replay_controls((out_dir / "controls.csv").read_text(), text, x0, params)
+    owned = stratum_contacts(text)
+    for k, (stratum, x) in enumerate(starts, start=1):
+        values = contact_values(text, x, params)
+        for c in owned[stratum]:
+            assert abs(values[c]) <= 1e-9, f"move {k} on {stratum} starts with {c} = {values[c]}"
+    return len(starts)

@@ -40,11 +40,87 @@ def _evaluate(node, env):
     raise ValueError(node)
 
 
+class _TemplateFields(dict):
+    """{stratum: {input: f}} for a leg template, built from the stratum's name (down_all, up_A_B)."""
+
+    def __init__(self, doc, values):
+        super().__init__()
+        legs = doc["legs"]
+        self.names = legs["names"]
+        self.coords = legs["coordinates"]
+        self.leg_params = legs.get("parameters") or {}
+        self.inputs = legs["inputs"]
+        self.body = doc["state"]
+        self.state = self.body + [f"{c}_{g}" for c in self.coords for g in self.names]
+        self.values = values
+        self.contact = legs["contact"]
+
+    def leg_env(self, leg, x):
+        env = dict(self.values)
+        env.update(zip(self.state, x))
+        k = self.names.index(leg)
+        env.update({c: env[f"{c}_{leg}"] for c in self.coords})
+        env.update({p: float(v[k]) for p, v in self.leg_params.items()})
+        return env
+
+    def __missing__(self, stratum):
+        lifted = [] if stratum == "down_all" else stratum[3:].split("_")
+        fields = {}
+        for leg in self.names:
+            for kind, forms in self.inputs.items():
+                form = forms.get("air" if leg in lifted else "stance")
+                if form is None:
+                    continue
+
+                def f(x, leg=leg, form=form):
+                    env = self.leg_env(leg, x)
+                    out = np.zeros(len(self.state))
+                    for target, e in form.items():
+                        name = f"{target}_{leg}" if target in self.coords else target
+                        out[self.state.index(name)] = _evaluate(ast.parse(str(e), mode="eval"), env)
+                    return out
+
+                fields[f"{kind}_{leg}"] = f
+        self[stratum] = fields
+        return fields
+
+    def contacts(self, x):
+        return {leg: _evaluate(ast.parse(str(self.contact), mode="eval"), self.leg_env(leg, x)) for leg in self.names}
+
+
+def contact_values(robot_text: str, x, params=None) -> dict:
+    """Contact expressions at x, evaluated independently of the planner."""
+    doc = yaml.safe_load(robot_text)
+    values = {**(doc.get("parameters") or {}), **(params or {})}
+    if "legs" in doc:
+        return _TemplateFields(doc, values).contacts(x)
+    env = dict(values)
+    env.update(zip(doc["state"], x))
+    return {c: _evaluate(ast.parse(str(e), mode="eval"), env) for c, e in (doc.get("contacts") or {}).items()}
+
+
+def stratum_contacts(robot_text: str) -> dict:
+    """{stratum name: contacts} for an explicit file; for templates derived from the name."""
+    doc = yaml.safe_load(robot_text)
+    if "legs" in doc:
+        names = doc["legs"]["names"]
+
+        class _D(dict):
+            def __missing__(self, s):
+                lifted = [] if s == "down_all" else s[3:].split("_")
+                return [g for g in names if g not in lifted]
+        return _D()
+    return {st["name"]: st.get("contacts") or [] for st in doc["strata"]}
+
+
 def true_fields(robot_text: str, params: dict | None = None):
     """{stratum: {input: f(x) -> array}} from the text of a robot file."""
     doc = yaml.safe_load(robot_text)
-    state = doc["state"]
     values = {**(doc.get("parameters") or {}), **(params or {})}
+    if "legs" in doc:
+        t = _TemplateFields(doc, values)
+        return t.state, t
+    state = doc["state"]
     out = {}
     for st in doc["strata"]:
         fields = {}
