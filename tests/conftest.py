@@ -1,8 +1,16 @@
 import json
 from pathlib import Path
 
+import os
+
 import numpy as np
 import pytest
+from hypothesis import Phase, settings
+
+# CI: a fixed seed and no shrinking, so a run's length is bounded and failures are reproducible
+settings.register_profile("ci", derandomize=True, phases=[Phase.explicit, Phase.reuse, Phase.generate])
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 
 from independent_replay import contact_values, replay_controls, stratum_contacts
 

@@ -1,8 +1,9 @@
 """A replay of controls.csv written for the tests only: it shares no code with the planner.
 
 The true equations come from the robot file through ``yaml.safe_load`` and a tiny evaluator of its
-own (numpy functions on the whitelisted names), integrated with scipy's LSODA, not the planner's
-DOP853, so a bug in the planner's model, compilation or replay cannot cancel out.
+own (math functions on the whitelisted names), integrated with scipy at tolerances tighter than the
+planner's (rtol 1e-13, atol 1e-14), so a bug in the planner's model, compilation or replay cannot
+cancel out. (LSODA was tried first: at 1e-12 it is itself off by ~1e-10 on degree-3 polynomial fields.)
 """
 from __future__ import annotations
 
@@ -155,7 +156,7 @@ def replay_controls(controls_text: str, robot_text: str, x0, params=None):
         def rhs(_t, y, inputs=inputs, f=f):
             return sum(u * f[name](y) for name, u in inputs.items()) if inputs else np.zeros_like(y)
 
-        sol = solve_ivp(rhs, (0.0, float(row["duration"])), x, method="LSODA", rtol=1e-12, atol=1e-13)
+        sol = solve_ivp(rhs, (0.0, float(row["duration"])), x, method="DOP853", rtol=1e-13, atol=1e-14)
         assert sol.success
         x = sol.y[:, -1]
     return x, starts

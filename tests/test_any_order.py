@@ -42,7 +42,7 @@ def test_free_step_three_reference(tmp_path):
     """METHOD-NOTES: 0 -> (1, .5, -.3, .2, .4) in 23 moves to about 2e-15."""
     result, err = replay_plan(tmp_path, ROOT / "robots/free_step3.yaml", task="reference", iterations=1)
     assert result.error < 1e-13 and len(result.moves) <= 23  # DOP853 replay at 1e-12 tolerances
-    assert err < 1e-11  # the independent LSODA replay is a little coarser
+    assert err < 1e-12
 
 
 def test_esig_log_signature_equals_bch_product_of_moves():
