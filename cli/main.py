@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import sys
+from pathlib import Path
 
 import click
 
@@ -120,9 +121,10 @@ def check_decoupling_cmd(robot, param, as_json):
 @PARAM
 @click.option("--out", "out", type=click.Path(file_okay=False), help="Output folder (default outputs/<robot>/<task>).")
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
+@click.option("--animate", is_flag=True, help="Also write animation.gif, a top view of the robot moving.")
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors.")
 def plan_cmd(robot, task, start, goal, path, segments, order, tol, iterations, switching, clearance, param, out,
-             no_plots, quiet):
+             no_plots, animate, quiet):
     """Plan controls, replay them on the true equations and write CSV, JSON and PNG outputs.
 
     Exit 0 when the goal is reached within --tol, 1 when not (outputs are still written).
@@ -143,7 +145,7 @@ def plan_cmd(robot, task, start, goal, path, segments, order, tol, iterations, s
                       segments=segments, order=order, tol=tol, iterations=iterations, switching=switching,
                       clearance=clearance)
     out_dir = out if out is not None else default_out_dir(result)
-    write_outputs(result, out_dir, plots=not no_plots)
+    write_outputs(result, out_dir, plots=not no_plots, animate=animate)
     if not quiet:
         status = "converged" if result.converged else "NOT converged"
         click.echo(f"{model.name}/{result.problem.task}: {status}, error {result.error:.3e}, "
@@ -152,6 +154,71 @@ def plan_cmd(robot, task, start, goal, path, segments, order, tol, iterations, s
         for note in result.notes:
             click.echo(f"note: {note}")
     sys.exit(0 if result.converged else 1)
+
+
+@cli.command("info")
+@ROBOT
+@PARAM
+@JSON
+def info_cmd(robot, param, as_json):
+    """Strata, contacts, inputs, and the P. Hall basis elements with their fields per stratum."""
+    from stratplan.info import robot_info
+
+    info = robot_info(load_robot(robot, _params(param)))
+    if as_json:
+        click.echo(json.dumps(info, indent=2))
+        return
+    click.echo(f"{info['robot']}: {len(info['state'])} states ({', '.join(info['state'])})")
+    if info["parameters"]:
+        click.echo("parameters: " + ", ".join(f"{k}={v:g}" for k, v in info["parameters"].items()))
+    if info["contacts"]:
+        click.echo("contacts: " + ", ".join(f"{k}: {v}" for k, v in info["contacts"].items()))
+    click.echo(f"inputs: {', '.join(info['inputs'])}")
+    shown = len(info["strata"])
+    more = f" (showing the {shown} around the bottom)" if shown < info["strata_total"] else ""
+    click.echo(f"strata: {info['strata_total']}{more}")
+    for s in info["strata"]:
+        click.echo(f"  {s['name']}: contacts [{', '.join(s['contacts'])}], order {s['order']}, "
+                   f"inputs {', '.join(s['inputs'])}")
+        for e in s["hall_elements"]:
+            merged = f"  (= {e['merged_into']})" if e.get("merged_into") else ""
+            click.echo(f"    {e['element']}: ({', '.join(e['field'])}){merged}")
+        if s["zero_elements"]:
+            click.echo(f"    ({s['zero_elements']} more Hall elements vanish)")
+
+
+@cli.command("batch")
+@click.argument("jobs_file", type=click.Path(dir_okay=False))
+@click.option("--jobs", "workers", type=click.IntRange(1, 512), help="Parallel workers (default: the cores).")
+@click.option("--out", "out", type=click.Path(file_okay=False), default="outputs/batch", show_default=True)
+@click.option("--dask-scheduler", metavar="ADDRESS", help="Run on an existing Dask cluster (tcp://host:port).")
+@click.option("--dask-local", is_flag=True, help="Start a local Dask cluster for the batch.")
+@click.option("--no-plots", is_flag=True, help="Skip the PNG plots of every job.")
+def batch_cmd(jobs_file, workers, out, dask_scheduler, dask_local, no_plots):
+    """Run a CSV or YAML jobs file; each job's outputs go to OUT/<id>/, OUT/results.csv lists them.
+
+    Failing jobs are recorded and do not stop the others; jobs whose outputs are up to date are
+    skipped. Exit 0 when every job converged, 1 otherwise."""
+    from stratplan.batch import DaskExecutor, LocalExecutor, read_jobs, run_batch, terminal_progress
+
+    if dask_scheduler and dask_local:
+        raise UsageError("give --dask-scheduler or --dask-local, not both")
+    jobs = read_jobs(jobs_file)
+    executor = DaskExecutor(dask_scheduler, workers) if (dask_scheduler or dask_local) else LocalExecutor(workers)
+    try:
+        report = run_batch(jobs, out, executor, plots=not no_plots, progress=terminal_progress())
+    finally:
+        if hasattr(executor, "close"):
+            executor.close()
+    rows = report["rows"]
+    if report["skipped"]:
+        click.echo(f"skipped {len(report['skipped'])} up-to-date job(s): {', '.join(report['skipped'])}")
+    for r in rows:
+        if r["status"] != "ok":
+            click.echo(f"{r['id']}: {r['status']}: {r['message']}")
+    ok = sum(r["status"] == "ok" for r in rows)
+    click.echo(f"{ok} of {len(rows)} jobs ok; results in {Path(out) / 'results.csv'}")
+    sys.exit(0 if ok == len(rows) else 1)
 
 
 @cli.command("expand")

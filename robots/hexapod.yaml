@@ -30,6 +30,10 @@ strata:
       u1: {phi1: 1}
       u2: {x: cos(theta), y: sin(theta), theta: -l, phi2: 1}
       u3: {h1: 1}
+drawing:   # where the animation draws each leg group: the middle foot of the group, 0.3 aside
+  feet:
+    A: [x - 0.3*sin(theta) + 0.1*cos(theta + phi1), y + 0.3*cos(theta) + 0.1*sin(theta + phi1)]
+    B: [x + 0.3*sin(theta) + 0.1*cos(theta + phi2), y - 0.3*cos(theta) + 0.1*sin(theta + phi2)]
 tasks:
   straight:
     description: Figure 3, a straight line to (1, 1) in four segments

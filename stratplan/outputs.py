@@ -107,18 +107,29 @@ def default_out_dir(result, root="outputs") -> Path:
     return Path(root) / result.robot.name / result.problem.task
 
 
-def write_outputs(result, out_dir=None, plots: bool = True) -> dict:
-    """Render and write every output of a plan into ``out_dir``; returns {file name: path}."""
+def write_outputs(result, out_dir=None, plots: bool = True, animate: bool = False) -> dict:
+    """Render and write every output of a plan into ``out_dir``; returns {file name: path}.
+
+    Plots: path.png, states.png, convergence.png, and gait.png for stratified robots; with
+    ``animate`` also animation.gif."""
     out = Path(out_dir) if out_dir is not None else default_out_dir(result)
     files = {
         "controls.csv": controls_csv(result).encode(),
         "trajectory.csv": trajectory_csv(result).encode(),
     }
     if plots:
-        from .plots import path_png, states_png
+        from .plots import convergence_png, gait_png, path_png, states_png
 
         files["path.png"] = path_png(result)
         files["states.png"] = states_png(result)
+        if result.passes:
+            files["convergence.png"] = convergence_png(result)
+        if result.robot.contacts and result.moves:
+            files["gait.png"] = gait_png(result)
+    if animate and result.moves:
+        from .plots import animation_gif
+
+        files["animation.gif"] = animation_gif(result, drawing_functions(result.robot))
     files["summary.json"] = (json.dumps(summary(result), indent=2) + "\n").encode()
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -134,3 +145,17 @@ def write_outputs(result, out_dir=None, plots: bool = True) -> dict:
             raise UsageError(f"cannot write {out / name}: {exc.strerror}; choose another --out") from None
         written[name] = out / name
     return written
+
+
+def drawing_functions(robot):
+    """{contact: x -> (px, py)} from the robot file's optional ``drawing`` section, or None."""
+    feet = getattr(robot.spec, "drawing", None)
+    if not feet:
+        return None
+    from .model import compile_vector
+
+    out = {}
+    for c, (ex, ey) in feet.items():
+        f = compile_vector([ex.subs(robot.subs), ey.subs(robot.subs)], robot.x)
+        out[c] = lambda x, f=f: tuple(f(x).ravel())
+    return out

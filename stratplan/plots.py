@@ -9,7 +9,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["path_png", "states_png", "planar_axes"]
+__all__ = ["path_png", "states_png", "gait_png", "convergence_png", "animation_gif", "batch_summary_png",
+           "planar_axes"]
 
 _PNG_META = {"Software": None}
 
@@ -80,5 +81,143 @@ def states_png(result) -> bytes:
     if handles:
         axes[0].legend(handles, labels, title="stratum", loc="upper right", fontsize=7, ncol=len(labels))
     axes[0].set_title(f"{result.robot.name} / {result.problem.task}: states by stratum")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def _move_spans(result):
+    """[(t0, t1, stratum)] per move."""
+    t, out = 0.0, []
+    for mv in result.moves:
+        out.append((t, t + mv.duration, mv.stratum))
+        t += mv.duration
+    return out
+
+
+def gait_png(result) -> bytes:
+    """The footfall diagram: a bar per contact where it touches (the move's stratum has it down)."""
+    robot = result.robot
+    contacts = list(robot.contacts)
+    fig, ax = plt.subplots(figsize=(8, 0.45 * len(contacts) + 1.4))
+    spans = _move_spans(result)
+    for k, c in enumerate(contacts):
+        down = [(a, b - a) for a, b, s in spans if c in robot.stratum(s).contacts]
+        ax.broken_barh(down, (k - 0.35, 0.7), color="0.2")
+    ax.set_yticks(range(len(contacts)))
+    ax.set_yticklabels(contacts)
+    ax.invert_yaxis()
+    ax.set_xlabel("time (moves of unit duration); black: touching")
+    ax.set_xlim(0, spans[-1][1] if spans else 1)
+    ax.set_title(f"{robot.name} / {result.problem.task}: gait")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def convergence_png(result) -> bytes:
+    """Error after each pass, per segment."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    segments = sorted({p.segment for p in result.passes})
+    cmap = plt.cm.viridis
+    for k, seg in enumerate(segments):
+        errs = [p.error for p in result.passes if p.segment == seg]
+        ax.semilogy(range(1, len(errs) + 1), np.maximum(errs, 1e-17), "o-", ms=3, lw=1,
+                    color=cmap(k / max(1, len(segments) - 1)), label=f"segment {seg}" if len(segments) <= 8 else None)
+    ax.axhline(result.problem.tol, color="C3", ls="--", lw=1, label="tol")
+    ax.set_xlabel("pass")
+    ax.set_ylabel("error to the segment's goal")
+    ax.grid(alpha=0.3, which="both")
+    ax.set_title(f"{result.robot.name} / {result.problem.task}: convergence")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return _png(fig)
+
+
+def _feet_positions(result, drawing, x):
+    """World positions of the contacts for the animation: the robot file's drawing, else a ring."""
+    robot = result.robot
+    names = list(robot.contacts)
+    i, j = planar_axes(robot.state)
+    if drawing is not None:
+        return [drawing[c](x) for c in names]
+    theta = x[robot.state.index("theta")] if "theta" in robot.state else 0.0
+    r = 0.08 * max(1e-3, np.ptp(result.states[:, i]) + np.ptp(result.states[:, j]))
+    out = []
+    for k, _ in enumerate(names):
+        a = theta + np.pi / 2 + 2 * np.pi * k / max(1, len(names))
+        out.append((x[i] + r * np.cos(a), x[j] + r * np.sin(a)))
+    return out
+
+
+def animation_gif(result, drawing=None, frames: int = 80) -> bytes:
+    """A top view of the robot moving along its path; contacts black while touching, open while lifted."""
+    from matplotlib.animation import PillowWriter
+    import tempfile
+    import os
+
+    robot = result.robot
+    i, j = planar_axes(robot.state)
+    want = _desired(result)
+    fig, ax = plt.subplots(figsize=(5.2, 4.6))
+    ax.plot(want[:, i], want[:, j], "--", color="0.6", lw=1)
+    trail, = ax.plot([], [], color="C0", lw=1.2)
+    body, = ax.plot([], [], "s", color="C0", ms=8)
+    heading, = ax.plot([], [], color="C0", lw=2)
+    feet_down, = ax.plot([], [], "o", color="k", ms=6)
+    feet_up, = ax.plot([], [], "o", mfc="white", mec="C3", ms=6)
+    pad = 0.15 * max(1e-3, np.ptp(result.states[:, i]), np.ptp(result.states[:, j]))
+    ax.set_xlim(result.states[:, i].min() - pad, result.states[:, i].max() + pad)
+    ax.set_ylim(result.states[:, j].min() - pad, result.states[:, j].max() + pad)
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_xlabel(robot.state[i])
+    ax.set_ylabel(robot.state[j])
+    title = ax.set_title("")
+    picks = np.unique(np.linspace(0, len(result.times) - 1, frames).astype(int))
+    names = list(robot.contacts)
+    size = 0.06 * max(1e-3, np.ptp(result.states[:, i]) + np.ptp(result.states[:, j]))
+    fd, tmp = tempfile.mkstemp(suffix=".gif")
+    os.close(fd)
+    try:
+        writer = PillowWriter(fps=12)
+        with writer.saving(fig, tmp, dpi=80):
+            for k in picks:
+                x = result.states[k]
+                trail.set_data(result.states[: k + 1, i], result.states[: k + 1, j])
+                body.set_data([x[i]], [x[j]])
+                if "theta" in robot.state:
+                    th = x[robot.state.index("theta")]
+                    heading.set_data([x[i], x[i] + size * np.cos(th)], [x[j], x[j] + size * np.sin(th)])
+                mv = result.move_of_sample[k]
+                stratum = robot.stratum(result.moves[mv].stratum) if mv >= 0 else None
+                touching = set(stratum.contacts) if stratum else set(robot.touching(x))
+                pos = _feet_positions(result, drawing, x)
+                down = [p for c, p in zip(names, pos) if c in touching]
+                up = [p for c, p in zip(names, pos) if c not in touching]
+                feet_down.set_data([p[0] for p in down], [p[1] for p in down])
+                feet_up.set_data([p[0] for p in up], [p[1] for p in up])
+                title.set_text(f"{robot.name}: t = {result.times[k]:.0f}" + (f", {stratum.name}" if stratum else ""))
+                writer.grab_frame()
+        with open(tmp, "rb") as f:
+            data = f.read()
+    finally:
+        os.unlink(tmp)
+        plt.close(fig)
+    return data
+
+
+def batch_summary_png(rows, jobs) -> bytes:
+    """Final error and moves per job of a batch."""
+    ids = [r["id"] for r in rows]
+    err = [float(r["error"]) if r.get("error") not in ("", None) else np.nan for r in rows]
+    moves = [float(r["moves"]) if r.get("moves") not in ("", None) else 0 for r in rows]
+    colours = {"ok": "C2", "not-converged": "C1", "failed": "C3"}
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(max(6, 0.35 * len(ids) + 2), 5.5), sharex=True)
+    a1.bar(range(len(ids)), np.nan_to_num(err, nan=0.0) + 1e-17, color=[colours.get(r["status"], "0.5") for r in rows])
+    a1.set_yscale("log")
+    a1.set_ylabel("final error")
+    a1.set_title("batch: green ok, orange not converged, red failed")
+    a2.bar(range(len(ids)), moves, color="C0")
+    a2.set_ylabel("moves")
+    a2.set_xticks(range(len(ids)))
+    a2.set_xticklabels(ids, rotation=60, ha="right", fontsize=7)
     fig.tight_layout()
     return _png(fig)

@@ -24,7 +24,7 @@ MAX_ORDER = 8
 
 TOP_KEYS = {"name": True, "description": False, "parameters": False, "state": True,
             "contacts": False, "order": False, "strata": False, "legs": False, "inputs": False,
-            "tasks": False}
+            "drawing": False, "tasks": False}
 LEG_KEYS = {"names": True, "parameters": False, "coordinates": True, "contact": True, "inputs": True,
             "allowed": True, "description": False}
 STRATUM_KEYS = {"name": True, "contacts": False, "fields": True, "order": False, "description": False}
@@ -69,6 +69,7 @@ class RobotSpec:
     state_symbols: tuple = field(default=())
     parameter_symbols: dict = field(default_factory=dict)
     template: object = None  # a LegTemplate when the file describes legs instead of strata
+    drawing: dict = field(default_factory=dict)  # contact -> (x expr, y expr) for the animation
 
     @property
     def symbols(self) -> dict:
@@ -300,6 +301,8 @@ def parse_spec(text: str, source: str = "<robot>") -> RobotSpec:
             raise r.err(f"inputs must list each input of the strata once ({', '.join(inputs)})", vm["inputs"])
         inputs = [str(i) for i in il]
 
+    drawing = _read_drawing(r, doc, symbols if template is None else None, contacts, template)
+
     tasks = {}
     if doc.get("tasks") is not None:
         tmap = r.mapping(doc["tasks"], vm["tasks"], "tasks")
@@ -308,7 +311,43 @@ def parse_spec(text: str, source: str = "<robot>") -> RobotSpec:
             tasks[tname] = _read_task(r, tname, tval, tmap.value_marks[tname], state, parameter_symbols)
 
     return RobotSpec(source, name, description, parameters, tuple(state), contacts, order, strata,
-                     tasks, tuple(inputs), tuple(state_symbols), parameter_symbols, template)
+                     tasks, tuple(inputs), tuple(state_symbols), parameter_symbols, template, drawing)
+
+
+def _read_drawing(r: _Reader, doc, symbols, contacts, template) -> dict:
+    """Optional ``drawing``: where the animation draws each contact, as [x, y] expressions of the
+    state: ``feet: {A: [x + 0.3*cos(theta), ...]}``, or with legs ``foot: [..]`` in leg terms."""
+    if doc.get("drawing") is None:
+        return {}
+    d = r.mapping(doc["drawing"], doc.value_marks["drawing"], "drawing")
+    r.check_keys(d, {"feet": False, "foot": False}, "drawing")
+
+    def pair(value, mark, syms, what):
+        lst = r.sequence(value, mark, what)
+        if len(lst) != 2:
+            raise r.err(f"{what} must be [x, y]", mark)
+        return tuple(r.expr(v, syms, m, what) for v, m in zip(lst, lst.marks))
+
+    out = {}
+    if template is not None:
+        if "foot" not in d:
+            raise r.err("with legs, drawing gives foot: [x, y] in the leg's terms", d.mark)
+        syms = {k: sympy.Symbol(k, real=True) for k in template.state if k in doc["state"]}
+        syms.update({k: v for k, v in template.parameter_symbols.items()})
+        syms.update(template.template_symbols)
+        ex, ey = pair(d["foot"], d.value_marks["foot"], syms, "drawing: foot")
+        for leg in template.legs:
+            sub = template.leg_subs(leg)
+            out[leg] = (ex.subs(sub, simultaneous=True), ey.subs(sub, simultaneous=True))
+        return out
+    if "feet" not in d:
+        raise r.err("drawing gives feet: {contact: [x, y]}", d.mark)
+    fm = r.mapping(d["feet"], d.value_marks["feet"], "drawing: feet")
+    for c, value in fm.items():
+        if c not in contacts:
+            raise r.err(f"drawing names unknown contact {c!r}", fm.key_marks[c])
+        out[c] = pair(value, fm.value_marks[c], symbols, f"drawing of {c}")
+    return out
 
 
 def _read_legs(r: _Reader, value, mark, body_state, parameters, parameter_symbols, contacts, order):

@@ -21,7 +21,8 @@ def test_plan_writes_every_output_and_replays(tmp_path):
     out = tmp_path / "hex"
     p = run("plan", "robots/hexapod.yaml", "--task", "straight", "--out", out)
     assert p.returncode == 0, p.stderr
-    assert {f.name for f in out.iterdir()} == {"controls.csv", "trajectory.csv", "summary.json", "path.png", "states.png"}
+    assert {f.name for f in out.iterdir()} == {"controls.csv", "trajectory.csv", "summary.json", "path.png",
+                                              "states.png", "gait.png", "convergence.png"}
     header = (out / "controls.csv").read_text().splitlines()[0]
     assert header == "segment,move,stratum,t_start,duration,u1,u2,u4,u3"
     traj = (out / "trajectory.csv").read_text().splitlines()
@@ -110,3 +111,20 @@ def test_order_too_low_to_span_is_refused(tmp_path):
     p = run("plan", "robots/heisenberg.yaml", "--goal", "x3=1", "--order", "1", "--out", tmp_path)
     assert p.returncode == 2 and "loses rank" in p.stderr and "x3" in p.stderr
     assert not any(tmp_path.iterdir())
+
+
+def test_animate_info_and_json(tmp_path):
+    p = run("plan", "robots/hexapod.yaml", "--goal", "x=0.3", "--animate", "--out", tmp_path)
+    assert p.returncode == 0, p.stderr
+    gif = (tmp_path / "animation.gif").read_bytes()
+    assert gif[:6] in (b"GIF89a", b"GIF87a") and len(gif) > 10000
+    assert (tmp_path / "gait.png").read_bytes()[:4] == b"\x89PNG"
+    p = run("info", "robots/hexapod.yaml", "--json")
+    info = json.loads(p.stdout)
+    s12 = next(s for s in info["strata"] if s["name"] == "S12")
+    assert [e["element"] for e in s12["hall_elements"]] == ["u1", "u2", "[u1,u2]"]
+    assert s12["hall_elements"][2]["field"][:2] == ["-sin(theta)", "cos(theta)"]
+    p = run("info", "robots/octopod.yaml")
+    assert p.returncode == 0 and "strata: 37\n" in p.stdout and "up_L1_L2:" in p.stdout
+    p = run("check-decoupling", "robots/coupled_walker.yaml", "--json")
+    assert p.returncode == 1 and json.loads(p.stdout)["couplings"][0]["bracket"][2] == "1"

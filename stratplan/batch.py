@@ -1,0 +1,348 @@
+"""Batch planning: many plans (sweeps over parameters, goals, gaits) on local processes or Dask.
+
+A jobs file is CSV (columns ``id,robot,task,start,goal,path,param,segments,order``; robot paths
+relative to the jobs file; empty cells mean the default) or YAML with defaults and sweeps::
+
+    robot: robots/hexapod.yaml          # defaults for every job
+    task: straight
+    jobs:
+      - id: base
+      - id: lever                        # one job per value: lever-1, lever-2, lever-3
+        sweep: {param.l: [0.3, 0.5, 0.7]}
+      - id: goals
+        task: ""
+        sweep: {goal: ["x=1,y=1", "x=0.5,y=-0.2"]}
+
+Each job writes the plan command's outputs into ``DIR/<id>/`` and a ``job.json`` fingerprint; a
+job whose outputs are complete and whose fingerprint (robot file content, job values, version) is
+unchanged is skipped on a re-run. ``DIR/results.csv`` has one row per job.
+"""
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import itertools
+import json
+import os
+import sys
+import time
+import traceback
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .errors import SpecError, StratplanError, UsageError
+from .yaml_nodes import LocatedList, LocatedMap, load_located
+
+__all__ = ["Job", "read_jobs", "run_batch", "run_job", "LocalExecutor", "DaskExecutor", "JOB_COLUMNS",
+           "RESULT_COLUMNS"]
+
+JOB_COLUMNS = ["id", "robot", "task", "start", "goal", "path", "param", "segments", "order"]
+RESULT_COLUMNS = ["id", "status", "error", "iterations", "moves", "seconds", "message"]
+OUTPUT_FILES = ("controls.csv", "trajectory.csv", "summary.json")
+
+
+@dataclass
+class Job:
+    id: str
+    robot: str  # absolute path
+    task: str = ""
+    start: str = ""
+    goal: str = ""
+    path: str = ""
+    param: str = ""
+    segments: str = ""
+    order: str = ""
+    swept: dict = field(default_factory=dict)
+
+    def values(self) -> dict:
+        return {k: getattr(self, k) for k in JOB_COLUMNS}
+
+
+def _check_id(job_id, source, line=None):
+    import re
+
+    if not isinstance(job_id, str) or not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.=-]*", job_id):
+        raise SpecError(f"job id {job_id!r} must be letters, digits, '_', '.', '=' or '-' (it names a folder)",
+                        source, line)
+    return job_id
+
+
+def read_jobs(path) -> list:
+    """Jobs from a CSV or YAML jobs file (see the module docstring)."""
+    path = Path(path)
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise SpecError(f"cannot read the jobs file: {exc.strerror or exc}", source) from None
+    base = path.resolve().parent
+    jobs = _read_yaml_jobs(text, source, base) if path.suffix.lower() in (".yaml", ".yml") else \
+        _read_csv_jobs(text, source, base)
+    seen = set()
+    for j in jobs:
+        if j.id in seen:
+            raise SpecError(f"job id {j.id!r} is used twice; ids name the output folders", source)
+        seen.add(j.id)
+    if not jobs:
+        raise SpecError("the jobs file has no jobs", source)
+    return jobs
+
+
+def _read_csv_jobs(text, source, base):
+    reader = csv.DictReader(io.StringIO(text))
+    if reader.fieldnames is None or "id" not in reader.fieldnames or "robot" not in reader.fieldnames:
+        raise SpecError(f"a CSV jobs file needs a header with at least id and robot ({','.join(JOB_COLUMNS)})",
+                        source, 1)
+    unknown = [c for c in reader.fieldnames if c not in JOB_COLUMNS]
+    if unknown:
+        raise SpecError(f"unknown column {unknown[0]!r} (columns: {','.join(JOB_COLUMNS)})", source, 1)
+    jobs = []
+    for row in reader:
+        line = reader.line_num
+        values = {k: (row.get(k) or "").strip() for k in JOB_COLUMNS}
+        if not values["robot"]:
+            raise SpecError(f"job {values['id']!r} has no robot", source, line)
+        values["id"] = _check_id(values["id"], source, line)
+        values["robot"] = str((base / values["robot"]).resolve())
+        jobs.append(Job(**values))
+    return jobs
+
+
+def _read_yaml_jobs(text, source, base):
+    doc = load_located(text, source)
+    if not isinstance(doc, LocatedMap) or not isinstance(doc.get("jobs"), LocatedList):
+        raise SpecError("a YAML jobs file is a mapping with a list under 'jobs'", source, 1, 1)
+    defaults = {k: doc[k] for k in doc if k != "jobs"}
+    for k in defaults:
+        if k not in JOB_COLUMNS:
+            raise SpecError(f"unknown key {k!r} (keys: {', '.join(JOB_COLUMNS[1:])}, jobs)", source,
+                            *doc.key_marks[k])
+    jobs = []
+    for entry, mark in zip(doc["jobs"], doc["jobs"].marks):
+        if not isinstance(entry, LocatedMap):
+            raise SpecError("each job is a mapping", source, *mark)
+        for k in entry:
+            if k not in JOB_COLUMNS and k != "sweep":
+                raise SpecError(f"unknown key {k!r} in a job (keys: {', '.join(JOB_COLUMNS)}, sweep)", source,
+                                *entry.key_marks[k])
+        values = {**defaults, **{k: v for k, v in entry.items() if k != "sweep"}}
+        if "id" not in values or "robot" not in values:
+            raise SpecError("each job needs an id and a robot (here or as a default)", source, *mark)
+        sweep = entry.get("sweep") or {}
+        if not isinstance(sweep, dict) or not all(isinstance(v, list) and v for v in sweep.values()):
+            raise SpecError("sweep maps a column (or param.NAME) to a non-empty list of values", source, *mark)
+        keys = list(sweep)
+        for k in keys:
+            if k not in JOB_COLUMNS[2:] and not k.startswith("param."):
+                raise SpecError(f"cannot sweep {k!r} (sweep task, start, goal, path, param, segments, "
+                                "order or param.NAME)", source, *mark)
+        combos = list(itertools.product(*[sweep[k] for k in keys])) if keys else [()]
+        for n, combo in enumerate(combos, start=1):
+            v = {k: "" if values.get(k) is None else str(values.get(k)) for k in JOB_COLUMNS}
+            swept = {}
+            for k, value in zip(keys, combo):
+                swept[k] = value
+                if k.startswith("param."):
+                    extra = f"{k[6:]}={value}"
+                    v["param"] = f"{v['param']},{extra}" if v["param"] else extra
+                else:
+                    v[k] = str(value)
+            v["id"] = _check_id(f"{v['id']}-{n}" if keys else v["id"], source, mark[0])
+            v["robot"] = str((base / v["robot"]).resolve())
+            jobs.append(Job(**v, swept=swept))
+    return jobs
+
+
+def fingerprint(job: Job) -> str:
+    from . import __version__
+
+    h = hashlib.sha256()
+    try:
+        h.update(Path(job.robot).read_bytes())
+    except OSError:
+        h.update(b"<missing>")
+    h.update(json.dumps(job.values(), sort_keys=True).encode())
+    h.update(__version__.encode())
+    return h.hexdigest()
+
+
+def is_up_to_date(job: Job, out: Path) -> bool:
+    try:
+        saved = json.loads((out / "job.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return saved.get("fingerprint") == fingerprint(job) and all((out / f).exists() for f in OUTPUT_FILES)
+
+
+def run_job(job: Job, out_dir: str, plots: bool = True) -> dict:
+    """Plan one job and write its outputs; never raises: failures become a result row."""
+    from .model import load_robot
+    from .outputs import atomic_write, write_outputs
+    from .planner import plan
+    from .problem import parse_assignments
+
+    t0 = time.perf_counter()
+    out = Path(out_dir) / job.id
+    row = {"id": job.id, "status": "failed", "error": "", "iterations": "", "moves": "", "seconds": "",
+           "message": ""}
+    try:
+        params = _params(job.param)
+        robot = load_robot(job.robot, params)
+        if job.segments and not job.segments.isdigit():
+            raise UsageError(f"segments must be a positive integer, got {job.segments!r}")
+        order = job.order or None
+        if order and order != "auto":
+            if not order.isdigit():
+                raise UsageError(f"order must be an integer or auto, got {order!r}")
+            order = int(order)
+        result = plan(robot, job.task or None, start=parse_assignments(job.start, "start"),
+                      goal=parse_assignments(job.goal, "goal"), path=parse_assignments(job.path, "path"),
+                      segments=int(job.segments) if job.segments else None, order=order)
+        write_outputs(result, out, plots=plots)
+        row.update(status="ok" if result.converged else "not-converged", error=f"{result.error:.6g}",
+                   iterations=result.iterations, moves=len(result.moves))
+        if not result.converged:
+            row["message"] = f"error {result.error:.3g} above tol {result.problem.tol:g}"
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write(out / "job.json", (json.dumps({"job": job.values(), "swept": job.swept,
+                                                    "fingerprint": fingerprint(job)}, indent=2) + "\n").encode())
+    except StratplanError as exc:
+        row["message"] = str(exc)
+    except Exception as exc:  # a job must never stop the batch
+        row["message"] = f"internal error: {type(exc).__name__}: {exc}"
+        row["traceback"] = traceback.format_exc(limit=3)
+    row["seconds"] = f"{time.perf_counter() - t0:.3f}"
+    return row
+
+
+def _params(text):
+    from .expressions import parse_expression
+    from .problem import parse_assignments
+
+    out = {}
+    for k, v in parse_assignments(text, "param").items():
+        try:
+            e = parse_expression(v, {})
+        except StratplanError as exc:
+            raise UsageError(f"param {k}: {exc.message}") from None
+        if not e.is_number or not e.is_real:
+            raise UsageError(f"param {k}: {v!r} is not a real number")
+        out[k] = e
+    return out
+
+
+class LocalExecutor:
+    """Jobs on local processes (``workers`` of them)."""
+
+    def __init__(self, workers: int | None = None):
+        self.workers = workers or os.cpu_count() or 1
+
+    def run(self, fn, items):
+        if self.workers == 1:
+            for item in items:
+                yield fn(*item)
+            return
+        with ProcessPoolExecutor(max_workers=self.workers) as pool:
+            futures = [pool.submit(fn, *item) for item in items]
+            for f in as_completed(futures):
+                yield f.result()
+
+
+class DaskExecutor:
+    """Jobs on a Dask cluster: an existing scheduler (``address``) or a local one (``address=None``)."""
+
+    def __init__(self, address: str | None = None, workers: int | None = None, processes: bool = True):
+        try:
+            from dask.distributed import Client, LocalCluster
+        except ImportError:
+            raise UsageError("Dask is not installed: pip install 'stratplan[dask]'") from None
+        self._cluster = None
+        if address is None:
+            self._cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                                         processes=processes, dashboard_address=None)
+            self.client = Client(self._cluster)
+        else:
+            try:
+                self.client = Client(address, timeout="10s")
+            except (OSError, TimeoutError) as exc:
+                raise UsageError(f"cannot reach the Dask scheduler {address}: {exc}") from None
+
+    def run(self, fn, items):
+        from dask.distributed import as_completed as dask_completed
+
+        futures = [self.client.submit(fn, *item, pure=False) for item in items]
+        for f in dask_completed(futures):
+            yield f.result()
+
+    def close(self):
+        self.client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+
+
+def run_batch(jobs, out_dir, executor=None, plots: bool = True, progress=None) -> dict:
+    """Run the jobs (skipping up-to-date ones), write ``results.csv`` and ``summary.png``.
+
+    Returns {"rows": [...], "skipped": [...ids]}. ``progress(done, total)`` is called per job."""
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"cannot create the output folder {out}: {exc.strerror}") from None
+    previous = _previous_results(out)
+    rows, skipped, todo = {}, [], []
+    for job in jobs:
+        if is_up_to_date(job, out / job.id) and job.id in previous:
+            rows[job.id] = previous[job.id]
+            skipped.append(job.id)
+        else:
+            todo.append(job)
+    executor = executor or LocalExecutor()
+    done = len(skipped)
+    if progress:
+        progress(done, len(jobs))
+    for row in executor.run(run_job, [(job, str(out), plots) for job in todo]):
+        row.pop("traceback", None)
+        rows[row["id"]] = row
+        done += 1
+        if progress:
+            progress(done, len(jobs))
+    ordered = [rows[j.id] for j in jobs]
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=RESULT_COLUMNS, lineterminator="\n", extrasaction="ignore")
+    w.writeheader()
+    w.writerows(ordered)
+    from .outputs import atomic_write
+
+    atomic_write(out / "results.csv", buf.getvalue().encode())
+    if plots:
+        from .plots import batch_summary_png
+
+        atomic_write(out / "summary.png", batch_summary_png(ordered, jobs))
+    return {"rows": ordered, "skipped": skipped}
+
+
+def _previous_results(out: Path) -> dict:
+    try:
+        with open(out / "results.csv", newline="") as f:
+            return {r["id"]: r for r in csv.DictReader(f) if r.get("status") in ("ok", "not-converged")}
+    except OSError:
+        return {}
+
+
+def terminal_progress(stream=sys.stderr):
+    """A progress bar on stderr when it is a terminal, else None."""
+    if not stream.isatty():
+        return None
+
+    def show(done, total):
+        width = 30
+        filled = int(width * done / max(total, 1))
+        stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} jobs")
+        if done >= total:
+            stream.write("\n")
+        stream.flush()
+
+    return show

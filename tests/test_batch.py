@@ -1,0 +1,108 @@
+"""Batch planning: failures recorded, others replayed within tolerance, resumable, and on Dask."""
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from conftest import replayed_error
+from stratplan.batch import DaskExecutor, read_jobs, run_batch
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def jobs_file(tmp_path):
+    (tmp_path / "broken.yaml").write_text("name: broken\nstate: [x]\nstrata: [\n")
+    text = """id,robot,task,start,goal,path,param,segments,order
+hex,robots/hexapod.yaml,straight,,,,,,
+uni,robots/unicycle.yaml,,,"x=0.2,y=0.4",,,,
+heis_l,robots/heisenberg.yaml,,"x1=0.1","x3=0.5",,,,3
+broken,broken.yaml,,,x=1,,,,
+wave,robots/hexapod.yaml,,,,"x=0.5*sin(pi*t),y=0.3*t",l=0.6,3,
+"""
+    for name in ("robots",):
+        (tmp_path / name).symlink_to(ROOT / name)
+    f = tmp_path / "jobs.csv"
+    f.write_text(text)
+    return f
+
+
+def results(out):
+    with open(out / "results.csv", newline="") as f:
+        return {r["id"]: r for r in csv.DictReader(f)}
+
+
+def test_batch_cli_with_a_broken_job_and_resume(tmp_path):
+    f = jobs_file(tmp_path)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "stratplan.cli.main", "batch", f, "--jobs", "2", "--out", out, "--no-plots"]
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    assert p.returncode == 1, p.stderr
+    rows = results(out)
+    assert list(rows) == ["hex", "uni", "heis_l", "broken", "wave"]
+    assert rows["broken"]["status"] == "failed" and "broken.yaml:" in rows["broken"]["message"]
+    assert "YAML syntax error" in rows["broken"]["message"] and "Traceback" not in p.stdout + p.stderr
+    params = {"wave": {"l": 0.6}}
+    robots = {"hex": "hexapod", "uni": "unicycle", "heis_l": "heisenberg", "wave": "hexapod"}
+    for job, robot in robots.items():
+        assert rows[job]["status"] == "ok" and int(rows[job]["moves"]) > 0
+        _, err, _ = replayed_error(out / job, ROOT / "robots" / f"{robot}.yaml", params.get(job))
+        assert err < 1e-6
+    stamp = (out / "hex" / "controls.csv").stat().st_mtime_ns
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    assert p.returncode == 1 and "skipped 4 up-to-date job(s)" in p.stdout
+    assert (out / "hex" / "controls.csv").stat().st_mtime_ns == stamp
+    assert results(out)["hex"] == rows["hex"]
+    # a changed job is planned again
+    f.write_text(f.read_text().replace("x=0.2,y=0.4", "x=0.3,y=0.4"))
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    assert "skipped 3 up-to-date job(s)" in p.stdout
+
+
+def test_yaml_sweep(tmp_path):
+    (tmp_path / "robots").symlink_to(ROOT / "robots")
+    f = tmp_path / "sweep.yaml"
+    f.write_text("""robot: robots/hexapod.yaml
+goal: "x=0.5,y=0.5"
+jobs:
+  - id: lever
+    sweep: {param.l: [0.3, 0.7]}
+  - id: goals
+    sweep: {goal: ["x=0.2", "y=0.2"], segments: [1, 2]}
+""")
+    jobs = read_jobs(f)
+    assert [j.id for j in jobs] == ["lever-1", "lever-2", "goals-1", "goals-2", "goals-3", "goals-4"]
+    assert jobs[1].param == "l=0.7" and jobs[4].goal == "y=0.2" and jobs[3].segments == "2"
+    report = run_batch(jobs[:3], tmp_path / "out", plots=True)
+    assert [r["status"] for r in report["rows"]] == ["ok"] * 3
+    assert (tmp_path / "out" / "summary.png").exists()
+    _, err, _ = replayed_error(tmp_path / "out" / "lever-2", ROOT / "robots/hexapod.yaml", {"l": 0.7})
+    assert err < 1e-6
+
+
+def test_batch_on_a_local_dask_cluster(tmp_path):
+    pytest.importorskip("dask.distributed")
+    f = jobs_file(tmp_path)
+    jobs = [j for j in read_jobs(f) if j.id in ("uni", "heis_l", "broken")]
+    executor = DaskExecutor(None, workers=2, processes=False)
+    try:
+        report = run_batch(jobs, tmp_path / "dask", executor, plots=False)
+    finally:
+        executor.close()
+    status = {r["id"]: r["status"] for r in report["rows"]}
+    assert status == {"uni": "ok", "heis_l": "ok", "broken": "failed"}
+    _, err, _ = replayed_error(tmp_path / "dask" / "uni", ROOT / "robots/unicycle.yaml")
+    assert err < 1e-6
+
+
+def test_bad_jobs_files(tmp_path):
+    from stratplan import SpecError
+
+    bad = tmp_path / "bad.csv"
+    bad.write_text("id,robot,colour\na,robots/x.yaml,red\n")
+    with pytest.raises(SpecError, match="unknown column 'colour'"):
+        read_jobs(bad)
+    bad.write_text("id,robot\n../escape,robots/x.yaml\n")
+    with pytest.raises(SpecError, match="names a folder"):
+        read_jobs(bad)
