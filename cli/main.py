@@ -1,11 +1,13 @@
 """The ``stratplan`` command: a thin layer over the Python API.
 
 Exit codes: 0 success (controllable, decoupled, converged); 1 the answer is no (not controllable,
-not decoupled, not converged); 2 bad input, with one line on stderr and no traceback.
+not decoupled, not converged); 2 bad input, with one line on stderr and no traceback; 3 an internal
+error (a bug), also in one line.
 """
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -23,6 +25,21 @@ from stratplan.problem import parse_assignments
 ROBOT = click.argument("robot", type=click.Path(dir_okay=False))
 PARAM = click.option("--param", "param", metavar="K=V,...", help="Override parameters of the robot file.")
 JSON = click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
+
+
+class _about:
+    """Attach the robot file to errors raised while working on it that carry no file yet."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, exc, tb):
+        if isinstance(exc, StratplanError) and not exc.source:
+            exc.source = self.path
+        return False
 
 
 def _params(text):
@@ -64,8 +81,9 @@ def cli():
 @JSON
 def check_controllability_cmd(robot, at, param, depth, as_json):
     """Rank of each stratum's involutive closure and of their sum (Eq. 9). Exit 0 if controllable."""
-    model = load_robot(robot, _params(param))
-    rep = check_controllability(model, _numbers(at, "--at"), depth)
+    with _about(robot):
+        model = load_robot(robot, _params(param))
+        rep = check_controllability(model, _numbers(at, "--at"), depth)
     if as_json:
         click.echo(json.dumps(rep.to_dict(), indent=2))
     else:
@@ -89,8 +107,9 @@ def check_controllability_cmd(robot, at, param, depth, as_json):
 @JSON
 def check_decoupling_cmd(robot, param, as_json):
     """Brackets between fields of different strata, after merging equal fields. Exit 0 if decoupled."""
-    model = load_robot(robot, _params(param))
-    rep = check_decoupling(model)
+    with _about(robot):
+        model = load_robot(robot, _params(param))
+        rep = check_decoupling(model)
     if as_json:
         click.echo(json.dumps(rep.to_dict(), indent=2))
     else:
@@ -139,11 +158,12 @@ def plan_cmd(robot, task, start, goal, path, segments, order, tol, iterations, s
         raise UsageError("--tol must be positive")
     if iterations is not None and iterations < 1:
         raise UsageError("--iterations must be at least 1")
-    model = load_robot(robot, _params(param))
-    result = run_plan(model, task, start=parse_assignments(start, "--start"),
-                      goal=parse_assignments(goal, "--goal"), path=parse_assignments(path, "--path"),
-                      segments=segments, order=order, tol=tol, iterations=iterations, switching=switching,
-                      clearance=clearance)
+    with _about(robot):
+        model = load_robot(robot, _params(param))
+        result = run_plan(model, task, start=parse_assignments(start, "--start"),
+                          goal=parse_assignments(goal, "--goal"), path=parse_assignments(path, "--path"),
+                          segments=segments, order=order, tol=tol, iterations=iterations, switching=switching,
+                          clearance=clearance)
     out_dir = out if out is not None else default_out_dir(result)
     write_outputs(result, out_dir, plots=not no_plots, animate=animate)
     if not quiet:
@@ -164,7 +184,8 @@ def info_cmd(robot, param, as_json):
     """Strata, contacts, inputs, and the P. Hall basis elements with their fields per stratum."""
     from stratplan.info import robot_info
 
-    info = robot_info(load_robot(robot, _params(param)))
+    with _about(robot):
+        info = robot_info(load_robot(robot, _params(param)))
     if as_json:
         click.echo(json.dumps(info, indent=2))
         return
@@ -246,6 +267,15 @@ def main(argv=None):
     except click.exceptions.Abort:
         click.echo("stratplan: aborted", err=True)
         sys.exit(2)
+    except KeyboardInterrupt:
+        click.echo("stratplan: interrupted", err=True)
+        sys.exit(130)
+    except Exception as exc:  # a bug, not bad input: one line, exit 3; STRATPLAN_DEBUG=1 shows it
+        if os.environ.get("STRATPLAN_DEBUG"):
+            raise
+        click.echo(f"stratplan: internal error: {type(exc).__name__}: {exc} (a bug: please report it; "
+                   "STRATPLAN_DEBUG=1 shows the traceback)", err=True)
+        sys.exit(3)
     sys.exit(0)
 
 

@@ -14,6 +14,10 @@ from .lie_algebra import format_element, free_nilpotent_algebra, hall_basis
 __all__ = ["lie_bracket", "simplify_field", "display_field", "is_zero_field", "fields_equal", "HallFields"]
 
 _SIMPLIFY_OPS = 150
+#: a bracket component with more terms than this is refused (symbolic blow-up)
+MAX_BRACKET_TERMS = 4000
+#: seconds one robot's brackets may take before the work is refused
+BRACKET_BUDGET_SECONDS = 300.0
 
 
 def lie_bracket(f, g, x):
@@ -102,7 +106,15 @@ class HallFields:
         return HallFields(self.generators, self.x, k, self.input_names, reuse=self)
 
     def extend_to(self, degree: int):
-        """Compute the fields of all Hall elements up to ``degree`` (at most k)."""
+        """Compute the fields of all Hall elements up to ``degree`` (at most k).
+
+        Raises :class:`~stratplan.errors.PlanningError` when the brackets blow up (a component with
+        more than :data:`MAX_BRACKET_TERMS` terms, or more than :data:`BRACKET_BUDGET_SECONDS`)."""
+        import time
+
+        from .errors import PlanningError
+
+        started = time.perf_counter()
         degree = min(degree, self.k)
         if len(self.basis) < len(hall_basis(len(self.generators), degree)):
             self.basis = hall_basis(len(self.generators), degree)
@@ -118,6 +130,12 @@ class HallFields:
                 continue
             else:
                 v = lie_bracket(self.fields[b.left], self.fields[b.right], self.x)
+                terms = max(len(e.args) if e.is_Add else 1 for e in v)
+                if terms > MAX_BRACKET_TERMS or time.perf_counter() - started > BRACKET_BUDGET_SECONDS:
+                    raise PlanningError(
+                        f"the Lie brackets of degree {b.degree} of {', '.join(self.input_names)} grow too "
+                        f"large ({terms} terms, {time.perf_counter() - started:.0f} s); lower --order or "
+                        "--depth, or simplify the fields")
             self.fields[b.index] = v
             self.zero[b.index] = is_zero_field(v, self.x)
         self.computed_degree = max(self.computed_degree, min(degree, self.k))

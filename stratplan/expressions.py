@@ -8,6 +8,7 @@ declared names, ``pi``, ``E``, ``+ - * / **``, unary minus and plus, and calls o
 from __future__ import annotations
 
 import ast
+import builtins
 import keyword
 import math
 import re
@@ -37,6 +38,7 @@ MAX_EXPONENT = 64
 MAX_POWER_NESTING = 3
 
 _NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
+_BUILTINS = {n for n in dir(builtins) if not n.startswith("_")} | {"numpy", "math", "sympy", "mpmath"}
 
 
 def validate_name(name, what: str = "name") -> str:
@@ -45,7 +47,7 @@ def validate_name(name, what: str = "name") -> str:
         raise SpecError(f"invalid {what} {name!r}: use a letter followed by letters, digits or '_'")
     if keyword.iskeyword(name) or keyword.issoftkeyword(name):
         raise SpecError(f"invalid {what} {name!r}: it is a Python keyword; choose another name")
-    if name in RESERVED:
+    if name in RESERVED or name in _BUILTINS:
         raise SpecError(f"invalid {what} {name!r}: it is the name of a function or constant; choose another name")
     if name.startswith("_") or len(name) > 64:
         raise SpecError(f"invalid {what} {name!r}: at most 64 characters")

@@ -25,7 +25,8 @@ def compile_vector(exprs, symbols):
     """Numeric function x -> np.ndarray for a list (or Matrix) of sympy expressions."""
     matrix = sympy.Matrix(exprs)
     shape = matrix.shape
-    f = sympy.lambdify([list(symbols)], matrix, modules="numpy", cse=True)
+    # dummify: the generated code never uses the user's names, so no name can collide with it
+    f = sympy.lambdify([list(symbols)], matrix, modules="numpy", cse=True, dummify=True)
 
     def evaluate(x):
         return np.asarray(f(x), dtype=float).reshape(shape)
@@ -95,6 +96,9 @@ class Robot:
 
     # ---- strata, built when first needed ---------------------------------------------------------
     def _build(self, st, index):
+        if not st.fields:
+            raise SpecError(f"stratum {st.name!r} has no fields (no input acts there); give its legs a "
+                            "stance or air field, or disallow it", self.source, *st.mark)
         subs = self.subs
         fields = [sympy.Matrix([c.subs(subs) for c in comps]) for comps in st.fields.values()]
         stratum = Stratum(st.name, index, tuple(st.contacts), tuple(st.fields), fields,

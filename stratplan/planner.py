@@ -131,7 +131,8 @@ def choose_extended_system(robot: Robot, strata, problem: PlanningProblem, switc
     verdict = ("controllable there" if rep.controllable else
                f"not controllable there (rank {rep.rank} of {rep.dimension}, missing: {'; '.join(rep.missing)})")
     raise PlanningError(f"{ext.rank_message(x, t, hint=False)}; no order up to {MAX_AUTO_ORDER} spans along the path; "
-                        f"check-controllability at that state: {verdict}")
+                        f"check-controllability at that state: {verdict}. Choose another path, one that "
+                        "avoids this state")
 
 
 def choose_strata(robot: Robot, bottom, problem: PlanningProblem):
@@ -199,8 +200,14 @@ def backward_coordinates(ext: ExtendedSystem, gamma, degree: int | None = None) 
         return np.concatenate([algebras[b].backward_rates(H[offsets[b]:offsets[b + 1]], v[b])
                                for b in range(len(dims))])
 
-    sol = solve_ivp(rates, (0.0, 1.0), np.zeros(offsets[-1]), method="DOP853",
-                    rtol=COORD_RTOL, atol=COORD_ATOL)
+    from .replay import MAX_EVALUATIONS, _Budget, _counted
+
+    try:
+        sol = solve_ivp(_counted(rates), (0.0, 1.0), np.zeros(offsets[-1]), method="DOP853",
+                        rtol=COORD_RTOL, atol=COORD_ATOL)
+    except _Budget:
+        raise PlanningError(f"integrating the P. Hall coordinates needs more than {MAX_EVALUATIONS} steps: the "
+                            "fictitious inputs are stiff along this path. Try more --segments or another path") from None
     if not sol.success:
         raise PlanningError(f"integrating the P. Hall coordinates failed: {sol.message}")
     H = sol.y[:, -1]

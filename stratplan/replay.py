@@ -14,10 +14,28 @@ from scipy.integrate import solve_ivp
 from .errors import PlanningError
 from .model import CONTACT_TOL
 
-__all__ = ["ReplayResult", "replay_moves", "RTOL", "ATOL"]
+__all__ = ["ReplayResult", "replay_moves", "RTOL", "ATOL", "MAX_EVALUATIONS"]
 
 RTOL = 1e-12
 ATOL = 1e-12
+#: field evaluations one move may take before the replay gives up (stiff or exploding fields)
+MAX_EVALUATIONS = 200_000
+
+
+class _Budget(Exception):
+    pass
+
+
+def _counted(f, limit=MAX_EVALUATIONS):
+    calls = [0]
+
+    def g(t, y):
+        calls[0] += 1
+        if calls[0] > limit:
+            raise _Budget
+        return f(t, y)
+
+    return g
 
 
 @dataclass
@@ -58,8 +76,13 @@ def replay_moves(robot, start, moves, samples_per_move: int = 0, t0: float = 0.0
                 g = stratum.field_vector(j, x)
                 xs = x[None, :] + (u * ts)[:, None] * g[None, :]
             else:
-                sol = solve_ivp(lambda _t, y: u * stratum.field_vector(j, y), (0.0, dur), x,
-                                method="DOP853", rtol=RTOL, atol=ATOL, t_eval=ts)
+                try:
+                    sol = solve_ivp(_counted(lambda _t, y: u * stratum.field_vector(j, y)), (0.0, dur), x,
+                                    method="DOP853", rtol=RTOL, atol=ATOL, t_eval=ts)
+                except _Budget:
+                    raise PlanningError(f"replay of move {k + 1} ({mv.stratum}.{mv.input} = {u:.6g}) needs more "
+                                        f"than {MAX_EVALUATIONS} steps: the field is stiff or blows up there. "
+                                        "Try more --segments or another path") from None
                 xs = sol.y.T if sol.success else np.full((len(ts), len(x)), np.nan)
         if not np.all(np.isfinite(xs)):
             raise PlanningError(f"replay of move {k + 1} ({mv.stratum}.{mv.input} = {u:.6g}) gives NaN or "

@@ -152,7 +152,7 @@ def test_random_nilpotent_systems_exact_in_one_pass(tmp_path_factory, a, b, c, d
     path.write_text(text)
     robot = build_robot(parse_spec(text, str(path)))
     names = ["p", "q", "r", "s1", "s2"][: robot.n if not stratified else 5]
-    result = plan(robot, goal=dict(zip(names, goal)), iterations=1)
+    result = plan(robot, goal=dict(zip(names, goal)), iterations=1, tol=1e-14)
     out = path.parent / "out"
     write_outputs(result, out, plots=False)
     _, err, _ = replayed_error(out, path)
