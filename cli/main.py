@@ -16,11 +16,10 @@ import click
 from stratplan import __version__
 from stratplan.analysis import check_controllability, check_decoupling
 from stratplan.errors import StratplanError, UsageError
-from stratplan.expressions import parse_expression
 from stratplan.model import load_robot
 from stratplan.outputs import default_out_dir, write_outputs
 from stratplan.planner import plan as run_plan
-from stratplan.problem import parse_assignments
+from stratplan.problem import parse_assignments, parse_numbers
 
 ROBOT = click.argument("robot", type=click.Path(dir_okay=False))
 PARAM = click.option("--param", "param", metavar="K=V,...", help="Override parameters of the robot file.")
@@ -43,28 +42,11 @@ class _about:
 
 
 def _params(text):
-    out = {}
-    for k, v in parse_assignments(text, "--param").items():
-        try:
-            out[k] = parse_expression(v, {})
-        except StratplanError as exc:
-            raise UsageError(f"--param {k}: {exc.message}") from None
-        if not out[k].is_number or not out[k].is_real:
-            raise UsageError(f"--param {k}: {v!r} is not a real number")
-    return out
+    return parse_numbers(text, "--param")
 
 
 def _numbers(text, what):
-    out = {}
-    for k, v in parse_assignments(text, what).items():
-        try:
-            e = parse_expression(v, {})
-        except StratplanError as exc:
-            raise UsageError(f"{what} {k}: {exc.message}") from None
-        if not e.is_number or not e.is_real:
-            raise UsageError(f"{what} {k}: {v!r} is not a real number")
-        out[k] = float(e)
-    return out
+    return {k: float(v) for k, v in parse_numbers(text, what).items()}
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})

@@ -181,14 +181,14 @@ def run_job(job: Job, out_dir: str, plots: bool = True) -> dict:
     from .model import load_robot
     from .outputs import atomic_write, write_outputs
     from .planner import plan
-    from .problem import parse_assignments
+    from .problem import parse_assignments, parse_numbers
 
     t0 = time.perf_counter()
     out = Path(out_dir) / job.id
     row = {"id": job.id, "status": "failed", "error": "", "iterations": "", "moves": "", "seconds": "",
            "message": ""}
     try:
-        params = _params(job.param)
+        params = parse_numbers(job.param, "param")
         robot = load_robot(job.robot, params)
         if job.segments and not job.segments.isdigit():
             raise UsageError(f"segments must be a positive integer, got {job.segments!r}")
@@ -215,22 +215,6 @@ def run_job(job: Job, out_dir: str, plots: bool = True) -> dict:
         row["traceback"] = traceback.format_exc(limit=3)
     row["seconds"] = f"{time.perf_counter() - t0:.3f}"
     return row
-
-
-def _params(text):
-    from .expressions import parse_expression
-    from .problem import parse_assignments
-
-    out = {}
-    for k, v in parse_assignments(text, "param").items():
-        try:
-            e = parse_expression(v, {})
-        except StratplanError as exc:
-            raise UsageError(f"param {k}: {exc.message}") from None
-        if not e.is_number or not e.is_real:
-            raise UsageError(f"param {k}: {v!r} is not a real number")
-        out[k] = e
-    return out
 
 
 class LocalExecutor:

@@ -13,7 +13,7 @@ from .model import Robot
 from .paths import ExpressionPath, StraightPath
 from .spec import PATH_VARIABLE
 
-__all__ = ["PlanningProblem", "resolve_problem", "parse_assignments", "DEFAULTS"]
+__all__ = ["PlanningProblem", "resolve_problem", "parse_assignments", "parse_numbers", "DEFAULTS"]
 
 DEFAULTS = {"segments": 1, "tol": 1e-6, "iterations": 10}
 
@@ -62,6 +62,20 @@ def parse_assignments(text: str, what: str) -> dict:
         if not value.strip():
             raise UsageError(f"{what}: {key!r} has no value")
         out[key] = value.strip()
+    return out
+
+
+def parse_numbers(text: str, what: str) -> dict:
+    """``"l=0.3, w=pi/8"`` -> {"l": 3/10, "w": pi/8} as real sympy numbers (for --param, --at)."""
+    out = {}
+    for k, v in parse_assignments(text, what).items():
+        try:
+            e = parse_expression(v, {})
+        except SpecError as exc:
+            raise UsageError(f"{what} {k}: {exc.message}") from None
+        if not e.is_number or not e.is_real:
+            raise UsageError(f"{what} {k}: {v!r} is not a real number")
+        out[k] = e
     return out
 
 
