@@ -19,6 +19,7 @@ from stratplan.errors import StratplanError, UsageError
 from stratplan.model import load_robot
 from stratplan.outputs import default_out_dir, write_outputs
 from stratplan.planner import plan as run_plan
+from stratplan.batch import terminal_progress
 from stratplan.problem import parse_assignments, parse_numbers
 
 ROBOT = click.argument("robot", type=click.Path(dir_okay=False))
@@ -145,7 +146,7 @@ def plan_cmd(robot, task, start, goal, path, segments, order, tol, iterations, s
         result = run_plan(model, task, start=parse_assignments(start, "--start"),
                           goal=parse_assignments(goal, "--goal"), path=parse_assignments(path, "--path"),
                           segments=segments, order=order, tol=tol, iterations=iterations, switching=switching,
-                          clearance=clearance)
+                          clearance=clearance, progress=None if quiet else terminal_progress(unit="segments"))
     out_dir = out if out is not None else default_out_dir(result)
     write_outputs(result, out_dir, plots=not no_plots, animate=animate)
     if not quiet:
@@ -202,7 +203,7 @@ def batch_cmd(jobs_file, workers, out, dask_scheduler, dask_local, no_plots):
 
     Failing jobs are recorded and do not stop the others; jobs whose outputs are up to date are
     skipped. Exit 0 when every job converged, 1 otherwise."""
-    from stratplan.batch import DaskExecutor, LocalExecutor, read_jobs, run_batch, terminal_progress
+    from stratplan.batch import DaskExecutor, LocalExecutor, read_jobs, run_batch
 
     if dask_scheduler and dask_local:
         raise UsageError("give --dask-scheduler or --dask-local, not both")

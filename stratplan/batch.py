@@ -316,15 +316,16 @@ def _previous_results(out: Path) -> dict:
         return {}
 
 
-def terminal_progress(stream=sys.stderr):
-    """A progress bar on stderr when it is a terminal, else None."""
+def terminal_progress(stream=None, unit: str = "jobs"):
+    """A progress bar on ``stream`` (default stderr) when it is a terminal, else None."""
+    stream = sys.stderr if stream is None else stream
     if not stream.isatty():
         return None
 
     def show(done, total):
         width = 30
         filled = int(width * done / max(total, 1))
-        stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} jobs")
+        stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} {unit}")
         if done >= total:
             stream.write("\n")
         stream.flush()

@@ -231,14 +231,15 @@ def plan_pass(ext: ExtendedSystem, gamma, degree: int | None = None, rapid: int 
 def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=None, segments=None,
          order=None, tol=None, iterations=None, switching: str | None = None,
          clearance: float | None = None, samples_per_move: int = 8,
-         problem: PlanningProblem | None = None) -> PlanResult:
+         problem: PlanningProblem | None = None, progress=None) -> PlanResult:
     """Plan controls for a task of the robot file or an explicit start/goal/path.
 
     ``switching``: "blocks" (one block per stratum, the paper's decoupled case), "rapid:K" (K rounds
     of blocks per pass) or "exact" (one free nilpotent algebra over the merged fields of all strata);
     default: blocks when decoupled, else exact. ``clearance``: height to lift the free contacts during
     a swing on a higher stratum (default 0.05, 0 to disable). A start or goal with contacts lifted is
-    joined to the lowest stratum both reach by lowering/lifting moves.
+    joined to the lowest stratum both reach by lowering/lifting moves. ``progress(done, total)`` is
+    called after each segment.
 
     >>> robot = load_robot("robots/hexapod.yaml")            # doctest: +SKIP
     >>> result = plan(robot, "straight")                     # doctest: +SKIP
@@ -320,6 +321,8 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
             passes.append(PassRecord(seg + 1, it + 1, target, x.copy(), err, count))
         if err > problem.tol:
             converged = False
+        if progress is not None:
+            progress(seg + 1, n_seg)
     if up:
         execute(up, n_seg, problem.iterations + 1)
     final_error = float(np.linalg.norm(x - problem.goal))

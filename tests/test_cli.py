@@ -128,3 +128,20 @@ def test_animate_info_and_json(tmp_path):
     assert p.returncode == 0 and "strata: 37\n" in p.stdout and "up_L1_L2:" in p.stdout
     p = run("check-decoupling", "robots/coupled_walker.yaml", "--json")
     assert p.returncode == 1 and json.loads(p.stdout)["couplings"][0]["bracket"][2] == "1"
+
+
+def test_progress_bar_for_a_tracking_plan(monkeypatch, capsys):
+    """The bar is drawn on a terminal only: here stderr is a pipe, so via the API's callback."""
+    import io
+
+    from stratplan import load_robot, plan
+    from stratplan.batch import terminal_progress
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    stream = Tty()
+    plan(load_robot(ROOT / "robots/heisenberg.yaml"), "circle", progress=terminal_progress(stream, "segments"))
+    assert "8/8 segments" in stream.getvalue() and stream.getvalue().endswith("\n")
+    assert terminal_progress(io.StringIO()) is None
