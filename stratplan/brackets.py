@@ -11,7 +11,7 @@ import sympy
 
 from .lie_algebra import format_element, free_nilpotent_algebra, hall_basis
 
-__all__ = ["lie_bracket", "simplify_field", "display_field", "is_zero_field", "fields_equal", "HallFields"]
+__all__ = ["lie_bracket", "simplify_field", "display_field", "is_zero_field", "HallFields"]
 
 _SIMPLIFY_OPS = 150
 #: a bracket component with more terms than this is refused (symbolic blow-up)
@@ -72,10 +72,6 @@ def is_zero_field(v, x) -> bool:
                     return all(sympy.simplify(c) == 0 for c in comps)
                 return False
     return True
-
-
-def fields_equal(f, g, x) -> bool:
-    return is_zero_field(sympy.Matrix(f) - sympy.Matrix(g), x)
 
 
 class HallFields:
@@ -150,7 +146,3 @@ class HallFields:
 
     def label(self, i: int) -> str:
         return format_element(self.basis, i, self.input_names)
-
-    @property
-    def active(self):
-        return ~self.zero

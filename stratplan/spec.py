@@ -96,6 +96,15 @@ class _Reader:
             if required and key not in mapping:
                 raise self.err(f"{where} is missing the required key {key!r}", mapping.mark)
 
+    def member(self, name, allowed, mark, message, listing=None):
+        """Raise ``message`` with a "did you mean" hint (else the list of allowed names) unless
+        ``name`` is in ``allowed``."""
+        if name in allowed:
+            return name
+        close = difflib.get_close_matches(str(name), list(allowed), n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else (f" ({listing}: {', '.join(allowed)})" if listing else "")
+        raise self.err(message + hint, mark)
+
     def mapping(self, value, mark, what):
         if not isinstance(value, LocatedMap):
             raise self.err(f"{what} must be a mapping (key: value), got {_kind(value)}", mark)
@@ -228,7 +237,7 @@ def parse_spec(text: str, source: str = "<robot>") -> RobotSpec:
     if "legs" in doc:
         if contacts:
             raise r.err("with a leg template the contacts are the legs; remove 'contacts'", vm["contacts"])
-        template, state, state_symbols, extra = _read_legs(r, doc["legs"], vm["legs"], state, parameters,
+        template, state, state_symbols = _read_legs(r, doc["legs"], vm["legs"], state, parameters,
                                                            parameter_symbols, contacts, order)
         inputs = [f"{kind}_{leg}" for leg in template.legs for kind in template.inputs]
     else:
@@ -277,11 +286,7 @@ def parse_spec(text: str, source: str = "<robot>") -> RobotSpec:
                                   for i, (v, m) in enumerate(zip(fval, fval.marks)))
                 elif isinstance(fval, LocatedMap):
                     for k in fval:
-                        if k not in state:
-                            close = difflib.get_close_matches(str(k), state, n=1)
-                            hint = f"; did you mean {close[0]!r}?" if close else ""
-                            raise r.err(f"{what} names {k!r}, which is not a state coordinate{hint}",
-                                        fval.key_marks[k])
+                        r.member(k, state, fval.key_marks[k], f"{what} names {k!r}, which is not a state coordinate")
                     comps = tuple(r.expr(fval[s], symbols, fval.value_marks[s], f"{what}, component {s}")
                                   if s in fval else sympy.Integer(0) for s in state)
                 else:
@@ -352,7 +357,7 @@ def _read_drawing(r: _Reader, doc, symbols, contacts, template) -> dict:
 
 def _read_legs(r: _Reader, value, mark, body_state, parameters, parameter_symbols, contacts, order):
     """Parse a leg template; extends parameters, parameter_symbols and contacts in place and returns
-    (template, full state, full state symbols, None)."""
+    (template, full state, full state symbols)."""
     from .templates import LegTemplate
 
     t = r.mapping(value, mark, "legs")
@@ -430,11 +435,8 @@ def _read_legs(r: _Reader, value, mark, body_state, parameters, parameter_symbol
             field_map = r.mapping(fm[phase], fm.value_marks[phase], f"leg input {kind!r}, {phase}")
             out = {}
             for target, e in field_map.items():
-                if target not in targets:
-                    close = difflib.get_close_matches(str(target), targets, n=1)
-                    hint = f"; did you mean {close[0]!r}?" if close else f" (allowed: {', '.join(targets)})"
-                    raise r.err(f"leg input {kind!r}, {phase}: {target!r} is not a body or leg coordinate{hint}",
-                                field_map.key_marks[target])
+                r.member(target, targets, field_map.key_marks[target],
+                         f"leg input {kind!r}, {phase}: {target!r} is not a body or leg coordinate", "allowed")
                 out[target] = r.expr(e, symbols, field_map.value_marks[target], f"leg input {kind!r}, {phase}, {target}")
             parsed[phase] = out
         if parsed["stance"] is None and parsed["air"] is None:
@@ -472,7 +474,7 @@ def _read_legs(r: _Reader, value, mark, body_state, parameters, parameter_symbol
         contacts[leg] = contact_expr.subs(sub, simultaneous=True)
     template = LegTemplate(tuple(legs), tuple(coordinates), leg_parameters, inputs, template_symbols,
                            tuple(state), state_symbols, parameter_symbols, min_down, allowed_sets, order, t.mark)
-    return template, state, state_symbols, None
+    return template, state, state_symbols
 
 
 def _read_task(r: _Reader, name, value, mark, state, parameter_symbols) -> TaskSpec:
@@ -488,10 +490,7 @@ def _read_task(r: _Reader, name, value, mark, state, parameter_symbols) -> TaskS
         m = r.mapping(t[key], t.value_marks[key], f"{key} of task {name!r}")
         out = {}
         for coord, expr in m.items():
-            if coord not in state:
-                close = difflib.get_close_matches(str(coord), state, n=1)
-                hint = f"; did you mean {close[0]!r}?" if close else f" (state: {', '.join(state)})"
-                raise r.err(f"task {name!r}: {coord!r} is not a state coordinate{hint}", m.key_marks[coord])
+            r.member(coord, state, m.key_marks[coord], f"task {name!r}: {coord!r} is not a state coordinate", "state")
             syms = path_symbols if key == "path" else parameter_symbols
             out[coord] = r.expr(expr, syms, m.value_marks[coord], f"task {name!r}, {key} of {coord}")
         parts[key] = out
