@@ -138,9 +138,6 @@ def check_controllability(robot: Robot, at: dict | None = None, depth: int | Non
     if depth < 1:
         raise UsageError("--depth must be at least 1")
     touching = robot.touching(x0)
-    if not robot.strata_within(touching, 0) and not robot.strata_within(touching):
-        raise UsageError(f"no stratum of {robot.name} is defined at this point (touching contacts: "
-                         f"{', '.join(sorted(touching)) or 'none'})")
     # level by level (one more contact lifted each time) until the sum is full or all are in
     closures, done = [], set()
     for lifted in range(len(touching) + 1):
@@ -150,6 +147,9 @@ def check_controllability(robot: Robot, at: dict | None = None, depth: int | Non
                 closures.append(closure_at(robot, s, x0, depth))
         if rank([v for c in closures for v in c.vectors], robot.n) == robot.n:
             break
+    if not closures:
+        raise UsageError(f"no stratum of {robot.name} is defined at this point (touching contacts: "
+                         f"{', '.join(sorted(touching)) or 'none'})")
     allv = [v for c in closures for v in c.vectors]
     total = rank(allv, robot.n)
     missing = [describe_direction(v, robot.state) for v in complement(allv, robot.n)]

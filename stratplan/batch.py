@@ -205,7 +205,6 @@ def run_job(job: Job, out_dir: str, plots: bool = True) -> dict:
                    iterations=result.iterations, moves=len(result.moves))
         if not result.converged:
             row["message"] = f"error {result.error:.3g} above tol {result.problem.tol:g}"
-        out.mkdir(parents=True, exist_ok=True)
         atomic_write(out / "job.json", (json.dumps({"job": job.values(), "swept": job.swept,
                                                     "fingerprint": fingerprint(job)}, indent=2) + "\n").encode())
     except StratplanError as exc:
