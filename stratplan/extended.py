@@ -173,6 +173,32 @@ class ExtendedSystem:
         v[use] = vs
         return v
 
+    def fictitious_inputs_many(self, X, Xdot, degree: int | None = None):
+        """:meth:`fictitious_inputs` at many points at once (rows of X and Xdot), one batched SVD.
+
+        Returns (V, bad): V has a row per point, ``bad`` the index of the first point where the
+        fields lose rank (or are not finite), else None."""
+        n = self.robot.n
+        E = self._matrix.many(X)
+        if degree is not None:
+            E = E[:, :, self.column_degree <= degree]
+        V = np.zeros((X.shape[0], len(self.columns)))
+        with np.errstate(all="ignore"):
+            finite = np.all(np.isfinite(E), axis=(1, 2))
+            if E.shape[2] < n or not finite.all():
+                return V, int(np.argmin(finite)) if not finite.all() else 0
+            U, S, Wt = np.linalg.svd(E, full_matrices=False)
+            low = S[:, n - 1] < RANK_RTOL * np.maximum(1.0, S[:, 0])
+            if low.any():
+                return V, int(np.argmax(low))
+            coef = np.einsum("kij,ki->kj", U[:, :, :n], Xdot) / S[:, :n]
+            vs = np.einsum("kjl,kj->kl", Wt[:, :n, :], coef)
+        if degree is None:
+            V[:] = vs
+        else:
+            V[:, self.column_degree <= degree] = vs
+        return V, None
+
     def spanning_degree(self, path):
         """The smallest degree d whose fields (degree <= d) span along the path, or None.
 
@@ -210,6 +236,13 @@ class ExtendedSystem:
         text = (f"the extended system loses rank{where} (rank {rank(E.T, self.robot.n)} of {self.robot.n}, "
                 f"state {state}); missing directions: {missing}")
         return text + (". Choose another path or a higher --order" if hint else "")
+
+    def split_many(self, V):
+        """:meth:`split` for rows of V: per stratum, an array (rows, Hall basis)."""
+        out = [np.zeros((V.shape[0], d)) for d in self.block_dims]
+        for j, c in enumerate(self.columns):
+            out[c.block][:, c.element] = V[:, j]
+        return out
 
     def split(self, v):
         """Fictitious inputs per stratum, as vectors over each stratum's Hall basis."""

@@ -121,6 +121,7 @@ class FreeNilpotentLieAlgebra:
             self._projectors.append(np.linalg.pinv(cols))
         self.structure_constants = self._structure_constants()
         self.ad = np.transpose(self.structure_constants, (0, 2, 1)).copy()  # ad[i][l, j] = c_ij^l
+        self._adT = [a.T.copy() for a in self.ad]  # for row vectors: w @ adT = (ad w^T)^T
 
     # ---- tensor algebra -------------------------------------------------------------------
     def zero(self):
@@ -313,6 +314,30 @@ class FreeNilpotentLieAlgebra:
         from scipy.linalg import solve_triangular
 
         return solve_triangular(self.M(h), v, lower=True, unit_diagonal=True, check_finite=False)
+
+    def backward_rates_many(self, H, V):
+        """h' = A(h) v at many points at once (rows of H and V), without forming M(h).
+
+        Since v = sum_j h'_j Ad(e^{-h_1 B_1})...Ad(e^{-h_{j-1} B_{j-1}}) B_j and each Ad adds only
+        elements of higher degree, h'_j is read off as coordinate j of w, after which
+        w <- Ad(e^{h_j B_j}) (w - h'_j B_j) for the next j (forward substitution in M(h))."""
+        H = np.atleast_2d(np.asarray(H, float))
+        W = np.array(np.atleast_2d(V), dtype=float)
+        out = np.empty_like(W)
+        for j in range(self.dim):
+            out[:, j] = W[:, j]
+            W[:, j] = 0.0
+            if self.degrees[j] + 1 > self.k:
+                continue  # nothing of higher degree is left to move
+            h = H[:, j]
+            if not h.any():
+                continue
+            adT = self._adT[j]
+            term = W
+            for p in range(1, self.k // int(self.degrees[j]) + 1):
+                term = (term @ adT) * (h / p)[:, None]
+                W = W + term
+        return out
 
     def A(self, h):
         """The matrix A(h) = M(h)^{-1} of Eq. 7."""

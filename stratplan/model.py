@@ -13,6 +13,7 @@ import sympy
 
 from .errors import SpecError, UsageError
 from .expressions import to_number
+from .flows import cascade_depth
 from .spec import RobotSpec, load_spec
 
 __all__ = ["Stratum", "Robot", "load_robot", "build_robot", "compile_vector", "CONTACT_TOL"]
@@ -31,6 +32,19 @@ def compile_vector(exprs, symbols):
     def evaluate(x):
         return np.asarray(f(x), dtype=float).reshape(shape)
 
+    flat = []
+
+    def many(X):
+        """Values at the rows of X: an array of shape (len(X),) + shape."""
+        X = np.asarray(X, dtype=float)
+        if not flat:
+            flat.append(sympy.lambdify([list(symbols)], list(matrix), modules="numpy", cse=True, dummify=True))
+        out = np.empty((X.shape[0], len(matrix)))
+        for j, value in enumerate(flat[0](X.T)):
+            out[:, j] = value
+        return out.reshape((X.shape[0],) + shape)
+
+    evaluate.many = many
     return evaluate
 
 
@@ -50,6 +64,7 @@ class Stratum:
     _matrix_fn: object = field(default=None, repr=False)
     _field_fns: list = field(default_factory=list, repr=False)
     constant: list = field(default_factory=list, repr=False)  # constant[i]: field i does not depend on x
+    cascade: list = field(default_factory=list, repr=False)  # cascade[i]: its depth (stratplan.flows) or None
 
     @property
     def m(self) -> int:
@@ -106,6 +121,7 @@ class Robot:
         stratum._matrix_fn = compile_vector(sympy.Matrix.hstack(*fields), self.x)
         stratum._field_fns = [compile_vector(g, self.x) for g in fields]
         stratum.constant = [not (g.free_symbols & set(self.x)) for g in fields]
+        stratum.cascade = [cascade_depth(g, self.x) for g in fields]
         stratum._spec_mark = st.mark
         self._built[frozenset(st.contacts)] = stratum
         return stratum

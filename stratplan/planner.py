@@ -13,6 +13,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from .chebyshev import NODE_COUNTS, cumulative_integral, resolved
+from .chebyshev import nodes as cheb_nodes
 from .errors import PlanningError, UsageError
 from .extended import ExtendedSystem, merged_block, stratum_block
 from .model import Robot
@@ -187,10 +189,51 @@ def _order_text(orders: dict) -> str:
     return str(values.pop()) if len(values) == 1 else ", ".join(f"{k}={v}" for k, v in orders.items())
 
 
-def backward_coordinates(ext: ExtendedSystem, gamma, degree: int | None = None) -> list:
+def backward_coordinates(ext: ExtendedSystem, gamma, degree: int | None = None, method: str = "spectral") -> list:
     """h(1) per stratum: integrate h' = A(h) v (Eq. 7) with the fictitious inputs v(t) of Eq. 4
     along gamma (on the fields of degree <= ``degree``); every coordinate is integrated, also those
-    whose input is zero."""
+    whose input is zero.
+
+    ``method="spectral"`` (default): v is sampled at Chebyshev nodes (17, 33, ... until resolved) and
+    h is found by Picard sweeps of spectral quadrature. The rate of a degree-d coordinate depends only
+    on coordinates of lower degree (nilpotency), so sweep d makes degree d exact and k sweeps give
+    h(1) to the quadrature's accuracy. If no node count resolves v and the rates, or with
+    ``method="ode"``, h' = A(h) v is integrated with DOP853."""
+    if method == "spectral":
+        h = _spectral_coordinates(ext, gamma, degree)
+        if h is not None:
+            return h
+    elif method != "ode":
+        raise ValueError(f"method must be 'spectral' or 'ode', not {method!r}")
+    return _ode_coordinates(ext, gamma, degree)
+
+
+def _spectral_coordinates(ext: ExtendedSystem, gamma, degree):
+    algebras = ext.algebras
+    for N in NODE_COUNTS:
+        t = cheb_nodes(N)
+        X = np.array([gamma.point(s) for s in t])
+        Xdot = np.array([gamma.velocity(s) for s in t])
+        V, bad = ext.fictitious_inputs_many(X, Xdot, degree)
+        if bad is not None:
+            raise PlanningError(ext.rank_message(X[bad], float(t[bad])))
+        if not resolved(V):
+            continue
+        out = []
+        for alg, Vb in zip(algebras, ext.split_many(V)):
+            H = np.zeros_like(Vb)
+            for _ in range(alg.k):
+                R = alg.backward_rates_many(H, Vb)
+                H = cumulative_integral(R)
+            if not resolved(R):
+                break
+            out.append(H[-1].copy())
+        else:
+            return out
+    return None
+
+
+def _ode_coordinates(ext: ExtendedSystem, gamma, degree):
     dims = ext.block_dims
     offsets = np.cumsum([0] + dims)
     algebras = ext.algebras

@@ -1,8 +1,8 @@
 """Replay of a control sequence on the true stratified equations.
 
 Each move holds one input constant for its duration on its stratum: x' = g_{S, input}(x) u. Fields
-that do not depend on the state are integrated exactly; the others with scipy's DOP853 at tight
-tolerances. This is the ground truth every plan is judged by.
+that do not depend on the state are integrated exactly, cascades (:mod:`stratplan.flows`) by nested
+spectral quadrature, and the others with scipy's DOP853 at tight tolerances. This is the ground truth every plan is judged by.
 """
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .errors import PlanningError
+from .flows import cascade_flow
 from .model import CONTACT_TOL
 
 __all__ = ["ReplayResult", "replay_moves", "RTOL", "ATOL", "MAX_EVALUATIONS"]
@@ -72,10 +73,13 @@ def replay_moves(robot, start, moves, samples_per_move: int = 0, t0: float = 0.0
         u, dur = float(mv.amplitude), float(mv.duration)
         ts = np.linspace(0.0, dur, samples_per_move + 1)[1:] if samples_per_move else np.array([dur])
         with np.errstate(all="ignore"):
+            xs = None
             if stratum.constant[j]:
                 g = stratum.field_vector(j, x)
                 xs = x[None, :] + (u * ts)[:, None] * g[None, :]
-            else:
+            elif stratum.cascade[j] is not None and dur > 0:
+                xs = cascade_flow(stratum._field_fns[j].many, stratum.cascade[j], x, u, dur, ts / dur)
+            if xs is None:
                 try:
                     sol = solve_ivp(_counted(lambda _t, y: u * stratum.field_vector(j, y)), (0.0, dur), x,
                                     method="DOP853", rtol=RTOL, atol=ATOL, t_eval=ts)
