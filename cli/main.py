@@ -67,6 +67,7 @@ def check_controllability_cmd(robot, at, param, depth, as_json):
     with _about(robot):
         model = load_robot(robot, _params(param))
         rep = check_controllability(model, _numbers(at, "--at"), depth)
+    model.save_cache()
     if as_json:
         click.echo(json.dumps(rep.to_dict(), indent=2))
     else:
@@ -93,6 +94,7 @@ def check_decoupling_cmd(robot, param, as_json):
     with _about(robot):
         model = load_robot(robot, _params(param))
         rep = check_decoupling(model)
+    model.save_cache()
     if as_json:
         click.echo(json.dumps(rep.to_dict(), indent=2))
     else:
@@ -147,6 +149,7 @@ def plan_cmd(robot, task, start, goal, path, segments, order, tol, iterations, s
                           goal=parse_assignments(goal, "--goal"), path=parse_assignments(path, "--path"),
                           segments=segments, order=order, tol=tol, iterations=iterations, switching=switching,
                           clearance=clearance, progress=None if quiet else terminal_progress(unit="segments"))
+    model.save_cache()
     out_dir = out if out is not None else default_out_dir(result)
     write_outputs(result, out_dir, plots=not no_plots, animate=animate)
     if not quiet:

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import sympy
 
-from .brackets import HallFields, display_field, is_zero_field, lie_bracket
+from .brackets import HallFields, bracket_is_zero, display_field, lie_bracket
 from .errors import UsageError
 from .model import Robot, compile_vector
 
@@ -100,7 +100,8 @@ def closure_at(robot: Robot, stratum, x0, depth: int) -> StratumClosure:
     degree by degree up to ``depth``. Stops early, with the closure complete, when the rank is full,
     when a whole degree vanishes (nilpotent), or when a degree adds no direction at x0 nor at random
     points (the distribution spanned so far is then involutive there)."""
-    hf = HallFields(stratum.fields, robot.x, depth, stratum.inputs, upto=1)
+    hf = HallFields(stratum.fields, robot.x, depth, stratum.inputs, upto=1, memo=robot.cache,
+                    memo_key=tuple((stratum.name, i) for i in stratum.inputs))
     generic = np.random.default_rng(3).uniform(-1.1, 1.1, size=(3, robot.n))
     vectors, at_generic, count, complete, d = [], [[] for _ in generic], 0, False, 1
     ranks = (0, (0,) * len(generic))
@@ -222,7 +223,7 @@ def check_decoupling(robot: Robot, strata=None) -> DecouplingReport:
         for sb, ib, gb in owned[i + 1:]:
             if sa == sb:
                 continue
-            br = lie_bracket(ga, gb, robot.x)
-            if not is_zero_field(br, robot.x):
+            if not bracket_is_zero(ga, gb, robot.x, robot.cache, (sa, ia, sb, ib)):
+                br = lie_bracket(ga, gb, robot.x)
                 couplings.append((sa, ia, sb, ib, [str(e) for e in display_field(br)]))
     return DecouplingReport(robot.name, owners, couplings)

@@ -200,6 +200,7 @@ def run_job(job: Job, out_dir: str, plots: bool = True) -> dict:
         result = plan(robot, job.task or None, start=parse_assignments(job.start, "start"),
                       goal=parse_assignments(job.goal, "goal"), path=parse_assignments(job.path, "path"),
                       segments=int(job.segments) if job.segments else None, order=order)
+        robot.save_cache()
         write_outputs(result, out, plots=plots)
         row.update(status="ok" if result.converged else "not-converged", error=f"{result.error:.6g}",
                    iterations=result.iterations, moves=len(result.moves))

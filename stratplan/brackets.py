@@ -11,7 +11,7 @@ import sympy
 
 from .lie_algebra import format_element, free_nilpotent_algebra, hall_basis
 
-__all__ = ["lie_bracket", "simplify_field", "display_field", "is_zero_field", "HallFields"]
+__all__ = ["lie_bracket", "simplify_field", "display_field", "is_zero_field", "bracket_is_zero", "HallFields"]
 
 _SIMPLIFY_OPS = 150
 #: a bracket component with more terms than this is refused (symbolic blow-up)
@@ -74,14 +74,27 @@ def is_zero_field(v, x) -> bool:
     return True
 
 
+def bracket_is_zero(f, g, x, memo=None, key=None) -> bool:
+    """Whether [f, g] vanishes identically; memoised in ``memo`` under ``key`` (a
+    :class:`~stratplan.cache.SymbolicCache` and a name for the pair) when both are given."""
+    if memo is None or key is None:
+        return is_zero_field(lie_bracket(f, g, x), x)
+    return memo.get("bracket_zero", key, lambda: is_zero_field(lie_bracket(f, g, x), x))
+
+
 class HallFields:
     """The P. Hall basis of a stratum's inputs up to degree k, evaluated as vector fields.
 
     Degrees are computed on demand (:meth:`extend_to`), so analysis can stop early.
     """
 
-    def __init__(self, fields, x, k: int, input_names, upto: int | None = None, reuse=None):
+    def __init__(self, fields, x, k: int, input_names, upto: int | None = None, reuse=None, memo=None,
+                 memo_key=None):
         self.x = list(x)
+        # memo (a SymbolicCache) and memo_key (a name for these generators, e.g. their stratum and
+        # inputs): the fields of element i are stored under (memo_key, i), valid for any k
+        self.memo = memo if memo is not None else (reuse.memo if reuse is not None else None)
+        self.memo_key = memo_key if memo_key is not None else (reuse.memo_key if reuse is not None else None)
         self.k = k
         self.generators = [sympy.Matrix(f) for f in fields]
         self.basis = hall_basis(len(self.generators), min(k, upto) if upto is not None else k)
@@ -108,8 +121,6 @@ class HallFields:
         more than :data:`MAX_BRACKET_TERMS` terms, or more than :data:`BRACKET_BUDGET_SECONDS`)."""
         import time
 
-        from .errors import PlanningError
-
         started = time.perf_counter()
         degree = min(degree, self.k)
         if len(self.basis) < len(hall_basis(len(self.generators), degree)):
@@ -119,22 +130,32 @@ class HallFields:
         for b in self.basis:
             if b.degree <= self.computed_degree or b.degree > degree:  # done, or not asked for
                 continue
-            if b.is_generator:
-                v = self.generators[b.generator]
-            elif self.zero[b.left] or self.zero[b.right]:
-                self.zero[b.index] = True
-                continue
+            if self.memo is not None and self.memo_key is not None:
+                v, zero = self.memo.get("hall", (self.memo_key, b.index), lambda: self._element(b, started))
             else:
-                v = lie_bracket(self.fields[b.left], self.fields[b.right], self.x)
-                terms = max(len(e.args) if e.is_Add else 1 for e in v)
-                if terms > MAX_BRACKET_TERMS or time.perf_counter() - started > BRACKET_BUDGET_SECONDS:
-                    raise PlanningError(
-                        f"the Lie brackets of degree {b.degree} of {', '.join(self.input_names)} grow too "
-                        f"large ({terms} terms, {time.perf_counter() - started:.0f} s); lower --order or "
-                        "--depth, or simplify the fields")
-            self.fields[b.index] = v
-            self.zero[b.index] = is_zero_field(v, self.x)
+                v, zero = self._element(b, started)
+            self.fields[b.index], self.zero[b.index] = v, zero
         self.computed_degree = max(self.computed_degree, min(degree, self.k))
+
+    def _element(self, b, started):
+        """(field, vanishes) of the Hall element b, from the fields of its children."""
+        import time
+
+        from .errors import PlanningError
+
+        if b.is_generator:
+            v = self.generators[b.generator]
+        elif self.zero[b.left] or self.zero[b.right]:
+            return None, True
+        else:
+            v = lie_bracket(self.fields[b.left], self.fields[b.right], self.x)
+            terms = max(len(e.args) if e.is_Add else 1 for e in v)
+            if terms > MAX_BRACKET_TERMS or time.perf_counter() - started > BRACKET_BUDGET_SECONDS:
+                raise PlanningError(
+                    f"the Lie brackets of degree {b.degree} of {', '.join(self.input_names)} grow too "
+                    f"large ({terms} terms, {time.perf_counter() - started:.0f} s); lower --order or "
+                    "--depth, or simplify the fields")
+        return v, is_zero_field(v, self.x)
 
     def indices_of_degree(self, d: int):
         return [b.index for b in self.basis if b.degree == d]

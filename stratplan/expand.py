@@ -1,7 +1,6 @@
 """``stratplan expand``: the explicit robot file (every stratum listed) equivalent to a leg template."""
 from __future__ import annotations
 
-import sympy
 import yaml
 
 from .spec import RobotSpec

@@ -64,7 +64,8 @@ def block_hall_fields(robot, block: Block) -> HallFields:
     if have is None or have.k < block.order:
         fields = [robot.stratum(s).fields[robot.stratum(s).inputs.index(i)] for s, i in block.generators]
         single = len({s for s, _ in block.generators}) == 1
-        have = HallFields(fields, robot.x, block.order, block.labels(single), reuse=have)
+        have = HallFields(fields, robot.x, block.order, block.labels(single), reuse=have, memo=robot.cache,
+                         memo_key=block.generators)
         cache[key] = have
     return have if have.k == block.order else have.truncated(block.order)
 
@@ -115,6 +116,21 @@ def field_relations(hf: HallFields, n: int, seed: int = 11) -> dict:
     return out
 
 
+def _first_equal(fields, robot):
+    """For each field, the index of the first equal one (itself if none), comparing fingerprints at
+    random points (the same test as :func:`~stratplan.brackets.is_zero_field`)."""
+    finger = compile_vector(sympy.Matrix.hstack(*fields), robot.x)
+    with np.errstate(all="ignore"):
+        prints = np.array([finger(p) for p in _sample_points(robot.n)])  # (pts, n, cols)
+    first = []
+    for j in range(len(fields)):
+        same = next((i for i in sorted(set(first))
+                     if np.allclose(prints[:, :, i], prints[:, :, j], rtol=1e-10, atol=1e-10)
+                     and np.all(np.isfinite(prints[:, :, j]))), j)
+        first.append(same)
+    return first
+
+
 class ExtendedSystem:
     """Extended fields of a list of blocks (strata, or merged strata), compiled for numeric use."""
 
@@ -128,28 +144,27 @@ class ExtendedSystem:
             for i in range(len(hf.basis)):
                 if not hf.zero[i]:
                     candidates.append((b, i, hf.fields[i]))
-        # merge equal fields: compare fingerprints at random points (the same test as is_zero_field)
-        finger = compile_vector(sympy.Matrix.hstack(*[c[2] for c in candidates]), robot.x)
-        with np.errstate(all="ignore"):
-            prints = np.array([finger(p) for p in _sample_points(robot.n)])  # (pts, n, cols)
+        # merge equal fields (the first of each kind is kept)
+        fields = [c[2] for c in candidates]
+        key = tuple((b.generators, b.order) for b in self.blocks)
+        first = robot.cache.get("equal_fields", key, lambda: _first_equal(fields, robot))
         columns, kept = [], []
         self.merged = {}  # (block, element) -> column label it was merged into
         for j, (b, i, _) in enumerate(candidates):
-            label = f"{self.blocks[b].name}:{self.hall[b].label(i)}"
-            same = next((c for c, kj in zip(columns, kept)
-                         if np.allclose(prints[:, :, kj], prints[:, :, j], rtol=1e-10, atol=1e-10)
-                         and np.all(np.isfinite(prints[:, :, j]))), None)
-            if same is not None:
-                self.merged[(b, i)] = same.label
+            if first[j] != j:
+                b0, i0, _ = candidates[first[j]]
+                self.merged[(b, i)] = f"{self.blocks[b0].name}:{self.hall[b0].label(i0)}"
                 continue
-            columns.append(ExtendedColumn(b, i, label))
+            columns.append(ExtendedColumn(b, i, f"{self.blocks[b].name}:{self.hall[b].label(i)}"))
             kept.append(j)
         self.columns = columns
         self.column_degree = np.array([self.hall[c.block].basis[c.element].degree for c in columns])
         self.max_degree = int(self.column_degree.max())
         self._matrix = compile_vector(sympy.Matrix.hstack(*[candidates[j][2] for j in kept]), robot.x)
         self.block_dims = [len(hf.basis) for hf in self.hall]
-        self.reductions = [field_relations(hf, robot.n) for hf in self.hall]
+        self.reductions = [robot.cache.get("relations", (b.generators, b.order),
+                                           lambda hf=hf: field_relations(hf, robot.n))
+                           for b, hf in zip(self.blocks, self.hall)]
 
     @property
     def algebras(self):

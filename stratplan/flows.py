@@ -12,9 +12,8 @@ field of depth 0 flows in a straight line, exactly. Fields with a cycle among th
 from __future__ import annotations
 
 import numpy as np
-import sympy
 
-from .chebyshev import NODE_COUNTS, cumulative_integral, interpolate, nodes, resolved
+from .chebyshev import NODE_COUNTS, cumulative_integral, interpolate, resolved
 
 __all__ = ["cascade_depth", "cascade_flow"]
 

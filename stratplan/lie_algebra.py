@@ -132,15 +132,15 @@ class FreeNilpotentLieAlgebra:
         t[0][0] = 1.0
         return t
 
-    def multiply(self, x, y):
-        """Product in the truncated tensor algebra."""
+    def multiply(self, x, y, top: int | None = None):
+        """Product in the truncated tensor algebra (levels above ``top`` are left zero)."""
+        top = self.k if top is None else top
         out = self.zero()
-        for a in range(self.k + 1):
+        for a in range(top + 1):
             if not x[a].any():
                 continue
-            for b in range(self.k + 1 - a):
-                if y[b].any():
-                    out[a + b] += np.outer(x[a], y[b]).ravel()
+            for b in range(top + 1 - a):
+                out[a + b] += np.outer(x[a], y[b]).ravel()
         return out
 
     def _expand(self, b: HallElement):
@@ -181,15 +181,17 @@ class FreeNilpotentLieAlgebra:
                 out[d] = out[d] + power[d] / factorial(n)
         return out
 
-    def log(self, g):
-        """log of a group-like tensor with constant term 1: sum (-1)^{n+1} (g-1)^n / n."""
+    def log(self, g, top: int | None = None):
+        """log of a group-like tensor with constant term 1: sum (-1)^{n+1} (g-1)^n / n (levels up
+        to ``top``; the others are left zero)."""
+        top = self.k if top is None else top
         y = [lvl.copy() for lvl in g]
         y[0] = y[0] - 1.0
         out, power = self.zero(), self.one()
-        for n in range(1, self.k + 1):
-            power = self.multiply(power, y)
+        for n in range(1, top + 1):
+            power = self.multiply(power, y, top)
             sign = 1.0 if n % 2 else -1.0
-            for d in range(self.k + 1):
+            for d in range(top + 1):
                 out[d] = out[d] + sign * power[d] / n
         return out
 
@@ -241,9 +243,14 @@ class FreeNilpotentLieAlgebra:
                 g = self.multiply(g, self.exp_element(i, g_coords[i]))
         return g
 
-    def first_kind(self, g):
-        """Coordinates of the first kind: ``g = exp(sum c_i B_i)``."""
-        return self.tensor_to_lie(self.log(g))
+    def first_kind(self, g, degree: int | None = None):
+        """Coordinates of the first kind: ``g = exp(sum c_i B_i)`` (with ``degree``: only those of
+        that degree are computed, the others are 0)."""
+        if degree is None:
+            return self.tensor_to_lie(self.log(g))
+        c = np.zeros(self.dim)
+        c[self._by_degree[degree]] = self._projectors[degree] @ self.log(g, degree)[degree]
+        return c
 
     def to_backward(self, g):
         """Backward coordinates of a group element, peeling off B_1 first (from the right)."""

@@ -13,6 +13,7 @@ import sympy
 
 from .errors import SpecError, UsageError
 from .expressions import to_number
+from .cache import SymbolicCache
 from .flows import cascade_depth
 from .spec import RobotSpec, load_spec
 
@@ -23,24 +24,31 @@ CONTACT_TOL = 1e-9
 
 
 def compile_vector(exprs, symbols):
-    """Numeric function x -> np.ndarray for a list (or Matrix) of sympy expressions."""
+    """Numeric function x -> np.ndarray for a list (or Matrix) of sympy expressions.
+
+    Compiled on first use (many compiled functions are never called). The symbols are renamed
+    ``_x0, _x1, ...`` first: the names of a robot file cannot begin with an underscore, so the
+    generated code never meets a user's name. ``f.many(X)`` evaluates at the rows of X at once."""
     matrix = sympy.Matrix(exprs)
     shape = matrix.shape
-    # dummify: the generated code never uses the user's names, so no name can collide with it
-    f = sympy.lambdify([list(symbols)], matrix, modules="numpy", cse=True, dummify=True)
+    compiled = {}
+
+    def code(kind):
+        if kind not in compiled:
+            dummies = [sympy.Symbol(f"_x{i}") for i in range(len(symbols))]
+            body = matrix.xreplace(dict(zip(symbols, dummies)))
+            body = body if kind == "matrix" else list(body)
+            compiled[kind] = sympy.lambdify([dummies], body, modules="numpy", cse=True, dummify=False)
+        return compiled[kind]
 
     def evaluate(x):
-        return np.asarray(f(x), dtype=float).reshape(shape)
-
-    flat = []
+        return np.asarray(code("matrix")(x), dtype=float).reshape(shape)
 
     def many(X):
         """Values at the rows of X: an array of shape (len(X),) + shape."""
         X = np.asarray(X, dtype=float)
-        if not flat:
-            flat.append(sympy.lambdify([list(symbols)], list(matrix), modules="numpy", cse=True, dummify=True))
         out = np.empty((X.shape[0], len(matrix)))
-        for j, value in enumerate(flat[0](X.T)):
+        for j, value in enumerate(code("flat")(X.T)):
             out[:, j] = value
         return out.reshape((X.shape[0],) + shape)
 
@@ -82,8 +90,10 @@ class Stratum:
 class Robot:
     """A robot model: state, contacts, strata and tasks, with parameters substituted."""
 
-    def __init__(self, spec: RobotSpec, parameters: dict):
+    def __init__(self, spec: RobotSpec, parameters: dict, cache: SymbolicCache | None = None):
         self.spec = spec
+        #: memo of the symbolic work (:mod:`stratplan.cache`); ``save_cache()`` writes it to disk
+        self.cache = cache if cache is not None else SymbolicCache()
         self.source = spec.source
         self.name = spec.name
         self.description = spec.description
@@ -115,7 +125,7 @@ class Robot:
             raise SpecError(f"stratum {st.name!r} has no fields (no input acts there); give its legs a "
                             "stance or air field, or disallow it", self.source, *st.mark)
         subs = self.subs
-        fields = [sympy.Matrix([c.subs(subs) for c in comps]) for comps in st.fields.values()]
+        fields = [sympy.Matrix([c.xreplace(subs) for c in comps]) for comps in st.fields.values()]
         stratum = Stratum(st.name, index, tuple(st.contacts), tuple(st.fields), fields,
                           st.order if st.order is not None else self.spec.order)
         stratum._matrix_fn = compile_vector(sympy.Matrix.hstack(*fields), self.x)
@@ -186,6 +196,10 @@ class Robot:
             return {}
         return dict(zip(self._contact_names, self._contact_fn(np.asarray(x, float)).ravel()))
 
+    def save_cache(self) -> bool:
+        """Store the symbolic work done so far in the disk cache (if the robot has one)."""
+        return self.cache.save()
+
     def touching(self, x, tol: float = CONTACT_TOL) -> frozenset:
         """The contacts whose expression is 0 (within tol) at x."""
         return frozenset(c for c, v in self.contact_values(x).items() if abs(v) <= tol)
@@ -216,21 +230,25 @@ class Robot:
     # ---- load-time check ----------------------------------------------------------------------
     def _check_fields_keep_contacts(self, s):
         """Every field of a stratum keeps that stratum's contacts touching: L_g c = 0 where c = 0."""
+        if s.contacts:
+            self.cache.get("keeps_contacts", s.name, lambda: self._fields_keep_contacts(s))
+
+    def _fields_keep_contacts(self, s):
         rng = np.random.default_rng(12345)
         if s.contacts:
             cs = [self.contacts[c] for c in s.contacts]
             c_fn = compile_vector(cs, self.x)
             jac_fn = compile_vector(sympy.Matrix(cs).jacobian(self.x), self.x)
-            derivs = [compile_vector(sympy.Matrix(cs).jacobian(self.x) * g, self.x) for g in s.fields]
+            derivs = compile_vector(sympy.Matrix(cs).jacobian(self.x) * sympy.Matrix.hstack(*s.fields), self.x)
             points = [_project_onto(c_fn, jac_fn, rng.uniform(-0.8, 0.8, self.n)) for _ in range(6)]
             points = [p for p in points if p is not None]
             if not points:
                 raise SpecError(f"the contacts {', '.join(s.contacts)} of stratum {s.name!r} cannot all "
                                 "be 0 at once; check the contact expressions", self.source)
-            for name, d in zip(s.inputs, derivs):
-                for p in points:
-                    with np.errstate(all="ignore"):
-                        val = d(p).ravel()
+            for p in points:
+                with np.errstate(all="ignore"):
+                    rates = derivs(p)  # (contacts, inputs): L_g c
+                for name, val in zip(s.inputs, rates.T):
                     bad = [c for c, v in zip(s.contacts, val) if np.isfinite(v) and abs(v) > 1e-7]
                     if bad:
                         raise SpecError(
@@ -253,17 +271,25 @@ def _project_onto(c_fn, jac_fn, x, iterations=50):
     return None
 
 
-def build_robot(spec: RobotSpec, params: dict | None = None) -> Robot:
-    """Robot model from a spec, with parameter overrides ``{name: number}``."""
+def build_robot(spec: RobotSpec, params: dict | None = None, cache: bool | str | Path = False) -> Robot:
+    """Robot model from a spec, with parameter overrides ``{name: number}``.
+
+    ``cache``: False (default here) keeps the symbolic memo in memory only; True uses the disk
+    cache in :func:`stratplan.cache.cache_directory`; a path uses that folder."""
     values = dict(spec.parameters)
     for k, v in (params or {}).items():
         if k not in spec.parameters:
             known = ", ".join(spec.parameters) or "none"
             raise UsageError(f"unknown parameter {k!r} for {spec.name} (parameters: {known})")
         values[k] = v if isinstance(v, sympy.Basic) else to_number(v, f"parameter {k!r}")
-    return Robot(spec, values)
+    memo = SymbolicCache.for_robot(spec.digest, spec.name, values,
+                                   None if cache is True else Path(cache) if cache else None, bool(cache))
+    return Robot(spec, values, memo)
 
 
-def load_robot(path, params: dict | None = None) -> Robot:
-    """Load a robot file (``params`` overrides its parameters), e.g. ``load_robot("robots/hexapod.yaml")``."""
-    return build_robot(load_spec(Path(path)), params)
+def load_robot(path, params: dict | None = None, cache: bool | str | Path = True) -> Robot:
+    """Load a robot file (``params`` overrides its parameters), e.g. ``load_robot("robots/hexapod.yaml")``.
+
+    The symbolic preparation is memoised on disk by default (``cache=False`` to keep it in memory,
+    or a folder); call ``robot.save_cache()`` after the work to store what was computed."""
+    return build_robot(load_spec(Path(path)), params, cache)

@@ -110,9 +110,9 @@ def synthesize_moves(algebra: FreeNilpotentLieAlgebra, h, reduction=None, correc
     word = merge_moves(word)
     if correct:
         target = algebra.from_backward(h)
-        produced = algebra.moves_to_group(word)
+        undo = algebra.moves_to_group(invert_word(word))  # the inverse of what the moves produce
         for d in range(1, algebra.k + 1):
-            residual = algebra.first_kind(algebra.multiply(algebra.inverse(produced), target))
+            residual = algebra.first_kind(algebra.multiply(undo, target), degree=d)
             residual = _reduced(algebra, residual, reduction)
             extra = []
             for i in algebra.elements_of_degree(d):
@@ -120,6 +120,6 @@ def synthesize_moves(algebra: FreeNilpotentLieAlgebra, h, reduction=None, correc
                     extra += word_for(algebra, i, residual[i])
             if extra:
                 extra = merge_moves(extra)
-                produced = algebra.multiply(produced, algebra.moves_to_group(extra))
+                undo = algebra.multiply(algebra.moves_to_group(invert_word(extra)), undo)
                 word = merge_moves(word + extra)
     return [Move(g, a) for g, a in word]

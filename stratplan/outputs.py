@@ -12,8 +12,6 @@ import os
 import tempfile
 from pathlib import Path
 
-import numpy as np
-
 from .errors import UsageError
 
 __all__ = ["controls_csv", "trajectory_csv", "summary", "write_outputs", "atomic_write", "default_out_dir"]

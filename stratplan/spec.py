@@ -5,6 +5,8 @@ line and column, what is wrong and how to fix it.
 """
 from __future__ import annotations
 
+import hashlib
+
 import difflib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -70,6 +72,7 @@ class RobotSpec:
     parameter_symbols: dict = field(default_factory=dict)
     template: object = None  # a LegTemplate when the file describes legs instead of strata
     drawing: dict = field(default_factory=dict)  # contact -> (x expr, y expr) for the animation
+    digest: str = ""  # sha256 of the file's text (names the symbolic cache)
 
     @property
     def symbols(self) -> dict:
@@ -316,7 +319,8 @@ def parse_spec(text: str, source: str = "<robot>") -> RobotSpec:
             tasks[tname] = _read_task(r, tname, tval, tmap.value_marks[tname], state, parameter_symbols)
 
     return RobotSpec(source, name, description, parameters, tuple(state), contacts, order, strata,
-                     tasks, tuple(inputs), tuple(state_symbols), parameter_symbols, template, drawing)
+                     tasks, tuple(inputs), tuple(state_symbols), parameter_symbols, template, drawing,
+                     hashlib.sha256(text.encode("utf-8")).hexdigest())
 
 
 def _read_drawing(r: _Reader, doc, symbols, contacts, template) -> dict:

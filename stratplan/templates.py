@@ -100,14 +100,25 @@ class LegTemplate:
         """input name -> field (tuple over the full state) on the stratum with ``down`` legs down."""
         fields = {}
         for leg in self.legs:
-            subs = self.leg_subs(leg)
             for kind, forms in self.inputs.items():
-                form = forms["stance"] if leg in down else forms["air"]
-                if form is None:
-                    continue
+                comps = self._leg_field(leg, kind, "stance" if leg in down else "air")
+                if comps is not None:
+                    fields[f"{kind}_{leg}"] = comps
+        return fields
+
+    def _leg_field(self, leg, kind, form_name):
+        """The field of input ``kind`` of ``leg`` in stance or air (each built once)."""
+        memo = self.__dict__.setdefault("_leg_fields", {})
+        key = (leg, kind, form_name)
+        if key not in memo:
+            form = self.inputs[kind][form_name]
+            if form is None:
+                memo[key] = None
+            else:
+                subs = self.leg_subs(leg)
                 comps = [sympy.Integer(0)] * len(self.state)
                 for target, e in form.items():
                     name = f"{target}_{leg}" if target in self.coordinates else target
                     comps[self.state.index(name)] = e.subs(subs, simultaneous=True)
-                fields[f"{kind}_{leg}"] = tuple(comps)
-        return fields
+                memo[key] = tuple(comps)
+        return memo[key]

@@ -9,14 +9,12 @@ where it does not, no clearance is added and a note says so.
 """
 from __future__ import annotations
 
-from functools import lru_cache
-
 import numpy as np
 import sympy
 
-from .brackets import is_zero_field, lie_bracket
+from .brackets import bracket_is_zero
 from .errors import PlanningError
-from .model import CONTACT_TOL, compile_vector
+from .model import compile_vector
 
 __all__ = ["lift_input", "lower_contacts", "lift_to", "add_clearance", "DEFAULT_CLEARANCE"]
 
@@ -52,7 +50,7 @@ def _commutes(robot, stratum, i, j):
     key = ("comm", stratum.name, min(i, j), max(i, j))
     cache = _cache(robot)
     if key not in cache:
-        cache[key] = i == j or is_zero_field(lie_bracket(stratum.fields[i], stratum.fields[j], robot.x), robot.x)
+        cache[key] = i == j or bracket_is_zero(stratum.fields[i], stratum.fields[j], robot.x, robot.cache, key)
     return cache[key]
 
 

@@ -12,6 +12,12 @@ settings.register_profile("ci", derandomize=True, phases=[Phase.explicit, Phase.
 if os.environ.get("CI"):
     settings.load_profile("ci")
 
+# the disk cache of symbolic work goes to a folder of this test session, never the user's
+if "STRATPLAN_CACHE" not in os.environ:
+    import tempfile
+
+    os.environ["STRATPLAN_CACHE"] = tempfile.mkdtemp(prefix="stratplan-test-cache-")
+
 from independent_replay import contact_values, replay_controls, stratum_contacts
 
 ROOT = Path(__file__).resolve().parents[1]
