@@ -229,15 +229,30 @@ class ExtendedSystem:
     def rank_failure(self, path, samples: int = 21, degree: int | None = None):
         """First (t, x) in a grid on [0, 1] where the fields (of degree <= ``degree``) do not span
         at path(t), or None."""
+        memo = self.__dict__.setdefault("_rank_memo", {})
+        key = (id(path), samples, degree)
+        if key in memo and memo[key][0] is path:
+            return memo[key][1]
+        if len(memo) > 64:
+            memo.clear()
         use = slice(None) if degree is None else self.column_degree <= degree
-        for t in np.linspace(0.0, 1.0, samples):
-            x = path.point(t)
-            with np.errstate(all="ignore"):
-                E = self.matrix(x)[:, use]
-                s = np.linalg.svd(E, compute_uv=False) if np.all(np.isfinite(E)) else None
-            if s is None or len(s) < self.robot.n or s[self.robot.n - 1] < RANK_RTOL * max(1.0, s[0]):
-                return float(t), x
-        return None
+        ts = np.linspace(0.0, 1.0, samples)
+        X = path.points(ts)
+        n = self.robot.n
+        with np.errstate(all="ignore"):
+            E = self._matrix.many(X)[:, :, use]
+            bad = ~np.all(np.isfinite(E), axis=(1, 2))
+            if E.shape[2] < n:
+                bad[:] = True
+            else:
+                S = np.linalg.svd(np.where(bad[:, None, None], 0.0, E), compute_uv=False)
+                bad |= S[:, n - 1] < RANK_RTOL * np.maximum(1.0, S[:, 0])
+        failure = None
+        if bad.any():
+            k = int(np.argmax(bad))
+            failure = float(ts[k]), X[k]
+        memo[key] = (path, failure)
+        return failure
 
     def rank_message(self, x, t=None, hint: bool = True) -> str:
         from .analysis import complement, describe_direction, rank

@@ -61,5 +61,7 @@ def cascade_flow(field, depth: int, x0, u: float, duration: float, s):
             R = scale * field(X).reshape(N, -1)
             X = x0[None, :] + cumulative_integral(R)
         if resolved(R):
-            return interpolate(X, s)
+            out = interpolate(X, s)
+            out[np.asarray(s) == 1.0] = X[-1]  # the last node is the end of the move
+            return out
     return None

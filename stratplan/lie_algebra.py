@@ -13,8 +13,8 @@ The P. Hall basis is built degree by degree (paper Section 2, rule 3); inside on
 elements are ordered by the pair (index of B_i, index of B_j). For m = 2 and degree 4 this gives
 X, Y, [X,Y], [X,[X,Y]], [Y,[X,Y]], [X,[X,[X,Y]]], [Y,[X,[X,Y]]], [Y,[Y,[X,Y]]].
 
-Elements of the truncated tensor algebra are lists of numpy arrays, one per level 0..k; level d
-holds the coefficients of the m**d words of length d in lexicographic order.
+Elements of the truncated tensor algebra are flat numpy arrays; the slice ``level(d)`` holds the
+coefficients of the m**d words of length d in lexicographic order.
 """
 from __future__ import annotations
 
@@ -111,6 +111,9 @@ class FreeNilpotentLieAlgebra:
         self.dim = len(self.basis)
         self.degrees = np.array([b.degree for b in self.basis])
         self._by_degree = [[b.index for b in self.basis if b.degree == d] for d in range(k + 1)]
+        self.offsets = np.cumsum([0] + [m**d for d in range(k + 1)])
+        self.size = int(self.offsets[-1])  # entries of a truncated tensor
+        self._products = self._product_table()
         self.expansions: list[np.ndarray] = []
         for b in self.basis:  # children come before their brackets
             self.expansions.append(self._expand(b))
@@ -124,24 +127,36 @@ class FreeNilpotentLieAlgebra:
         self._adT = [a.T.copy() for a in self.ad]  # for row vectors: w @ adT = (ad w^T)^T
 
     # ---- tensor algebra -------------------------------------------------------------------
+    # A truncated tensor is one flat array: level d (the m**d words of length d, lexicographic) is
+    # the slice level(d). The product is a fixed bilinear map, tabulated once as index triples.
+    def level(self, d: int) -> slice:
+        return slice(int(self.offsets[d]), int(self.offsets[d + 1]))
+
+    def _product_table(self):
+        out_idx, a_idx, b_idx, cuts = [], [], [], []
+        for top in range(self.k + 1):  # pairs sorted by the level of the product
+            for a in range(top + 1):
+                b = top - a
+                ia, ib = np.meshgrid(np.arange(self.m**a), np.arange(self.m**b), indexing="ij")
+                a_idx.append((self.offsets[a] + ia).ravel())
+                b_idx.append((self.offsets[b] + ib).ravel())
+                out_idx.append((self.offsets[top] + ia * self.m**b + ib).ravel())
+            cuts.append(sum(len(x) for x in out_idx))
+        return np.concatenate(out_idx), np.concatenate(a_idx), np.concatenate(b_idx), cuts
+
     def zero(self):
-        return [np.zeros(self.m**d) for d in range(self.k + 1)]
+        return np.zeros(self.size)
 
     def one(self):
         t = self.zero()
-        t[0][0] = 1.0
+        t[0] = 1.0
         return t
 
     def multiply(self, x, y, top: int | None = None):
         """Product in the truncated tensor algebra (levels above ``top`` are left zero)."""
-        top = self.k if top is None else top
-        out = self.zero()
-        for a in range(top + 1):
-            if not x[a].any():
-                continue
-            for b in range(top + 1 - a):
-                out[a + b] += np.outer(x[a], y[b]).ravel()
-        return out
+        out_idx, a_idx, b_idx, cuts = self._products
+        c = cuts[self.k if top is None else top]
+        return np.bincount(out_idx[:c], weights=x[a_idx[:c]] * y[b_idx[:c]], minlength=self.size)
 
     def _expand(self, b: HallElement):
         """Level-``degree`` tensor coefficients of a Hall element (a homogeneous Lie polynomial)."""
@@ -157,7 +172,7 @@ class FreeNilpotentLieAlgebra:
         t = self.zero()
         for i, c in enumerate(coefficients):
             if c:
-                t[self.basis[i].degree] += c * self.expansions[i]
+                t[self.level(self.basis[i].degree)] += c * self.expansions[i]
         return t
 
     def tensor_to_lie(self, t, check: bool = False):
@@ -165,10 +180,11 @@ class FreeNilpotentLieAlgebra:
         c = np.zeros(self.dim)
         for d in range(1, self.k + 1):
             idx = self._by_degree[d]
-            c[idx] = self._projectors[d] @ t[d]
+            c[idx] = self._projectors[d] @ t[self.level(d)]
             if check:
                 back = np.array([self.expansions[i] for i in idx]).T @ c[idx]
-                if not np.allclose(back, t[d], atol=1e-9 * (1 + np.abs(t[d]).max())):
+                lvl = t[self.level(d)]
+                if not np.allclose(back, lvl, atol=1e-9 * (1 + np.abs(lvl).max())):
                     raise ValueError(f"level {d} of the tensor is not a Lie polynomial")
         return c
 
@@ -177,32 +193,29 @@ class FreeNilpotentLieAlgebra:
         out, power = self.one(), self.one()
         for n in range(1, self.k + 1):
             power = self.multiply(power, t)
-            for d in range(self.k + 1):
-                out[d] = out[d] + power[d] / factorial(n)
+            out = out + power / factorial(n)
         return out
 
     def log(self, g, top: int | None = None):
         """log of a group-like tensor with constant term 1: sum (-1)^{n+1} (g-1)^n / n (levels up
         to ``top``; the others are left zero)."""
         top = self.k if top is None else top
-        y = [lvl.copy() for lvl in g]
-        y[0] = y[0] - 1.0
+        y = np.array(g, dtype=float)
+        y[0] -= 1.0
         out, power = self.zero(), self.one()
         for n in range(1, top + 1):
             power = self.multiply(power, y, top)
-            sign = 1.0 if n % 2 else -1.0
-            for d in range(top + 1):
-                out[d] = out[d] + sign * power[d] / n
+            out = out + (1.0 if n % 2 else -1.0) * power / n
         return out
 
     def exp_generator(self, i: int, a: float):
         """Group element of one move: flow along generator i for amplitude a."""
         out = self.zero()
-        out[0][0] = 1.0
+        out[0] = 1.0
         word = 0
         for d in range(1, self.k + 1):
             word = word * self.m + i
-            out[d][word] = a**d / factorial(d)
+            out[self.offsets[d] + word] = a**d / factorial(d)
         return out
 
     def exp_element(self, i: int, h: float):
@@ -212,7 +225,7 @@ class FreeNilpotentLieAlgebra:
         return self.exp(self.lie_to_tensor(coeffs))
 
     def inverse(self, g):
-        return self.exp([-lvl for lvl in self.log(g)])
+        return self.exp(-self.log(g))
 
     # ---- group in Hall coordinates -------------------------------------------------------------
     def moves_to_group(self, moves):
@@ -249,7 +262,7 @@ class FreeNilpotentLieAlgebra:
         if degree is None:
             return self.tensor_to_lie(self.log(g))
         c = np.zeros(self.dim)
-        c[self._by_degree[degree]] = self._projectors[degree] @ self.log(g, degree)[degree]
+        c[self._by_degree[degree]] = self._projectors[degree] @ self.log(g, degree)[self.level(degree)]
         return c
 
     def to_backward(self, g):
@@ -282,9 +295,7 @@ class FreeNilpotentLieAlgebra:
                 if d > self.k or i == j:
                     continue
                 x, y = self.expansions[i], self.expansions[j]
-                t = self.zero()
-                t[d] = np.outer(x, y).ravel() - np.outer(y, x).ravel()
-                c[i, j] = self.tensor_to_lie(t)
+                c[i, j, self._by_degree[d]] = self._projectors[d] @ (np.outer(x, y).ravel() - np.outer(y, x).ravel())
         c[np.abs(c) < 1e-12] = 0.0
         return c
 

@@ -1,4 +1,7 @@
-"""Paths gamma(t), t in [0, 1], in state space: straight lines, expressions in t, and pieces of them."""
+"""Paths gamma(t), t in [0, 1], in state space: straight lines, expressions in t, and pieces of them.
+
+Each has ``point(t)`` and ``velocity(t)``, and ``points(ts)`` / ``velocities(ts)`` for an array of
+times (one row per time)."""
 from __future__ import annotations
 
 import numpy as np
@@ -22,6 +25,12 @@ class StraightPath:
     def velocity(self, t):
         return self.q - self.p
 
+    def points(self, ts):
+        return self.p[None, :] + np.asarray(ts, float)[:, None] * (self.q - self.p)[None, :]
+
+    def velocities(self, ts):
+        return np.broadcast_to(self.q - self.p, (len(ts), self.p.size)).copy()
+
 
 class ExpressionPath:
     """gamma(t) given by sympy expressions in t per coordinate (others constant)."""
@@ -36,6 +45,12 @@ class ExpressionPath:
 
     def velocity(self, t):
         return self._vel([float(t)]).ravel()
+
+    def points(self, ts):
+        return self._pos.many(np.asarray(ts, float)[:, None])[:, :, 0]
+
+    def velocities(self, ts):
+        return self._vel.many(np.asarray(ts, float)[:, None])[:, :, 0]
 
 
 class PathPiece:
@@ -52,6 +67,14 @@ class PathPiece:
     def velocity(self, s):
         return (self.t1 - self.t0) * self.path.velocity(self.t0 + s * (self.t1 - self.t0)) - self.offset
 
+    def points(self, ss):
+        ss = np.asarray(ss, float)
+        return self.path.points(self.t0 + ss * (self.t1 - self.t0)) + (1 - ss)[:, None] * self.offset[None, :]
+
+    def velocities(self, ss):
+        ss = np.asarray(ss, float)
+        return (self.t1 - self.t0) * self.path.velocities(self.t0 + ss * (self.t1 - self.t0)) - self.offset[None, :]
+
 
 class ShiftedPath:
     """``path`` moved so that it runs from ``p`` to ``q``: offsets at both ends, blended linearly."""
@@ -66,3 +89,10 @@ class ShiftedPath:
 
     def velocity(self, t):
         return self.path.velocity(t) - self.d0 + self.d1
+
+    def points(self, ts):
+        ts = np.asarray(ts, float)[:, None]
+        return self.path.points(ts[:, 0]) + (1 - ts) * self.d0[None, :] + ts * self.d1[None, :]
+
+    def velocities(self, ts):
+        return self.path.velocities(ts) - self.d0[None, :] + self.d1[None, :]

@@ -17,6 +17,7 @@ from .chebyshev import NODE_COUNTS, cumulative_integral, resolved
 from .chebyshev import nodes as cheb_nodes
 from .errors import PlanningError, UsageError
 from .extended import ExtendedSystem, merged_block, stratum_block
+from .lie_algebra import witt_dimension
 from .model import Robot
 from .moves import synthesize_moves
 from .paths import PathPiece, ShiftedPath, StraightPath
@@ -29,6 +30,8 @@ __all__ = ["PlannedMove", "PassRecord", "PlanResult", "plan", "plan_pass", "back
 
 #: the largest order ``--order auto`` tries, and that a failing order's message searches up to
 MAX_AUTO_ORDER = 6
+#: the largest free nilpotent algebra a block may need (its structure constants are dense, dim^3)
+MAX_ALGEBRA_DIM = 400
 #: each move holds its input for this long
 MOVE_DURATION = 1.0
 #: tolerances for integrating h' = A(h) v
@@ -67,16 +70,38 @@ class PlanResult:
     final: np.ndarray
     error: float
     converged: bool
-    times: np.ndarray
-    states: np.ndarray
-    move_of_sample: np.ndarray
     orders: dict
     extended_fields: list
     seconds: dict = field(default_factory=dict)
+    samples_per_move: int = 8
 
     @property
     def iterations(self) -> int:
         return len(self.passes)
+
+    def _trajectory(self):
+        # sampled on first use (plots, trajectory.csv): replaying the moves from the start again
+        # gives the same states the planner reached, move by move
+        if "_replayed" not in self.__dict__:
+            self._replayed = replay_moves(self.robot, self.problem.start, self.moves, self.samples_per_move)
+        return self._replayed
+
+    @property
+    def times(self) -> np.ndarray:
+        """Sample times of the replayed trajectory (``samples_per_move`` per move, and t = 0)."""
+        return self._trajectory().times
+
+    @property
+    def states(self) -> np.ndarray:
+        """Replayed states at :attr:`times`, one row each."""
+        return self._trajectory().states
+
+    @property
+    def move_of_sample(self) -> np.ndarray:
+        """Index of the move each sample belongs to (-1 for the start)."""
+        index = self._trajectory().move_index.copy()
+        index[0] = -1
+        return index
 
     def segment_errors(self):
         out = {}
@@ -97,6 +122,12 @@ def extended_system(robot: Robot, strata, orders: dict, switching: str = "blocks
             blocks = [merged_block(robot, strata, max(orders.values()))]
         else:
             blocks = [stratum_block(s, orders[s.name]) for s in strata]
+        for b in blocks:
+            dim = sum(witt_dimension(len(b.generators), d) for d in range(1, b.order + 1))
+            if dim > MAX_ALGEBRA_DIM:
+                raise PlanningError(f"order {b.order} on {b.name} ({len(b.generators)} inputs) needs a free nilpotent "
+                                    f"algebra of dimension {dim}, more than {MAX_ALGEBRA_DIM}; lower the order "
+                                    "(--order, or order: in the robot file)")
         cache[key] = ExtendedSystem(robot, blocks)
     return cache[key]
 
@@ -114,8 +145,15 @@ def choose_extended_system(robot: Robot, strata, problem: PlanningProblem, switc
         if failure is None:
             return ext
         candidates = range(max(orders.values()) + 1, MAX_AUTO_ORDER + 1)
+    searched = MAX_AUTO_ORDER
     for k in candidates:
-        higher = extended_system(robot, strata, {s.name: k for s in strata}, switching)
+        try:
+            higher = extended_system(robot, strata, {s.name: k for s in strata}, switching)
+        except PlanningError:  # the algebra of this order is too large: search no further
+            if problem.order == "auto" and k == 1:
+                raise
+            searched = k - 1
+            break
         if higher.rank_failure(problem.path) is None:
             if problem.order == "auto":
                 return higher
@@ -132,7 +170,7 @@ def choose_extended_system(robot: Robot, strata, problem: PlanningProblem, switc
     rep = check_controllability(robot, at=at, depth=MAX_AUTO_ORDER)
     verdict = ("controllable there" if rep.controllable else
                f"not controllable there (rank {rep.rank} of {rep.dimension}, missing: {'; '.join(rep.missing)})")
-    raise PlanningError(f"{ext.rank_message(x, t, hint=False)}; no order up to {MAX_AUTO_ORDER} spans along the path; "
+    raise PlanningError(f"{ext.rank_message(x, t, hint=False)}; no order up to {searched} spans along the path; "
                         f"check-controllability at that state: {verdict}. Choose another path, one that "
                         "avoids this state")
 
@@ -163,7 +201,6 @@ def resolve_switching(robot: Robot, strata, requested: str | None, order: int = 
     switching when the merged free nilpotent algebra would be too large)."""
     if requested is None:
         from .analysis import check_decoupling, field_owners
-        from .lie_algebra import witt_dimension
 
         if len(strata) == 1 or check_decoupling(robot, strata).decoupled:
             return "blocks", 1
@@ -212,8 +249,7 @@ def _spectral_coordinates(ext: ExtendedSystem, gamma, degree):
     algebras = ext.algebras
     for N in NODE_COUNTS:
         t = cheb_nodes(N)
-        X = np.array([gamma.point(s) for s in t])
-        Xdot = np.array([gamma.velocity(s) for s in t])
+        X, Xdot = gamma.points(t), gamma.velocities(t)
         V, bad = ext.fictitious_inputs_many(X, Xdot, degree)
         if bad is not None:
             raise PlanningError(ext.rank_message(X[bad], float(t[bad])))
@@ -326,21 +362,14 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
 
     x = problem.start.copy()
     moves, passes = [], []
-    times, states, owner = [np.array([0.0])], [x[None, :].copy()], [np.array([-1])]
-    clock = 0.0
 
     def execute(step, segment, iteration):
-        nonlocal x, clock
+        nonlocal x
         new = [PlannedMove(segment, iteration, s, u, a) for s, u, a in step]
         tr = time.perf_counter()
-        rep = replay_moves(robot, x, new, samples_per_move, t0=clock, check_contacts=True)
+        x = replay_moves(robot, x, new, check_contacts=True).final
         seconds["replay"] += time.perf_counter() - tr
-        owner.append(rep.move_index[1:] + len(moves))
         moves.extend(new)
-        times.append(rep.times[1:])
-        states.append(rep.states[1:])
-        clock += sum(m.duration for m in new)
-        x = rep.final
         return len(new)
 
     if down:
@@ -371,9 +400,8 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
     final_error = float(np.linalg.norm(x - problem.goal))
     converged = converged and final_error <= problem.tol
     labels = [c.label for c, d in zip(ext.columns, ext.column_degree) if d <= input_degree]
-    result = PlanResult(robot, problem, moves, passes, x, final_error, converged,
-                        np.concatenate(times), np.concatenate(states), np.concatenate(owner),
-                        ext.orders, labels, seconds)
+    result = PlanResult(robot, problem, moves, passes, x, final_error, converged, ext.orders, labels, seconds,
+                        samples_per_move)
     result.switching = scheme if scheme != "rapid" else f"rapid:{rapid}"
     result.strata = [s.name for s in strata]
     result.bottom = bottom.name

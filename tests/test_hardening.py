@@ -182,3 +182,15 @@ def test_fuzzed_robot_files(tmp_path_factory, capsys, name, data):
     assert "Traceback" not in err and "internal error" not in err, err
     if code == 2:
         assert len(err.strip().splitlines()) == 1 and "robot.yaml" in err, err
+
+
+def test_an_order_whose_algebra_is_too_large_is_refused(tmp_path, capsys):
+    text = (ROBOTS / "quadruped.yaml").read_text().replace("order: 2", "order: 7")
+    robot = tmp_path / "q7.yaml"
+    robot.write_text(text)
+    code, _, err = cli(capsys, "plan", robot, "--goal", "x=0.2", "--no-plots", "--out", tmp_path / "out")
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert "dimension 3304" in err and "lower the order" in err and "q7.yaml" in err
+    code, _, err = cli(capsys, "plan", ROBOTS / "quadruped.yaml", "--goal", "x=0.2", "--order", "7", "--no-plots",
+                       "--out", tmp_path / "out2")
+    assert code == 2 and "lower the order" in err

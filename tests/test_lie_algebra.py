@@ -78,7 +78,7 @@ def test_exp_log_and_coordinate_round_trips(mk, values):
     np.testing.assert_allclose(L.to_backward(L.from_backward(c)), c, atol=1e-10)
     np.testing.assert_allclose(L.to_forward(L.from_forward(c)), c, atol=1e-10)
     h = L.to_backward(L.from_forward(c))
-    assert max(abs(a - b).max() for a, b in zip(L.from_backward(h), L.from_forward(c))) < 1e-10
+    assert np.abs(L.from_backward(h) - L.from_forward(c)).max() < 1e-10
 
 
 @settings(max_examples=20, deadline=None)
@@ -123,7 +123,7 @@ def test_backward_coordinates_solve_S_prime_equals_S_V():
     for v in vs:
         h = solve_ivp(lambda t, y: L.backward_rates(y, v), (0, 0.5), h, rtol=1e-12, atol=1e-13).y[:, -1]
         S = L.multiply(S, L.exp(L.lie_to_tensor(0.5 * v)))
-    assert max(abs(a - b).max() for a, b in zip(L.from_backward(h), S)) < 1e-9
+    assert np.abs(L.from_backward(h) - S).max() < 1e-9
 
 
 @settings(max_examples=25, deadline=None)
@@ -137,5 +137,5 @@ def test_structure_constants_antisymmetry_and_jacobi(mk, data):
     np.testing.assert_allclose(jac, 0, atol=1e-11)
     # the bracket in coordinates is the commutator in the tensor algebra
     tx, ty = L.lie_to_tensor(x), L.lie_to_tensor(y)
-    comm = [a - b for a, b in zip(L.multiply(tx, ty), L.multiply(ty, tx))]
+    comm = L.multiply(tx, ty) - L.multiply(ty, tx)
     np.testing.assert_allclose(L.tensor_to_lie(comm, check=True), L.bracket(x, y), atol=1e-11)

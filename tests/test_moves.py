@@ -54,7 +54,7 @@ def test_synthesis_is_exact_in_the_free_group(mk, values):
     moves = synthesize_moves(L, h)
     got = L.moves_to_group([(m.generator, m.amplitude) for m in moves])
     want = L.from_backward(h)
-    assert max(np.abs(a - b).max() for a, b in zip(got, want)) < 1e-10
+    assert np.abs(got - want).max() < 1e-10
     assert all(a.generator != b.generator for a, b in zip(moves, moves[1:]))  # merged
 
 

@@ -1,0 +1,231 @@
+"""REPORT.md and its figures, from the results of run.py."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from scaling import growth_exponent
+
+
+def _s(x, digits=3):
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    return f"{x:.{digits}g}"
+
+
+def _e(x):
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    return f"{x:.1e}"
+
+
+def figures(results, folder: Path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    folder.mkdir(parents=True, exist_ok=True)
+    rows = [r for r in results["rows"] if "plan_seconds" in r and math.isfinite(r.get("plan_seconds", math.nan))]
+    tasks = list(dict.fromkeys(r["task"] for r in results["rows"]))
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    colors = {"stratplan": "tab:blue", "casadi": "tab:orange", "python-control": "tab:green"}
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
+    for ax, key, label in ((axes[0], "plan_seconds", "plan seconds (median)"),
+                           (axes[1], "final_error", "replayed final error")):
+        for j, m in enumerate(methods):
+            xs, ys = [], []
+            for i, t in enumerate(tasks):
+                best = [r for r in rows if r["task"] == t and r["method"] == m]
+                if best:
+                    # the peer's finest grid (its most accurate row)
+                    r = best[-1]
+                    xs.append(i + (j - 1) * 0.25)
+                    ys.append(max(r[key], 1e-17))
+            ax.bar(xs, ys, width=0.25, color=colors.get(m), label=m)
+        ax.set_yscale("log")
+        ax.set_xticks(range(len(tasks)))
+        ax.set_xticklabels(tasks, rotation=30, ha="right", fontsize=8)
+        ax.set_ylabel(label)
+        ax.grid(axis="y", alpha=0.3)
+    axes[0].legend()
+    fig.suptitle("stratplan and its peers on the same tasks (peers: finest grid run)")
+    fig.tight_layout()
+    fig.savefig(folder / "comparison.png", dpi=110)
+    plt.close(fig)
+
+    st = results["studies"]
+    fig, axes = plt.subplots(1, 4, figsize=(16, 3.8))
+    panels = (("segments", "segments", "hexapod ellipse"), ("order", "order", "hexapod straight, one pass"),
+              ("inputs", "inputs", "free step-2 system"), ("groups", "groups", "walker, wave gait"))
+    for ax, (study, key, title) in zip(axes, panels):
+        xs = [r[key] for r in st[study]]
+        ax.plot(xs, [r["plan_seconds"] for r in st[study]], "o-", label="plan")
+        if study in ("inputs", "groups"):
+            ax.plot(xs, [r["prep_seconds"] for r in st[study]], "s--", label="symbolic prep (once)")
+        if study == "order":
+            ax.plot(xs, [r["iterated_seconds"] for r in st[study]], "s--", label="iterated to 1e-10")
+        ax.set_xscale("log" if study != "order" else "linear")
+        ax.set_yscale("log")
+        ax.set_xlabel(key)
+        ax.set_ylabel("seconds")
+        ax.set_title(title, fontsize=9)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(folder / "scaling.png", dpi=110)
+    plt.close(fig)
+
+
+def write(results, path: Path):
+    folder = path.parent / "figures"
+    figures(results, folder)
+    rel = folder.relative_to(path.parent) if folder.is_relative_to(path.parent) else folder
+    m = results["machine"]
+    tg = results["targets"]
+    rows, verdicts = results["rows"], results["verdicts"]
+    sp = {r["task"]: r for r in rows if r["method"] == "stratplan"}
+    L = []
+    L.append("# stratplan benchmark report\n")
+    L.append(f"Written by `python benchmarks/run.py{' --quick' if results['quick'] else ''}` in "
+             f"{results['seconds']:.0f} s on {m['processor']} ({m['cpus']} CPUs), {m['platform']}; "
+             f"Python {m['python']}, stratplan {m['stratplan']}, numpy {m['numpy']}, scipy {m['scipy']}, "
+             f"sympy {m['sympy']}, casadi {m['casadi']}, python-control {m['python-control']}. "
+             "Numbers are from this one run; rerun the script to refresh them.\n")
+
+    # ---- verdict ---------------------------------------------------------------------------------
+    fine = results["ellipse_fine"]
+    met_all = [v for v in verdicts if v["met"]]
+    failed = [r for r in rows if str(r.get("status", "")).startswith("failed") or r.get("status") == "not installed"]
+    L.append("## Verdict\n")
+    missed = ", ".join("{} vs {} ({})".format(v["task"], v["peer"], v["grid"]) for v in verdicts if not v["met"])
+    L.append(f"- Against every peer row (each task, each grid): stratplan at least {tg['speedup']:g} times faster "
+             f"and with a replayed final error no larger: **{len(met_all)} of {len(verdicts)} rows met**"
+             + (f"; not met: {missed}" if missed else "") + ".")
+    if failed:
+        listing = "; ".join("{} {}: {}".format(r["task"], r["method"], r.get("status")) for r in failed)
+        L.append(f"- Peer runs that failed or are missing (counted as met when stratplan reached its goal): {listing}.")
+    L.append(f"- Hexapod ellipse in 40 segments planned in **{fine['plan_seconds']:.3f} s** once loaded "
+             f"(target {tg['ellipse_fine_seconds']} s), final error {_e(fine['final_error'])}, {fine['moves']} moves.")
+    seg = results["studies"]["segments"]
+    p_seg = growth_exponent([r["segments"] for r in seg], [r["plan_seconds"] for r in seg])
+    grp = results["studies"]["groups"]
+    p_grp = growth_exponent([r["groups"] for r in grp], [r["plan_seconds"] for r in grp])
+    p_grp_prep = growth_exponent([r["groups"] for r in grp], [r["prep_seconds"] for r in grp])
+    L.append(f"- Planning time against segments grows like segments^{p_seg:.2f} (linear is 1); against leg groups "
+             f"like groups^{p_grp:.2f} for planning and groups^{p_grp_prep:.2f} for the one-time symbolic "
+             "preparation (polynomial).")
+    L.append("- The symbolic preparation is cached on disk: the column *prep cached* is what a second run of the "
+             "CLI pays (compiling the numeric functions, not cached), against *prep* for the first run.\n")
+
+    # ---- comparison --------------------------------------------------------------------------------
+    L.append("## Shared tasks\n")
+    L.append(f"stratplan is asked for a final error of {tg['tol']:g} (`tol`); each peer solves a minimum-effort "
+             "problem with an exact terminal constraint over the same total time, from the same start, "
+             "through the same segment targets. *plan s* is the median wall time of several runs from an "
+             "already loaded robot (for CasADi: `Opti.solve()` alone, the NLP built beforehand and reported as "
+             "*build s*; for python-control: `solve_ocp`). *final error* is the distance to the goal after "
+             "the controls are replayed by one common replay (DOP853, rtol 1e-12, atol 1e-13, on the fields "
+             f"of the robot file); errors below {tg['replay_floor']:g} are at the replay's resolution and the "
+             "verdict counts them as equal. *effort* is "
+             "the integral of |u|^2 over the plan; *moves* counts the pieces of constant (or, for "
+             "python-control, linear) input.\n")
+    L.append("| task | method | grid | plan s | speed-up | final error | moves | effort | prep s (cached) |")
+    L.append("|---|---|---|---:|---:|---:|---:|---:|---:|")
+    vmap = {(v["task"], v["peer"], v["grid"]): v for v in verdicts}
+    for r in rows:
+        if r["method"] == "stratplan":
+            extra = f"{_s(r['prep_seconds'])} ({_s(r['prep_cached_seconds'])})"
+            speed = ""
+        else:
+            v = vmap.get((r["task"], r["method"], r.get("grid", "")))
+            speed = f"{v['speedup']:.0f}x" if v and math.isfinite(v["speedup"]) else ""
+            extra = f"build {_s(r.get('build_seconds'))}" if r.get("build_seconds") is not None else ""
+        status = "" if r.get("status", "ok") == "ok" else f" ({r.get('status')})"
+        L.append(f"| {r['task']} | {r['method']}{status} | {r.get('grid', '')} | {_s(r.get('plan_seconds'))} | {speed} | "
+                 f"{_e(r.get('final_error'))} | {r.get('moves', '')} | {_s(r.get('effort'))} | {extra} |")
+    L.append(f"\n![comparison]({rel}/comparison.png)\n")
+
+    # ---- where a peer wins ----------------------------------------------------------------------------
+    L.append("## Where a peer wins\n")
+    ratios = []
+    for r in rows:
+        if r["method"] != "stratplan" and math.isfinite(r.get("effort", math.nan)) and r["task"] in sp:
+            ratios.append((sp[r["task"]]["effort"] / max(r["effort"], 1e-300), r))
+    if ratios:
+        lo, hi = min(x for x, _ in ratios), max(x for x, _ in ratios)
+        L.append(f"**Control effort.** Every peer minimises the integral of |u|^2 and stratplan does not: its moves "
+                 f"use {lo:.1f} to {hi:.0f} times the peers' effort over the same time. The moves are "
+                 "bang-bang commutator sequences (X, Y, -X, -Y realises [X, Y] to leading order) with "
+                 "minimum-norm fictitious inputs, the paper's construction, which is exact rather than "
+                 "economical; iterating adds correction passes, and each segment's block of strata lifts and "
+                 "swings every group in turn even where a smooth gait would blend them. When effort matters "
+                 "more than exactness and speed, an optimiser (possibly started from stratplan's plan) is the "
+                 "better tool.\n")
+    L.append("**Smoothness and continuous inputs.** The peers give inputs on a grid (python-control: continuous, "
+             "piecewise linear); stratplan's inputs are piecewise constant, one input at a time, with jumps "
+             "between moves.\n")
+    L.append("**Free timing and constraints.** CasADi chooses the phase durations and accepts state and input "
+             "bounds (the car needs a steering limit |phi| <= 1.2 for IPOPT to converge at all); stratplan has "
+             "no bounds beyond the contact constraints and fixes each move to unit time.\n")
+    L.append("**Accuracy on polynomial systems.** On the chained form (polynomial fields of low degree) RK4 with "
+             "constant inputs is exact, so CasADi's replayed error is at round-off too; the comparison of "
+             "errors there is a tie at the replay's resolution.\n")
+
+    # ---- scaling --------------------------------------------------------------------------------------
+    st = results["studies"]
+    L.append("## Scaling\n")
+    L.append(f"![scaling]({rel}/scaling.png)\n")
+    L.append(f"**Segments** (hexapod ellipse, each segment planned from where the last ended, iterated to the "
+             f"task's tol): time ~ segments^{p_seg:.2f}.\n")
+    L.append("| segments | plan s | passes | moves | final error |")
+    L.append("|---:|---:|---:|---:|---:|")
+    for r in seg:
+        L.append(f"| {r['segments']} | {_s(r['plan_seconds'])} | {r['passes']} | {r['moves']} | {_e(r['final_error'])} |")
+    L.append("\nEach segment costs the same work: one spectral integration of the P. Hall coordinates on 17 "
+             "Chebyshev nodes, the moves, and their replay; the number of passes per segment stays at two "
+             "(shorter segments are better approximated, so the correction converges in the same count), "
+             "hence linear.\n")
+    L.append("**Order** (hexapod straight in one segment): one pass, and iterated to 1e-10.\n")
+    L.append("| order | one pass s | one-pass error | moves | iterated s | iterated error | iterated moves |")
+    L.append("|---:|---:|---:|---:|---:|---:|---:|")
+    for r in st["order"]:
+        L.append(f"| {r['order']} | {_s(r['plan_seconds'])} | {_e(r['final_error'])} | {r['moves']} | "
+                 f"{_s(r['iterated_seconds'])} | {_e(r['iterated_error'])} | {r['iterated_moves']} |")
+    L.append("\nA higher order integrates more P. Hall coordinates (2, 3, 5, 8, 14 for two generators: Witt's "
+             "formula) and realises more of them by commutator words, whose length doubles with each degree; "
+             "the graded correction multiplies group elements in a tensor algebra with 2^k words at level k. "
+             "The time per pass therefore grows geometrically with the order, while the one-pass error falls; "
+             "iterating at order 2 is usually cheapest for a non-nilpotent robot.\n")
+    p_in = growth_exponent([r["inputs"] for r in st["inputs"]], [r["plan_seconds"] for r in st["inputs"]])
+    L.append(f"**Inputs** (free step-2 system x_j' = u_j, z_ij' = x_i u_j, n = m + m(m-1)/2, one pass is exact): "
+             f"time ~ m^{p_in:.2f}.\n")
+    L.append("| inputs m | states n | plan s | symbolic prep s | moves | final error |")
+    L.append("|---:|---:|---:|---:|---:|---:|")
+    for r in st["inputs"]:
+        L.append(f"| {r['inputs']} | {r['states']} | {_s(r['plan_seconds'])} | {_s(r['prep_seconds'])} | {r['moves']} | "
+                 f"{_e(r['final_error'])} |")
+    L.append("\nThe extended system has m + m(m-1)/2 fields; the moves realise one commutator per bracket "
+             "(four moves each), so moves grow like m^2, and the tensor algebra used by the graded correction "
+             "has m^2 words at level 2.\n")
+    L.append(f"**Leg groups** (a walker whose G groups swing one at a time, from a leg template; n = 3 + 2G, "
+             f"1 + G strata): planning ~ G^{p_grp:.2f}, symbolic preparation ~ G^{p_grp_prep:.2f}.\n")
+    L.append("| groups G | states n | plan s | symbolic prep s | moves | final error |")
+    L.append("|---:|---:|---:|---:|---:|---:|")
+    for r in grp:
+        L.append(f"| {r['groups']} | {r['states']} | {_s(r['plan_seconds'])} | {_s(r['prep_seconds'])} | {r['moves']} | "
+                 f"{_e(r['final_error'])} |")
+    L.append("\nEach of the G + 1 strata has about G inputs, so the brackets computed once number about "
+             "G * G^2 / 2 (the preparation's growth); per pass the fictitious inputs solve an n x p system "
+             "with p ~ G^2 extended fields at each node, and the moves and their replay grow like G. Both "
+             "are polynomial in G, with no combinatorial growth in the number of strata because a plan only "
+             "builds the strata it visits.\n")
+    L.append("## How to read and rerun\n")
+    L.append("`pip install -e '.[bench]'` then `python benchmarks/run.py --quick --json out.json` (under ten "
+             "minutes on two cores) or without `--quick` for finer peer grids and larger sizes. The code: "
+             "`benchmarks/common.py` (tasks, the common replay, effort), `benchmarks/peers.py` (the CasADi and "
+             "python-control formulations), `benchmarks/scaling.py` (the studies), `benchmarks/report.py` "
+             "(this file).\n")
+    path.write_text("\n".join(L) + "\n")
