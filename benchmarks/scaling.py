@@ -60,15 +60,20 @@ def free_step2_text(m: int) -> str:
     return "\n".join(lines) + "\n"
 
 
-def inputs_study(ms, repeats):
+def _generated_study(key, sizes, text_of, repeats, **kw):
+    """Rows {key: size, states, ...} for robots generated from their text (load counted as prep)."""
     rows = []
-    for m in ms:
+    for size in sizes:
         t = time.perf_counter()
-        robot = build_robot(parse_spec(free_step2_text(m), f"free_step2_m{m}.yaml"))
+        robot = build_robot(parse_spec(text_of(size), f"generated_{key}{size}.yaml"))
         load = time.perf_counter() - t
-        r = _measure(robot, repeats, task="reach")
-        rows.append({"inputs": m, "states": robot.n, **r, "prep_seconds": r["prep_seconds"] + load})
+        r = _measure(robot, repeats, **kw)
+        rows.append({key: size, "states": robot.n, **r, "prep_seconds": r["prep_seconds"] + load})
     return rows
+
+
+def inputs_study(ms, repeats):
+    return _generated_study("inputs", ms, free_step2_text, repeats, task="reach")
 
 
 def walker_text(groups: int) -> str:
@@ -86,14 +91,7 @@ def walker_text(groups: int) -> str:
 
 
 def legs_study(counts, repeats):
-    rows = []
-    for g in counts:
-        t = time.perf_counter()
-        robot = build_robot(parse_spec(walker_text(g), f"walker{g}.yaml"))
-        load = time.perf_counter() - t
-        r = _measure(robot, repeats, task="forward", tol=1e-10)
-        rows.append({"groups": g, "states": robot.n, **r, "prep_seconds": r["prep_seconds"] + load})
-    return rows
+    return _generated_study("groups", counts, walker_text, repeats, task="forward", tol=1e-10)
 
 
 def growth_exponent(xs, ys) -> float:

@@ -116,6 +116,11 @@ def field_relations(hf: HallFields, n: int, seed: int = 11) -> dict:
     return out
 
 
+def _trivial(reduction, hf) -> bool:
+    return all(list(pivots) == hf.indices_of_degree(d) and np.allclose(T, np.eye(len(pivots)), rtol=0, atol=1e-12)
+               for d, (pivots, T) in reduction.items())
+
+
 def _first_equal(fields, robot):
     """For each field, the index of the first equal one (itself if none), comparing fingerprints at
     random points (the same test as :func:`~stratplan.brackets.is_zero_field`)."""
@@ -165,6 +170,8 @@ class ExtendedSystem:
         self.reductions = [robot.cache.get("relations", (b.generators, b.order),
                                            lambda hf=hf: field_relations(hf, robot.n))
                            for b, hf in zip(self.blocks, self.hall)]
+        # a block whose bracket fields satisfy no relation needs no reduction
+        self.reductions = [None if _trivial(r, hf) else r for r, hf in zip(self.reductions, self.hall)]
 
     @property
     def algebras(self):
@@ -202,12 +209,18 @@ class ExtendedSystem:
             finite = np.all(np.isfinite(E), axis=(1, 2))
             if E.shape[2] < n or not finite.all():
                 return V, int(np.argmin(finite)) if not finite.all() else 0
-            U, S, Wt = np.linalg.svd(E, full_matrices=False)
+            if E.shape[2] == n:  # exactly spanning: the square system
+                S = np.linalg.svd(E, compute_uv=False)
+            else:
+                U, S, Wt = np.linalg.svd(E, full_matrices=False)
             low = S[:, n - 1] < RANK_RTOL * np.maximum(1.0, S[:, 0])
             if low.any():
                 return V, int(np.argmax(low))
-            coef = np.einsum("kij,ki->kj", U[:, :, :n], Xdot) / S[:, :n]
-            vs = np.einsum("kjl,kj->kl", Wt[:, :n, :], coef)
+            if E.shape[2] == n:
+                vs = np.linalg.solve(E, Xdot[:, :, None])[:, :, 0]
+            else:
+                coef = np.einsum("kij,ki->kj", U[:, :, :n], Xdot) / S[:, :n]
+                vs = np.einsum("kjl,kj->kl", Wt[:, :n, :], coef)
         if degree is None:
             V[:] = vs
         else:

@@ -220,6 +220,8 @@ class FreeNilpotentLieAlgebra:
 
     def exp_element(self, i: int, h: float):
         """Group element e^{h B_i}."""
+        if self.basis[i].is_generator:
+            return self.exp_generator(self.basis[i].generator, h)
         coeffs = np.zeros(self.dim)
         coeffs[i] = h
         return self.exp(self.lie_to_tensor(coeffs))

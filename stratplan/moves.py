@@ -111,7 +111,9 @@ def synthesize_moves(algebra: FreeNilpotentLieAlgebra, h, reduction=None, correc
     if correct:
         target = algebra.from_backward(h)
         undo = algebra.moves_to_group(invert_word(word))  # the inverse of what the moves produce
-        for d in range(1, algebra.k + 1):
+        # degree 1 is exact already: the degree-1 part of the log of a word is the sum of its
+        # amplitudes per generator, which the leading words match and the commutators leave alone
+        for d in range(2, algebra.k + 1):
             residual = algebra.first_kind(algebra.multiply(undo, target), degree=d)
             residual = _reduced(algebra, residual, reduction)
             extra = []

@@ -58,21 +58,24 @@ def replay_moves(robot, start, moves, samples_per_move: int = 0, t0: float = 0.0
     x = np.array(start, dtype=float)
     times, states, index = [t0], [x.copy()], [0]
     t = t0
-    for k, mv in enumerate(moves):
-        stratum = robot.stratum(mv.stratum)
-        try:
-            j = stratum.inputs.index(mv.input)
-        except ValueError:
-            raise PlanningError(f"move {k + 1}: input {mv.input!r} is not defined on stratum {mv.stratum!r}") from None
-        if check_contacts and stratum.contacts:
-            values = robot.contact_values(x)
-            off = [c for c in stratum.contacts if abs(values[c]) > CONTACT_TOL]
-            if off:
-                raise PlanningError(f"move {k + 1} on stratum {mv.stratum!r} would begin with contact "
-                                    f"{off[0]!r} off the ground ({values[off[0]]:.3g}); the plan is not executable")
-        u, dur = float(mv.amplitude), float(mv.duration)
-        ts = np.linspace(0.0, dur, samples_per_move + 1)[1:] if samples_per_move else np.array([dur])
-        with np.errstate(all="ignore"):
+    strata = {}
+    with np.errstate(all="ignore"):  # a non-finite state is caught below, with the move named
+        for k, mv in enumerate(moves):
+            stratum = strata.get(mv.stratum)
+            if stratum is None:
+                stratum = strata[mv.stratum] = robot.stratum(mv.stratum)
+            try:
+                j = stratum.inputs.index(mv.input)
+            except ValueError:
+                raise PlanningError(f"move {k + 1}: input {mv.input!r} is not defined on stratum {mv.stratum!r}") from None
+            if check_contacts and stratum.contacts:
+                values = robot.contact_values(x)
+                off = [c for c in stratum.contacts if abs(values[c]) > CONTACT_TOL]
+                if off:
+                    raise PlanningError(f"move {k + 1} on stratum {mv.stratum!r} would begin with contact "
+                                        f"{off[0]!r} off the ground ({values[off[0]]:.3g}); the plan is not executable")
+            u, dur = float(mv.amplitude), float(mv.duration)
+            ts = np.linspace(0.0, dur, samples_per_move + 1)[1:] if samples_per_move else np.array([dur])
             xs = None
             if stratum.constant[j]:
                 g = stratum.field_vector(j, x)
@@ -88,13 +91,13 @@ def replay_moves(robot, start, moves, samples_per_move: int = 0, t0: float = 0.0
                                         f"than {MAX_EVALUATIONS} steps: the field is stiff or blows up there. "
                                         "Try more --segments or another path") from None
                 xs = sol.y.T if sol.success else np.full((len(ts), len(x)), np.nan)
-        if not np.all(np.isfinite(xs)):
-            raise PlanningError(f"replay of move {k + 1} ({mv.stratum}.{mv.input} = {u:.6g}) gives NaN or "
-                                "overflow; the field is not defined along the move. Try more --segments "
-                                "or another path")
-        x = xs[-1].copy()
-        times.extend(t + ts)
-        states.extend(xs)
-        index.extend([k] * len(ts))
-        t += dur
+            if not np.all(np.isfinite(xs)):
+                raise PlanningError(f"replay of move {k + 1} ({mv.stratum}.{mv.input} = {u:.6g}) gives NaN or "
+                                    "overflow; the field is not defined along the move. Try more --segments "
+                                    "or another path")
+            x = xs[-1].copy()
+            times.extend(t + ts)
+            states.extend(xs)
+            index.extend([k] * len(ts))
+            t += dur
     return ReplayResult(x, np.array(times), np.array(states), np.array(index))

@@ -6,7 +6,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from stratplan import load_robot, plan
 from stratplan.cache import SymbolicCache, cache_directory
