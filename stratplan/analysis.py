@@ -180,7 +180,12 @@ def field_owners(robot: Robot, strata) -> dict:
     """Merge equal fields: each field belongs to the stratum with the most contacts that has the
     same field (ERRATA Section 5: g_S12,1 = g_S1,1 belongs to S12). Returns (stratum, input) -> owner.
 
-    Fields are compared by their values at random points (the test of :func:`is_zero_field`)."""
+    Fields are compared by their values at random points (the test of :func:`is_zero_field`).
+    Memoised per set of strata in the robot's symbolic cache."""
+    return robot.cache.get("field_owners", tuple(s.name for s in strata), lambda: _field_owners(robot, strata))
+
+
+def _field_owners(robot: Robot, strata) -> dict:
     from .brackets import _sample_points
 
     points = _sample_points(robot.n)
