@@ -112,9 +112,11 @@ def write(results, path: Path):
     grp = results["studies"]["groups"]
     p_grp = growth_exponent([r["groups"] for r in grp], [r["plan_seconds"] for r in grp])
     p_grp_prep = growth_exponent([r["groups"] for r in grp], [r["prep_seconds"] for r in grp])
-    L.append(f"- Planning time against segments grows like segments^{p_seg:.2f} (linear is 1); against leg groups "
+    seg_verdict = ("at most linear (a fixed cost per plan is spread over more segments)" if p_seg <= 1.15
+                   else "FASTER than linear")
+    L.append(f"- Planning time against segments grows like segments^{p_seg:.2f}: {seg_verdict}; against leg groups "
              f"like groups^{p_grp:.2f} for planning and groups^{p_grp_prep:.2f} for the one-time symbolic "
-             "preparation (polynomial).")
+             "preparation: polynomial (fitted slopes of log time against log size).")
     L.append("- The symbolic preparation is cached on disk: the column *prep cached* is what a second run of the "
              "CLI pays (compiling the numeric functions, not cached), against *prep* for the first run.\n")
 
@@ -192,11 +194,16 @@ def write(results, path: Path):
     for r in st["order"]:
         L.append(f"| {r['order']} | {_s(r['plan_seconds'])} | {_e(r['final_error'])} | {r['moves']} | "
                  f"{_s(r['iterated_seconds'])} | {_e(r['iterated_error'])} | {r['iterated_moves']} |")
-    L.append("\nA higher order integrates more P. Hall coordinates (2, 3, 5, 8, 14 for two generators: Witt's "
-             "formula) and realises more of them by commutator words, whose length doubles with each degree; "
-             "the graded correction multiplies group elements in a tensor algebra with 2^k words at level k. "
-             "The time per pass therefore grows geometrically with the order, while the one-pass error falls; "
-             "iterating at order 2 is usually cheapest for a non-nilpotent robot.\n")
+    o = st["order"]
+    cheapest = min(o, key=lambda r: r["iterated_seconds"])
+    L.append(f"\nFrom order {o[0]['order']} to {o[-1]['order']} one pass costs {o[-1]['plan_seconds'] / o[0]['plan_seconds']:.1f} "
+             f"times more and its error falls {o[0]['final_error'] / o[-1]['final_error']:.0f}-fold. A higher order "
+             "integrates more P. Hall coordinates (2, 3, 5, 8, 14 for two generators: Witt's formula) and "
+             "realises more of them by commutator words, whose length doubles with each degree (moves "
+             f"{o[0]['moves']} -> {o[-1]['moves']}); the graded correction multiplies group elements in a tensor "
+             "algebra with 2^k words at level k. The cost is dominated by fixed per-pass work at these sizes, "
+             "so it grows slowly; the moves grow geometrically. Iterated to 1e-10 the cheapest order here is "
+             f"{cheapest['order']}.\n")
     p_in = growth_exponent([r["inputs"] for r in st["inputs"]], [r["plan_seconds"] for r in st["inputs"]])
     L.append(f"**Inputs** (free step-2 system x_j' = u_j, z_ij' = x_i u_j, n = m + m(m-1)/2, one pass is exact): "
              f"time ~ m^{p_in:.2f}.\n")
@@ -215,11 +222,15 @@ def write(results, path: Path):
     for r in grp:
         L.append(f"| {r['groups']} | {r['states']} | {_s(r['plan_seconds'])} | {_s(r['prep_seconds'])} | {r['moves']} | "
                  f"{_e(r['final_error'])} |")
-    L.append("\nEach of the G + 1 strata has about G inputs, so the brackets computed once number about "
-             "G * G^2 / 2 (the preparation's growth); per pass the fictitious inputs solve an n x p system "
-             "with p ~ G^2 extended fields at each node, and the moves and their replay grow like G. Both "
-             "are polynomial in G, with no combinatorial growth in the number of strata because a plan only "
-             "builds the strata it visits.\n")
+    L.append("\nThe plan visits the G + 1 strata with at most one group lifted (a leg template builds only "
+             "those, not all 2^G contact sets). Each has about G inputs, so the one-time preparation computes "
+             "about G^2 / 2 order-2 brackets per stratum, G^3 / 2 in all (most are zero or repeat others, "
+             "which is cheap to find), and compiles the fields. After merging equal fields and dropping "
+             "vanishing ones the extended system has 3G + 2 fields, so each pass solves an n x (3G + 2) system "
+             "at every Chebyshev node; the free nilpotent algebras have about G^2 / 2 elements per stratum, "
+             "but only the coordinates that receive input, and those driven from them, are non-zero, and the "
+             "Ad steps skip the zero ones. Moves grow like G and so does their replay. Both costs are "
+             "polynomial in G.\n")
     L.append("## How to read and rerun\n")
     L.append("`pip install -e '.[bench]'` then `python benchmarks/run.py --quick --json out.json` (under ten "
              "minutes on two cores) or without `--quick` for finer peer grids and larger sizes. The code: "
