@@ -50,12 +50,17 @@ def resolved(values: np.ndarray, tol: float = RESOLUTION_TOL) -> bool:
     """True when the samples (axis 0: nodes) are resolved: the last eighth of every column's
     Chebyshev coefficients is below ``tol`` times the column's size (and 1)."""
     N = values.shape[0]
-    if not np.all(np.isfinite(values)):
-        return False
-    coeffs = _tables(N)[1] @ values.reshape(N, -1)
-    scale = np.maximum(np.abs(values).reshape(N, -1).max(axis=0), 1.0)
-    tail = np.abs(coeffs[-max(2, N // 8):]).max(axis=0)
-    return bool(np.all(tail <= tol * scale))
+    flat = values.reshape(N, -1)
+    tail = np.abs(_tail_rows(N) @ flat).max(axis=0)  # NaN or inf in the samples propagates here
+    return bool(np.all(tail <= tol * np.maximum(np.abs(flat).max(axis=0), 1.0)))
+
+
+@lru_cache(maxsize=None)
+def _tail_rows(N: int) -> np.ndarray:
+    """The rows of the values -> coefficients map that give the last eighth of the coefficients."""
+    rows = _tables(N)[1][-max(2, N // 8):].copy()
+    rows.setflags(write=False)
+    return rows
 
 
 @lru_cache(maxsize=64)

@@ -202,13 +202,16 @@ class ExtendedSystem:
         fields lose rank (or are not finite), else None."""
         n = self.robot.n
         E = self._matrix.many(X)
-        if degree is not None:
-            E = E[:, :, self.column_degree <= degree]
+        use = self._columns_up_to(degree)
+        if use is not None:
+            E = E[:, :, use]
         V = np.zeros((X.shape[0], len(self.columns)))
         with np.errstate(all="ignore"):
-            finite = np.all(np.isfinite(E), axis=(1, 2))
-            if E.shape[2] < n or not finite.all():
+            if not np.isfinite(E.sum()):
+                finite = np.all(np.isfinite(E), axis=(1, 2))
                 return V, int(np.argmin(finite)) if not finite.all() else 0
+            if E.shape[2] < n:
+                return V, 0
             if E.shape[2] == n:  # exactly spanning: the square system
                 S = np.linalg.svd(E, compute_uv=False)
             else:
@@ -221,11 +224,18 @@ class ExtendedSystem:
             else:
                 coef = np.einsum("kij,ki->kj", U[:, :, :n], Xdot) / S[:, :n]
                 vs = np.einsum("kjl,kj->kl", Wt[:, :n, :], coef)
-        if degree is None:
-            V[:] = vs
-        else:
-            V[:, self.column_degree <= degree] = vs
+        if use is None:
+            return vs, None
+        V[:, use] = vs
         return V, None
+
+    def _columns_up_to(self, degree):
+        """Indices of the columns of degree <= ``degree`` (None: all of them)."""
+        memo = self.__dict__.setdefault("_columns_memo", {})
+        if degree not in memo:
+            idx = np.flatnonzero(self.column_degree <= degree) if degree is not None else None
+            memo[degree] = None if idx is None or len(idx) == len(self.columns) else idx
+        return memo[degree]
 
     def spanning_degree(self, path):
         """The smallest degree d whose fields (degree <= d) span along the path, or None.

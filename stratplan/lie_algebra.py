@@ -220,11 +220,16 @@ class FreeNilpotentLieAlgebra:
 
     def exp_element(self, i: int, h: float):
         """Group element e^{h B_i}."""
-        if self.basis[i].is_generator:
-            return self.exp_generator(self.basis[i].generator, h)
-        coeffs = np.zeros(self.dim)
-        coeffs[i] = h
-        return self.exp(self.lie_to_tensor(coeffs))
+        b = self.basis[i]
+        if b.is_generator:
+            return self.exp_generator(b.generator, h)
+        t = self.zero()
+        t[self.level(b.degree)] = h * self.expansions[i]
+        out, power = self.one(), self.one()
+        for n in range(1, self.k // b.degree + 1):  # t^n lives at level n * degree
+            power = self.multiply(power, t)
+            out = out + power / factorial(n)
+        return out
 
     def inverse(self, g):
         return self.exp(-self.log(g))
@@ -354,7 +359,8 @@ class FreeNilpotentLieAlgebra:
                 continue
             adT = self._adT[j]
             term = W
-            for p in range(1, self.k // int(self.degrees[j]) + 1):
+            # ad_j^p raises degrees by p * deg_j and the lowest degree is 1, so p <= (k - 1) / deg_j
+            for p in range(1, (self.k - 1) // int(self.degrees[j]) + 1):
                 term = (term @ adT) * (h / p)[:, None]
                 W = W + term
         return out
