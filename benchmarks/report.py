@@ -65,8 +65,14 @@ def figures(results, folder: Path):
             ax.plot(xs, [r["prep_seconds"] for r in st[study]], "s--", label="symbolic prep (once)")
         if study == "order":
             ax.plot(xs, [r["iterated_seconds"] for r in st[study]], "s--", label="iterated to 1e-10")
+        if study == "segments":  # a line of slope 1 through the largest size, to read linearity against
+            ys = [r["plan_seconds"] for r in st[study]]
+            ax.plot(xs, [ys[-1] * x / xs[-1] for x in xs], ":", color="gray", label="linear")
         ax.set_xscale("log" if study != "order" else "linear")
         ax.set_yscale("log")
+        ax.minorticks_off()
+        ax.set_xticks(xs)
+        ax.set_xticklabels([str(x) for x in xs], fontsize=7)
         ax.set_xlabel(key)
         ax.set_ylabel("seconds")
         ax.set_title(title, fontsize=9)
