@@ -40,7 +40,7 @@ REPLAY_FLOOR = 1e-12
 ELLIPSE_FINE_TARGET = 0.5
 
 SETTINGS = {
-    True: {"repeats": 9, "peer_repeats": 3, "casadi_grids": [1, 2], "control_grids": [10],
+    True: {"repeats": 9, "peer_repeats": 5, "casadi_grids": [1, 2], "control_grids": [10],
            "segments": [5, 10, 20, 40, 80], "orders": [2, 3, 4, 5], "inputs": [2, 3, 4, 5, 6],
            "groups": [2, 3, 4, 6, 8, 12, 16, 20]},
     False: {"repeats": 15, "peer_repeats": 5, "casadi_grids": [1, 2, 4], "control_grids": [10, 20],

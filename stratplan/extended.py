@@ -252,6 +252,8 @@ class ExtendedSystem:
     def rank_failure(self, path, samples: int = 21, degree: int | None = None):
         """First (t, x) in a grid on [0, 1] where the fields (of degree <= ``degree``) do not span
         at path(t), or None."""
+        if degree is not None and degree >= self.max_degree:
+            degree = None  # every field
         memo = self.__dict__.setdefault("_rank_memo", {})
         key = (id(path), samples, degree)
         if key in memo and memo[key][0] is path:
@@ -262,6 +264,9 @@ class ExtendedSystem:
         ts = np.linspace(0.0, 1.0, samples)
         X = path.points(ts)
         n = self.robot.n
+        if (len(self.columns) if degree is None else int(np.count_nonzero(use))) < n:  # too few fields
+            memo[key] = (path, (0.0, X[0]))
+            return memo[key][1]
         with np.errstate(all="ignore"):
             E = self._matrix.many(X)[:, :, use]
             bad = ~np.all(np.isfinite(E), axis=(1, 2))
