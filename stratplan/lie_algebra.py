@@ -123,8 +123,11 @@ class FreeNilpotentLieAlgebra:
             cols = np.array([self.expansions[i] for i in self._by_degree[d]]).T
             self._projectors.append(np.linalg.pinv(cols))
         self.structure_constants = self._structure_constants()
-        self.ad = np.transpose(self.structure_constants, (0, 2, 1)).copy()  # ad[i][l, j] = c_ij^l
-        self._adT = [a.T.copy() for a in self.ad]  # for row vectors: w @ adT = (ad w^T)^T
+        # views, not copies (the constants are dense, dim^3): ad[i][l, j] = c_ij^l, and for row
+        # vectors w @ structure_constants[i] = (ad[i] w^T)^T
+        self.structure_constants.setflags(write=False)
+        self.ad = np.transpose(self.structure_constants, (0, 2, 1))
+        self._adT = self.structure_constants
 
     # ---- tensor algebra -------------------------------------------------------------------
     # A truncated tensor is one flat array: level d (the m**d words of length d, lexicographic) is
