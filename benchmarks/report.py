@@ -207,9 +207,11 @@ def write(results, path: Path):
              "integrates more P. Hall coordinates (2, 3, 5, 8, 14 for two generators: Witt's formula) and "
              "realises more of them by commutator words, whose length doubles with each degree (moves "
              f"{o[0]['moves']} -> {o[-1]['moves']}); the graded correction multiplies group elements in a tensor "
-             "algebra with 2^k words at level k. The cost is dominated by fixed per-pass work at these sizes, "
-             "so it grows slowly; the moves grow geometrically. Iterated to 1e-10 the cheapest order here is "
-             f"{cheapest['order']}.\n")
+             "algebra with 2^k words at level k. "
+             + ("Fixed per-pass work dominates at these sizes, so the time grows more slowly than the moves. "
+                if o[-1]["plan_seconds"] / o[0]["plan_seconds"] < 0.5 * o[-1]["moves"] / o[0]["moves"] else
+                "The time grows about as fast as the number of moves. ")
+             + f"Iterated to 1e-10 the cheapest order here is {cheapest['order']}.\n")
     p_in = growth_exponent([r["inputs"] for r in st["inputs"]], [r["plan_seconds"] for r in st["inputs"]])
     L.append(f"**Inputs** (free step-2 system x_j' = u_j, z_ij' = x_i u_j, n = m + m(m-1)/2, one pass is exact): "
              f"time ~ m^{p_in:.2f}.\n")

@@ -3,8 +3,9 @@
 Lie brackets, their zero tests, the contact check of each stratum, the relations among bracket fields
 and the merge of equal extended fields are pure functions of sympy expressions. A
 :class:`SymbolicCache` memoises them by their arguments, and is stored per robot file in one pickle,
-named by a digest of the file's text, the parameter values and the versions of stratplan, sympy and
-numpy (the "options" that change the expressions; an order or a task only adds entries). A second
+named by a digest of the file's text, the parameter values, stratplan's own source code and the
+versions of sympy, numpy and Python (the "options" that change the expressions; an order or a task
+only adds entries). A second
 run on the same file then skips the symbolic work; compiling the numeric functions is lazy and not
 cached.
 
@@ -21,6 +22,7 @@ import pickle
 import stat
 import sys
 import tempfile
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +41,17 @@ def cache_directory() -> Path | None:
         return None if env.strip().lower() in ("", "0", "off", "no", "false") else Path(env).expanduser()
     base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
     return Path(base) / "stratplan"
+
+
+@lru_cache(maxsize=1)
+def _code_digest() -> str:
+    """SHA-256 of stratplan's own source: any change to the code that computes the entries (even
+    without a new version number) starts a new cache."""
+    h = hashlib.sha256()
+    for path in sorted(Path(__file__).parent.glob("*.py")):
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()
 
 
 class SymbolicCache:
@@ -63,8 +76,8 @@ class SymbolicCache:
         from . import __version__
 
         h = hashlib.sha256()
-        for part in (CACHE_FORMAT, __version__, sympy.__version__, np.__version__, sys.version_info[:2],
-                     text_digest, sorted((k, str(v)) for k, v in parameters.items())):
+        for part in (CACHE_FORMAT, __version__, _code_digest(), sympy.__version__, np.__version__,
+                     sys.version_info[:2], text_digest, sorted((k, str(v)) for k, v in parameters.items())):
             h.update(repr(part).encode())
         safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in name)[:40] or "robot"
         return cls(Path(directory) / f"{safe}-{h.hexdigest()[:20]}.pickle")
