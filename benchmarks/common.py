@@ -95,10 +95,16 @@ def effort(pieces) -> float:
     return float(total)
 
 
+#: fast calls are repeated until they have run this long in all (a steadier median on a shared machine)
+MIN_TOTAL_SECONDS = 0.5
+MAX_REPEATS = 60
+
+
 def median_time(fn, repeats: int):
-    """(median wall seconds of ``repeats`` calls, the last call's value)."""
+    """(median wall seconds of at least ``repeats`` calls, the last call's value); calls faster than
+    :data:`MIN_TOTAL_SECONDS` / ``repeats`` are repeated more, up to :data:`MAX_REPEATS`."""
     times, value = [], None
-    for _ in range(repeats):
+    while len(times) < repeats or (sum(times) < MIN_TOTAL_SECONDS and len(times) < MAX_REPEATS):
         t = time.perf_counter()
         value = fn()
         times.append(time.perf_counter() - t)

@@ -130,7 +130,8 @@ def write(results, path: Path):
     L.append("## Shared tasks\n")
     L.append(f"stratplan is asked for a final error of {tg['tol']:g} (`tol`); each peer solves a minimum-effort "
              "problem with an exact terminal constraint over the same total time, from the same start, "
-             "through the same segment targets. *plan s* is the median wall time of several runs from an "
+             "through the same segment targets. *plan s* is the median wall time of several runs (at least "
+             "3 to 9, and calls that take milliseconds are repeated until they have run half a second) from an "
              "already loaded robot (for CasADi: `Opti.solve()` alone, the NLP built beforehand and reported as "
              "*build s*; for python-control: `solve_ocp`). *final error* is the distance to the goal after "
              "the controls are replayed by one common replay (DOP853, rtol 1e-12, atol 1e-13, on the fields "
