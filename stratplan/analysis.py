@@ -112,7 +112,7 @@ def closure_at(robot: Robot, stratum, x0, depth: int) -> StratumClosure:
             complete = True
             d -= 1
             break
-        f = compile_vector(sympy.Matrix.hstack(*[hf.fields[i] for i in new]), robot.x)
+        f = compile_vector(sympy.Matrix.hstack(*[hf.fields[i] for i in new]), robot.x, cse=False)
         vectors += list(np.asarray(f(x0), float).T)
         with np.errstate(all="ignore"):
             for vs, p in zip(at_generic, generic):

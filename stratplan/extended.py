@@ -93,7 +93,7 @@ def field_relations(hf: HallFields, n: int, seed: int = 11) -> dict:
             continue
         count = 2 * len(live) // n + 4
         pts = rng.uniform(-1.3, 1.3, size=(count, n))
-        f = compile_vector(sympy.Matrix.hstack(*[hf.fields[i] for i in live]), hf.x)
+        f = compile_vector(sympy.Matrix.hstack(*[hf.fields[i] for i in live]), hf.x, cse=False)
         with np.errstate(all="ignore"):
             F = np.concatenate([f(p) for p in pts], axis=0)  # (count * n, live)
         if not np.all(np.isfinite(F)):
@@ -124,7 +124,7 @@ def _trivial(reduction, hf) -> bool:
 def _first_equal(fields, robot):
     """For each field, the index of the first equal one (itself if none), comparing fingerprints at
     random points (the same test as :func:`~stratplan.brackets.is_zero_field`)."""
-    finger = compile_vector(sympy.Matrix.hstack(*fields), robot.x)
+    finger = compile_vector(sympy.Matrix.hstack(*fields), robot.x, cse=False)
     with np.errstate(all="ignore"):
         prints = np.array([finger(p) for p in _sample_points(robot.n)])  # (pts, n, cols)
     first = []

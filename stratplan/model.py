@@ -23,12 +23,13 @@ __all__ = ["Stratum", "Robot", "load_robot", "build_robot", "compile_vector", "C
 CONTACT_TOL = 1e-9
 
 
-def compile_vector(exprs, symbols):
+def compile_vector(exprs, symbols, cse: bool = True):
     """Numeric function x -> np.ndarray for a list (or Matrix) of sympy expressions.
 
     Compiled on first use (many compiled functions are never called). The symbols are renamed
     ``_x0, _x1, ...`` first: the names of a robot file cannot begin with an underscore, so the
-    generated code never meets a user's name. ``f.many(X)`` evaluates at the rows of X at once."""
+    generated code never meets a user's name. ``f.many(X)`` evaluates at the rows of X at once.
+    ``cse=False`` compiles faster and evaluates slower: for functions called a few times."""
     matrix = sympy.Matrix(exprs)
     shape = matrix.shape
     compiled = {}
@@ -38,7 +39,7 @@ def compile_vector(exprs, symbols):
             dummies = [sympy.Symbol(f"_x{i}") for i in range(len(symbols))]
             body = matrix.xreplace(dict(zip(symbols, dummies)))
             body = body if kind == "matrix" else list(body)
-            compiled[kind] = sympy.lambdify([dummies], body, modules="numpy", cse=True, dummify=False)
+            compiled[kind] = sympy.lambdify([dummies], body, modules="numpy", cse=cse, dummify=False)
         return compiled[kind]
 
     def evaluate(x):
