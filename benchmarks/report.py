@@ -181,6 +181,26 @@ def write(results, path: Path):
              "constant inputs is exact, so CasADi's replayed error is at round-off too; the comparison of "
              "errors there is a tie at the replay's resolution.\n")
 
+    L.append("## How the peers are set up\n")
+    L.append("**CasADi** (`benchmarks/peers.py`): `Opti` with IPOPT (tol and constraint tolerance 1e-12, at most 3000 "
+             "iterations), direct multiple shooting with one RK4 step per interval and the inputs constant on it, "
+             "the grid given in intervals per unit of time (stratplan's moves last one unit each). Stratified "
+             "robots: stratplan's sequence of strata, consecutive moves on one stratum merged into a phase, is the "
+             "mode schedule; each phase has its stratum's inputs and a free duration within [1/4, 4] times "
+             "stratplan's, the durations of a segment sum to stratplan's, the state is continuous across phases, "
+             "and each phase begins with its stratum's contacts at 0. The initial guess is the straight line "
+             "between the segment targets for the states and small random inputs (the same seed every time); "
+             "nothing of stratplan's solution is given to it. Its time is `Opti.solve()` on an NLP already built "
+             "(building it, and the solver's derivatives at the first solve, are left out), which is how a "
+             "planner reusing one NLP for many queries would run it.\n")
+    L.append("**python-control** `solve_ocp` on the one-stratum tasks: collocation with SLSQP (at most 300 "
+             "iterations), the quadratic cost on the inputs, the terminal state as an equality constraint, the "
+             "inputs on the time points and linear in between (how they are replayed). Its default shooting "
+             "method did not converge on the unicycle in our trials, and the trapezoidal collocation on a "
+             "coarse grid is what limits its accuracy; a finer grid costs seconds to tens of seconds per solve "
+             "(20 intervals in the full run). A user tuning it further may do better; these are the settings a "
+             "first attempt from its documentation gives.\n")
+
     # ---- scaling --------------------------------------------------------------------------------------
     st = results["studies"]
     L.append("## Scaling\n")
