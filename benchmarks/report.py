@@ -191,8 +191,9 @@ def write(results, path: Path):
              "and each phase begins with its stratum's contacts at 0. The initial guess is the straight line "
              "between the segment targets for the states and small random inputs (the same seed every time); "
              "nothing of stratplan's solution is given to it. Its time is `Opti.solve()` on an NLP already built "
-             "(building it, and the solver's derivatives at the first solve, are left out), which is how a "
-             "planner reusing one NLP for many queries would run it.\n")
+             "(building it is left out, and the first solve, which also generates the solver's derivatives, "
+             "falls out of the median of the repeats), which is how a planner reusing one NLP for many queries "
+             "would run it.\n")
     L.append("**python-control** `solve_ocp` on the one-stratum tasks: collocation with SLSQP (at most 300 "
              "iterations), the quadratic cost on the inputs, the terminal state as an equality constraint, the "
              "inputs on the time points and linear in between (how they are replayed). Its default shooting "
