@@ -196,7 +196,8 @@ class ExtendedSystem:
         return v
 
     def fictitious_inputs_many(self, X, Xdot, degree: int | None = None):
-        """:meth:`fictitious_inputs` at many points at once (rows of X and Xdot), one batched SVD.
+        """:meth:`fictitious_inputs` at many points at once (rows of X and Xdot): one batched inverse
+        for square systems that are well conditioned, else one batched SVD.
 
         Returns (V, bad): V has a row per point, ``bad`` the index of the first point where the
         fields lose rank (or are not finite), else None."""
@@ -212,22 +213,33 @@ class ExtendedSystem:
                 return V, int(np.argmin(finite)) if not finite.all() else 0
             if E.shape[2] < n:
                 return V, 0
-            if E.shape[2] == n:  # exactly spanning: the square system
-                S = np.linalg.svd(E, compute_uv=False)
-            else:
+            vs = self._square_solve(E, Xdot) if E.shape[2] == n else None
+            if vs is None:  # the minimum-norm solution, and the rank test, by SVD
                 U, S, Wt = np.linalg.svd(E, full_matrices=False)
-            low = S[:, n - 1] < RANK_RTOL * np.maximum(1.0, S[:, 0])
-            if low.any():
-                return V, int(np.argmax(low))
-            if E.shape[2] == n:
-                vs = np.linalg.solve(E, Xdot[:, :, None])[:, :, 0]
-            else:
+                low = S[:, n - 1] < RANK_RTOL * np.maximum(1.0, S[:, 0])
+                if low.any():
+                    return V, int(np.argmax(low))
                 coef = np.einsum("kij,ki->kj", U[:, :, :n], Xdot) / S[:, :n]
                 vs = np.einsum("kjl,kj->kl", Wt[:, :n, :], coef)
         if use is None:
             return vs, None
         V[:, use] = vs
         return V, None
+
+    @staticmethod
+    def _square_solve(E, Xdot):
+        """v = E^-1 xdot for square E when every E is surely well conditioned, else None (then the
+        SVD decides). With Frobenius norms, 1/|E^-1|_F <= s_min and |E|_F >= s_max, so passing this
+        test implies the rank test s_min >= RANK_RTOL max(1, s_max)."""
+        try:
+            Einv = np.linalg.inv(E)
+        except np.linalg.LinAlgError:
+            return None
+        big = np.sqrt(np.einsum("kij,kij->k", Einv, Einv))
+        scale = np.maximum(1.0, np.sqrt(np.einsum("kij,kij->k", E, E)))
+        if not np.all(big * scale * RANK_RTOL <= 1.0):
+            return None
+        return np.einsum("kij,kj->ki", Einv, Xdot)
 
     def _columns_up_to(self, degree):
         """Indices of the columns of degree <= ``degree`` (None: all of them)."""
