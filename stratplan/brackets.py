@@ -148,6 +148,12 @@ class HallFields:
         elif self.zero[b.left] or self.zero[b.right]:
             return None, True
         else:
+            # strata of one robot share many fields (a leg in stance has the same field on every
+            # stratum where it stands): brackets of equal fields are computed once per robot
+            scratch = self.memo.scratch if self.memo is not None else None
+            key = (sympy.ImmutableMatrix(self.fields[b.left]), sympy.ImmutableMatrix(self.fields[b.right]))
+            if scratch is not None and key in scratch:
+                return scratch[key]
             v = lie_bracket(self.fields[b.left], self.fields[b.right], self.x)
             terms = max(len(e.args) if e.is_Add else 1 for e in v)
             if terms > MAX_BRACKET_TERMS or time.perf_counter() - started > BRACKET_BUDGET_SECONDS:
@@ -155,6 +161,9 @@ class HallFields:
                     f"the Lie brackets of degree {b.degree} of {', '.join(self.input_names)} grow too "
                     f"large ({terms} terms, {time.perf_counter() - started:.0f} s); lower --order or "
                     "--depth, or simplify the fields")
+            if scratch is not None:
+                scratch[key] = (v, is_zero_field(v, self.x))
+                return scratch[key]
         return v, is_zero_field(v, self.x)
 
     def indices_of_degree(self, d: int):

@@ -60,6 +60,8 @@ class SymbolicCache:
     def __init__(self, path: Path | None = None):
         self.path = path
         self.entries: dict = {}
+        #: in-memory memo keyed by expressions (brackets of equal fields across strata); not saved
+        self.scratch: dict = {}
         self.hits = 0
         self.misses = 0
         self.loaded = False
