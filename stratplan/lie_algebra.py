@@ -28,6 +28,7 @@ __all__ = [
     "HallElement",
     "hall_basis",
     "witt_dimension",
+    "nilpotent_dimension",
     "FreeNilpotentLieAlgebra",
     "free_nilpotent_algebra",
 ]
@@ -55,6 +56,12 @@ def witt_dimension(m: int, d: int) -> int:
         if d % e == 0:
             total += _moebius(e) * m ** (d // e)
     return total // d
+
+
+def nilpotent_dimension(m: int, k: int) -> int:
+    """Dimension of the free nilpotent Lie algebra of step k on m generators (Witt's formula summed
+    over the degrees 1..k): the number of its P. Hall basis elements."""
+    return sum(witt_dimension(m, d) for d in range(1, k + 1))
 
 
 def _moebius(n: int) -> int:
@@ -191,10 +198,11 @@ class FreeNilpotentLieAlgebra:
                     raise ValueError(f"level {d} of the tensor is not a Lie polynomial")
         return c
 
-    def exp(self, t):
-        """exp of a tensor without constant term: sum_n t^n / n!."""
+    def exp(self, t, terms: int | None = None):
+        """exp of a tensor without constant term: sum_n t^n / n!, n up to ``terms`` (default k; a
+        tensor whose lowest level is d needs only k // d)."""
         out, power = self.one(), self.one()
-        for n in range(1, self.k + 1):
+        for n in range(1, (self.k if terms is None else terms) + 1):
             power = self.multiply(power, t)
             out = out + power / factorial(n)
         return out
@@ -228,11 +236,7 @@ class FreeNilpotentLieAlgebra:
             return self.exp_generator(b.generator, h)
         t = self.zero()
         t[self.level(b.degree)] = h * self.expansions[i]
-        out, power = self.one(), self.one()
-        for n in range(1, self.k // b.degree + 1):  # t^n lives at level n * degree
-            power = self.multiply(power, t)
-            out = out + power / factorial(n)
-        return out
+        return self.exp(t, self.k // b.degree)  # t^n lives at level n * degree
 
     def inverse(self, g):
         return self.exp(-self.log(g))
@@ -355,16 +359,14 @@ class FreeNilpotentLieAlgebra:
         for j in range(self.dim):
             out[:, j] = W[:, j]
             W[:, j] = 0.0
-            if self.degrees[j] + 1 > self.k:
-                continue  # nothing of higher degree is left to move
-            h = H[:, j]
-            if not h.any():
-                continue
-            adT = self._adT[j]
-            term = W
             # ad_j^p raises degrees by p * deg_j and the lowest degree is 1, so p <= (k - 1) / deg_j
-            for p in range(1, (self.k - 1) // int(self.degrees[j]) + 1):
-                term = (term @ adT) * (h / p)[:, None]
+            powers = (self.k - 1) // int(self.degrees[j])
+            h = H[:, j]
+            if powers == 0 or not h.any():
+                continue
+            term = W
+            for p in range(1, powers + 1):
+                term = (term @ self._adT[j]) * (h / p)[:, None]
                 W = W + term
         return out
 

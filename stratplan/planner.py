@@ -17,7 +17,7 @@ from .chebyshev import NODE_COUNTS, cumulative_integral, resolved
 from .chebyshev import nodes as cheb_nodes
 from .errors import PlanningError, UsageError
 from .extended import ExtendedSystem, merged_block, stratum_block
-from .lie_algebra import witt_dimension
+from .lie_algebra import nilpotent_dimension
 from .model import Robot
 from .moves import synthesize_moves
 from .paths import PathPiece, ShiftedPath, StraightPath
@@ -123,7 +123,7 @@ def extended_system(robot: Robot, strata, orders: dict, switching: str = "blocks
         else:
             blocks = [stratum_block(s, orders[s.name]) for s in strata]
         for b in blocks:
-            dim = sum(witt_dimension(len(b.generators), d) for d in range(1, b.order + 1))
+            dim = nilpotent_dimension(len(b.generators), b.order)
             if dim > MAX_ALGEBRA_DIM:
                 raise PlanningError(f"order {b.order} on {b.name} ({len(b.generators)} inputs) needs a free nilpotent "
                                     f"algebra of dimension {dim}, more than {MAX_ALGEBRA_DIM}; lower the order "
@@ -206,7 +206,7 @@ def resolve_switching(robot: Robot, strata, requested: str | None, order: int = 
             return "blocks", 1
         owners = field_owners(robot, strata)
         m = len({o for o in owners.values()})
-        dim = sum(witt_dimension(m, d) for d in range(1, order + 1))
+        dim = nilpotent_dimension(m, order)
         if dim <= MAX_EXACT_DIM:
             return "exact", 1
         if notes is not None:

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from stratplan.lie_algebra import format_element, free_nilpotent_algebra, hall_basis, witt_dimension
+from stratplan.lie_algebra import format_element, free_nilpotent_algebra, hall_basis, nilpotent_dimension, witt_dimension
 
 
 @pytest.mark.parametrize("m, sizes", [(2, [2, 1, 2, 3, 6]), (3, [3, 3, 8, 18, 48]), (4, [4, 6, 20, 60, 204])])
@@ -22,6 +22,7 @@ def test_hall_basis_sizes_witt_property(m, k):
     basis = hall_basis(m, k)
     for d in range(1, k + 1):
         assert sum(1 for b in basis if b.degree == d) == witt_dimension(m, d)
+    assert len(basis) == nilpotent_dimension(m, k)
 
 
 def test_hall_basis_order_two_generators():
