@@ -116,6 +116,12 @@ def field_relations(hf: HallFields, n: int, seed: int = 11) -> dict:
     return out
 
 
+def _rank_lost(S, n):
+    """Per row of singular values S (descending): do the fields fail to span R^n there (Eq. 4 has
+    no solution, or only an ill-conditioned one)?"""
+    return S[:, n - 1] < RANK_RTOL * np.maximum(1.0, S[:, 0])
+
+
 def _trivial(reduction, hf) -> bool:
     return all(list(pivots) == hf.indices_of_degree(d) and np.allclose(T, np.eye(len(pivots)), rtol=0, atol=1e-12)
                for d, (pivots, T) in reduction.items())
@@ -167,11 +173,10 @@ class ExtendedSystem:
         self.max_degree = int(self.column_degree.max())
         self._matrix = compile_vector(sympy.Matrix.hstack(*[candidates[j][2] for j in kept]), robot.x)
         self.block_dims = [len(hf.basis) for hf in self.hall]
-        self.reductions = [robot.cache.get("relations", (b.generators, b.order),
-                                           lambda hf=hf: field_relations(hf, robot.n))
-                           for b, hf in zip(self.blocks, self.hall)]
-        # a block whose bracket fields satisfy no relation needs no reduction
-        self.reductions = [None if _trivial(r, hf) else r for r, hf in zip(self.reductions, self.hall)]
+        self.reductions = []
+        for b, hf in zip(self.blocks, self.hall):
+            r = robot.cache.get("relations", (b.generators, b.order), lambda hf=hf: field_relations(hf, robot.n))
+            self.reductions.append(None if _trivial(r, hf) else r)  # no relation: nothing to reduce
 
     @property
     def algebras(self):
@@ -184,16 +189,10 @@ class ExtendedSystem:
     def fictitious_inputs(self, x, xdot, t=None, degree: int | None = None):
         """Minimum-norm v with E(x) v = xdot (Eq. 4) over the fields of degree <= ``degree`` (default
         all); the others get v = 0. PlanningError where those fields lose rank."""
-        E = self.matrix(x)
-        use = slice(None) if degree is None else self.column_degree <= degree
-        v = np.zeros(len(self.columns))
-        with np.errstate(all="ignore"):
-            sub = E[:, use]
-            vs, _, r, s = np.linalg.lstsq(sub, xdot, rcond=None)
-        if not np.all(np.isfinite(sub)) or r < self.robot.n or s[self.robot.n - 1] < RANK_RTOL * max(1.0, s[0]):
+        V, bad = self.fictitious_inputs_many(np.asarray(x, float)[None, :], np.asarray(xdot, float)[None, :], degree)
+        if bad is not None:
             raise PlanningError(self.rank_message(x, t))
-        v[use] = vs
-        return v
+        return V[0]
 
     def fictitious_inputs_many(self, X, Xdot, degree: int | None = None):
         """:meth:`fictitious_inputs` at many points at once (rows of X and Xdot): one batched inverse
@@ -216,7 +215,7 @@ class ExtendedSystem:
             vs = self._square_solve(E, Xdot) if E.shape[2] == n else None
             if vs is None:  # the minimum-norm solution, and the rank test, by SVD
                 U, S, Wt = np.linalg.svd(E, full_matrices=False)
-                low = S[:, n - 1] < RANK_RTOL * np.maximum(1.0, S[:, 0])
+                low = _rank_lost(S, n)
                 if low.any():
                     return V, int(np.argmax(low))
                 coef = np.einsum("kij,ki->kj", U[:, :, :n], Xdot) / S[:, :n]
@@ -282,11 +281,7 @@ class ExtendedSystem:
         with np.errstate(all="ignore"):
             E = self._matrix.many(X)[:, :, use]
             bad = ~np.all(np.isfinite(E), axis=(1, 2))
-            if E.shape[2] < n:
-                bad[:] = True
-            else:
-                S = np.linalg.svd(np.where(bad[:, None, None], 0.0, E), compute_uv=False)
-                bad |= S[:, n - 1] < RANK_RTOL * np.maximum(1.0, S[:, 0])
+            bad |= _rank_lost(np.linalg.svd(np.where(bad[:, None, None], 0.0, E), compute_uv=False), n)
         failure = None
         if bad.any():
             k = int(np.argmax(bad))
@@ -316,7 +311,4 @@ class ExtendedSystem:
 
     def split(self, v):
         """Fictitious inputs per stratum, as vectors over each stratum's Hall basis."""
-        out = [np.zeros(d) for d in self.block_dims]
-        for c, value in zip(self.columns, v):
-            out[c.block][c.element] = value
-        return out
+        return [rows[0] for rows in self.split_many(np.asarray(v, float)[None, :])]
