@@ -151,9 +151,10 @@ class HallFields:
             # strata of one robot share many fields (a leg in stance has the same field on every
             # stratum where it stands): brackets of equal fields are computed once per robot
             scratch = self.memo.scratch if self.memo is not None else None
-            key = (sympy.ImmutableMatrix(self.fields[b.left]), sympy.ImmutableMatrix(self.fields[b.right]))
-            if scratch is not None and key in scratch:
-                return scratch[key]
+            if scratch is not None:
+                key = (sympy.ImmutableMatrix(self.fields[b.left]), sympy.ImmutableMatrix(self.fields[b.right]))
+                if key in scratch:
+                    return scratch[key]
             v = lie_bracket(self.fields[b.left], self.fields[b.right], self.x)
             terms = max(len(e.args) if e.is_Add else 1 for e in v)
             if terms > MAX_BRACKET_TERMS or time.perf_counter() - started > BRACKET_BUDGET_SECONDS:

@@ -236,26 +236,26 @@ class Robot:
 
     def _fields_keep_contacts(self, s):
         rng = np.random.default_rng(12345)
-        if s.contacts:
-            cs = [self.contacts[c] for c in s.contacts]
-            c_fn = compile_vector(cs, self.x)
-            jac_fn = compile_vector(sympy.Matrix(cs).jacobian(self.x), self.x)
-            derivs = compile_vector(sympy.Matrix(cs).jacobian(self.x) * sympy.Matrix.hstack(*s.fields), self.x)
-            points = [_project_onto(c_fn, jac_fn, rng.uniform(-0.8, 0.8, self.n)) for _ in range(6)]
-            points = [p for p in points if p is not None]
-            if not points:
-                raise SpecError(f"the contacts {', '.join(s.contacts)} of stratum {s.name!r} cannot all "
-                                "be 0 at once; check the contact expressions", self.source)
-            for p in points:
-                with np.errstate(all="ignore"):
-                    rates = derivs(p)  # (contacts, inputs): L_g c
-                for name, val in zip(s.inputs, rates.T):
-                    bad = [c for c, v in zip(s.contacts, val) if np.isfinite(v) and abs(v) > 1e-7]
-                    if bad:
-                        raise SpecError(
-                            f"field {name!r} of stratum {s.name!r} moves contact {bad[0]!r}, which touches "
-                            f"on that stratum; a field there must keep {bad[0]!r} at 0 (move it to a "
-                            f"stratum without {bad[0]!r})", self.source, *s._spec_mark)
+        cs = [self.contacts[c] for c in s.contacts]
+        jac = sympy.Matrix(cs).jacobian(self.x)
+        c_fn = compile_vector(cs, self.x)
+        jac_fn = compile_vector(jac, self.x)
+        derivs = compile_vector(jac * sympy.Matrix.hstack(*s.fields), self.x)
+        points = [_project_onto(c_fn, jac_fn, rng.uniform(-0.8, 0.8, self.n)) for _ in range(6)]
+        points = [p for p in points if p is not None]
+        if not points:
+            raise SpecError(f"the contacts {', '.join(s.contacts)} of stratum {s.name!r} cannot all "
+                            "be 0 at once; check the contact expressions", self.source)
+        for p in points:
+            with np.errstate(all="ignore"):
+                rates = derivs(p)  # (contacts, inputs): L_g c
+            for name, val in zip(s.inputs, rates.T):
+                bad = [c for c, v in zip(s.contacts, val) if np.isfinite(v) and abs(v) > 1e-7]
+                if bad:
+                    raise SpecError(
+                        f"field {name!r} of stratum {s.name!r} moves contact {bad[0]!r}, which touches "
+                        f"on that stratum; a field there must keep {bad[0]!r} at 0 (move it to a "
+                        f"stratum without {bad[0]!r})", self.source, *s._spec_mark)
 
 
 def _project_onto(c_fn, jac_fn, x, iterations=50):
