@@ -48,13 +48,18 @@ def cascade_depth(g, x) -> int | None:
     return depth if depth <= MAX_DEPTH else None
 
 
-def cascade_flow(field, depth: int, x0, u: float, duration: float, s):
-    """States at the fractions ``s`` of the move (an array (len(s), n)), or None when no node count
-    resolves the flow. ``field`` evaluates g at the rows of an array (``compile_vector(...).many``)."""
+def cascade_flow(field, depth: int, x0, u: float, duration: float, ts):
+    """States at the times ``ts`` (in (0, duration]) of the move, an array (len(ts), n); None when
+    no node count resolves the flow, or for a move of no duration past depth 0. ``field`` evaluates
+    g at the rows of an array (``compile_vector(...).many``)."""
     x0 = np.asarray(x0, dtype=float)
-    scale = u * duration
-    if depth == 0:
-        return x0[None, :] + np.asarray(s)[:, None] * (scale * field(x0[None, :])[0].ravel())[None, :]
+    ts = np.asarray(ts, dtype=float)
+    if depth == 0:  # g is constant along its own flow: a straight line (a constant field too)
+        g = field(x0[None, :])[0].ravel()
+        return x0[None, :] + (u * ts)[:, None] * g[None, :]
+    if duration <= 0:
+        return None
+    s, scale = ts / duration, u * duration
     for N in NODE_COUNTS:
         X = np.broadcast_to(x0, (N, x0.size))
         for _ in range(depth + 1):
@@ -62,6 +67,6 @@ def cascade_flow(field, depth: int, x0, u: float, duration: float, s):
             X = x0[None, :] + cumulative_integral(R)
         if resolved(R):
             out = interpolate(X, s)
-            out[np.asarray(s) == 1.0] = X[-1]  # the last node is the end of the move
+            out[s == 1.0] = X[-1]  # the last node is the end of the move
             return out
     return None

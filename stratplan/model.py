@@ -72,7 +72,6 @@ class Stratum:
     order: int
     _matrix_fn: object = field(default=None, repr=False)
     _field_fns: list = field(default_factory=list, repr=False)
-    constant: list = field(default_factory=list, repr=False)  # constant[i]: field i does not depend on x
     cascade: list = field(default_factory=list, repr=False)  # cascade[i]: its depth (stratplan.flows) or None
 
     @property
@@ -131,7 +130,6 @@ class Robot:
                           st.order if st.order is not None else self.spec.order)
         stratum._matrix_fn = compile_vector(sympy.Matrix.hstack(*fields), self.x)
         stratum._field_fns = [compile_vector(g, self.x) for g in fields]
-        stratum.constant = [not (g.free_symbols & set(self.x)) for g in fields]
         stratum.cascade = [cascade_depth(g, self.x) for g in fields]
         stratum._spec_mark = st.mark
         self._built[frozenset(st.contacts)] = stratum

@@ -1,8 +1,9 @@
 """Replay of a control sequence on the true stratified equations.
 
 Each move holds one input constant for its duration on its stratum: x' = g_{S, input}(x) u. Fields
-that do not depend on the state are integrated exactly, cascades (:mod:`stratplan.flows`) by nested
-spectral quadrature, and the others with scipy's DOP853 at tight tolerances. This is the ground truth every plan is judged by.
+that are constant along their own flow (those that do not depend on the state, among others) are
+integrated exactly, other cascades (:mod:`stratplan.flows`) by nested spectral quadrature, and the
+rest with scipy's DOP853 at tight tolerances. This is the ground truth every plan is judged by.
 """
 from __future__ import annotations
 
@@ -77,11 +78,8 @@ def replay_moves(robot, start, moves, samples_per_move: int = 0, t0: float = 0.0
             u, dur = float(mv.amplitude), float(mv.duration)
             ts = np.linspace(0.0, dur, samples_per_move + 1)[1:] if samples_per_move else np.array([dur])
             xs = None
-            if stratum.constant[j]:
-                g = stratum.field_vector(j, x)
-                xs = x[None, :] + (u * ts)[:, None] * g[None, :]
-            elif stratum.cascade[j] is not None and dur > 0:
-                xs = cascade_flow(stratum._field_fns[j].many, stratum.cascade[j], x, u, dur, ts / dur)
+            if stratum.cascade[j] is not None:
+                xs = cascade_flow(stratum._field_fns[j].many, stratum.cascade[j], x, u, dur, ts)
             if xs is None:
                 try:
                     sol = solve_ivp(_counted(lambda _t, y: u * stratum.field_vector(j, y)), (0.0, dur), x,

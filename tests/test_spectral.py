@@ -106,7 +106,7 @@ def test_cascade_flows_match_dop853(name):
                 continue
             for _ in range(3):
                 x0, u, T = rng.uniform(-1, 1, robot.n), rng.uniform(-1.5, 1.5), rng.uniform(0.2, 2.0)
-                got = cascade_flow(stratum._field_fns[j].many, depth, x0, u, T, s)
+                got = cascade_flow(stratum._field_fns[j].many, depth, x0, u, T, s * T)
                 ref = solve_ivp(lambda _t, z: u * stratum.field_vector(j, z), (0, T), x0, method="DOP853",
                                 rtol=1e-13, atol=1e-14, t_eval=s * T).y.T
                 np.testing.assert_allclose(got, ref, atol=1e-12)
