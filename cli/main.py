@@ -6,6 +6,7 @@ error (a bug), also in one line.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import sys
@@ -42,6 +43,16 @@ class _about:
         return False
 
 
+@contextlib.contextmanager
+def _robot_file(path, param):
+    """The robot file loaded (with --param), errors inside naming it; the symbolic work done inside
+    is saved to the disk cache when it succeeds."""
+    with _about(path):
+        model = load_robot(path, _params(param))
+        yield model
+    model.save_cache()
+
+
 def _params(text):
     return parse_numbers(text, "--param")
 
@@ -64,10 +75,8 @@ def cli():
 @JSON
 def check_controllability_cmd(robot, at, param, depth, as_json):
     """Rank of each stratum's involutive closure and of their sum (Eq. 9). Exit 0 if controllable."""
-    with _about(robot):
-        model = load_robot(robot, _params(param))
+    with _robot_file(robot, param) as model:
         rep = check_controllability(model, _numbers(at, "--at"), depth)
-    model.save_cache()
     if as_json:
         click.echo(json.dumps(rep.to_dict(), indent=2))
     else:
@@ -91,10 +100,8 @@ def check_controllability_cmd(robot, at, param, depth, as_json):
 @JSON
 def check_decoupling_cmd(robot, param, as_json):
     """Brackets between fields of different strata, after merging equal fields. Exit 0 if decoupled."""
-    with _about(robot):
-        model = load_robot(robot, _params(param))
+    with _robot_file(robot, param) as model:
         rep = check_decoupling(model)
-    model.save_cache()
     if as_json:
         click.echo(json.dumps(rep.to_dict(), indent=2))
     else:
@@ -143,13 +150,11 @@ def plan_cmd(robot, task, start, goal, path, segments, order, tol, iterations, s
         raise UsageError("--tol must be positive")
     if iterations is not None and iterations < 1:
         raise UsageError("--iterations must be at least 1")
-    with _about(robot):
-        model = load_robot(robot, _params(param))
+    with _robot_file(robot, param) as model:
         result = run_plan(model, task, start=parse_assignments(start, "--start"),
                           goal=parse_assignments(goal, "--goal"), path=parse_assignments(path, "--path"),
                           segments=segments, order=order, tol=tol, iterations=iterations, switching=switching,
                           clearance=clearance, progress=None if quiet else terminal_progress(unit="segments"))
-    model.save_cache()
     out_dir = out if out is not None else default_out_dir(result)
     write_outputs(result, out_dir, plots=not no_plots, animate=animate)
     if not quiet:
