@@ -111,6 +111,24 @@ def median_time(fn, repeats: int):
     return statistics.median(times), value
 
 
+def measure_plan(robot, repeats: int, **kw):
+    """stratplan on a loaded robot: one plan first (it does the one-time symbolic preparation), then
+    the median of repeated plans, the last one replayed. Returns (measures, result, pieces, contact
+    error); ``kw`` goes to :func:`stratplan.plan`."""
+    from stratplan import plan
+
+    t = time.perf_counter()
+    plan(robot, **kw)
+    first = time.perf_counter() - t
+    seconds, result = median_time(lambda: plan(robot, **kw), repeats)
+    pieces = pieces_from_moves(robot, result.moves)
+    final, contact = replay(robot, result.problem.start, pieces)
+    measures = {"plan_seconds": seconds, "prep_seconds": max(0.0, first - seconds),
+                "final_error": float(np.linalg.norm(final - result.problem.goal)), "moves": len(pieces),
+                "passes": result.iterations}
+    return measures, result, pieces, contact
+
+
 def waypoints(problem):
     """The segment targets gamma(k / N), k = 1..N (the last one is the goal)."""
     n = problem.segments

@@ -57,10 +57,8 @@ def stratplan_row(task: common.Task, repeats: int):
     t = time.perf_counter()
     robot = load_robot(common.ROBOTS / task.robot, cache=False)
     load = time.perf_counter() - t
-    t = time.perf_counter()
-    plan(robot, task.task, tol=TOL)
-    first = time.perf_counter() - t
-    seconds, result = common.median_time(lambda: plan(robot, task.task, tol=TOL), repeats)
+    measures, result, pieces, contact = common.measure_plan(robot, repeats, task=task.task, tol=TOL)
+    seconds = measures["plan_seconds"]
     # the same preparation from the disk cache, as a second run of the CLI sees it
     with tempfile.TemporaryDirectory() as folder:
         warm = load_robot(common.ROBOTS / task.robot, cache=folder)
@@ -70,12 +68,10 @@ def stratplan_row(task: common.Task, repeats: int):
         again = load_robot(common.ROBOTS / task.robot, cache=folder)
         plan(again, task.task, tol=TOL)
         cached = max(0.0, time.perf_counter() - t - seconds)
-    pieces = common.pieces_from_moves(robot, result.moves)
-    final, contact = common.replay(robot, result.problem.start, pieces)
     row = {"task": task.name, "method": "stratplan", "plan_seconds": seconds,
-           "final_error": float(np.linalg.norm(final - result.problem.goal)), "moves": len(pieces),
+           "final_error": measures["final_error"], "moves": measures["moves"],
            "effort": common.effort(pieces), "grid": f"{result.iterations} passes",
-           "prep_seconds": load + max(0.0, first - seconds), "prep_cached_seconds": cached,
+           "prep_seconds": load + measures["prep_seconds"], "prep_cached_seconds": cached,
            "contact_error": contact, "duration": sum(p.duration for p in pieces), "status": "ok"}
     return row, robot, result
 

@@ -9,21 +9,14 @@ import time
 
 import numpy as np
 
-from common import ROBOTS, median_time, pieces_from_moves, replay
-from stratplan import load_robot, plan
+from common import ROBOTS, measure_plan
+from stratplan import load_robot
 from stratplan.model import build_robot
 from stratplan.spec import parse_spec
 
 
 def _measure(robot, repeats, **kw):
-    t = time.perf_counter()
-    plan(robot, **kw)  # builds what the robot needs once (the symbolic preparation)
-    first = time.perf_counter() - t
-    seconds, result = median_time(lambda: plan(robot, **kw), repeats)
-    final, _ = replay(robot, result.problem.start, pieces_from_moves(robot, result.moves))
-    return {"plan_seconds": seconds, "prep_seconds": max(0.0, first - seconds),
-            "final_error": float(np.linalg.norm(final - result.problem.goal)), "moves": len(result.moves),
-            "passes": result.iterations}
+    return measure_plan(robot, repeats, **kw)[0]
 
 
 def segments_study(counts, repeats):
