@@ -1,7 +1,7 @@
 import json
-from pathlib import Path
-
 import os
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,8 +14,6 @@ if os.environ.get("CI"):
 
 # the disk cache of symbolic work goes to a folder of this test session, never the user's
 if "STRATPLAN_CACHE" not in os.environ:
-    import tempfile
-
     os.environ["STRATPLAN_CACHE"] = tempfile.mkdtemp(prefix="stratplan-test-cache-")
 
 from independent_replay import contact_values, replay_controls, stratum_contacts
@@ -37,6 +35,20 @@ def replayed_error(out_dir: Path, robot_path: Path, params=None):
     goal = np.array([summary["goal"][k] for k in state])
     final, _ = replay_controls((out_dir / "controls.csv").read_text(), Path(robot_path).read_text(), x0, params)
     return final, float(np.linalg.norm(final - goal)), summary
+
+
+def assert_replays(result, robot_path, atol: float = 1e-9) -> float:
+    """Write the plan's controls.csv and replay it with independent_replay.py (no planner code): it
+    must end where the planner says, with the error it reports. Returns that replayed error."""
+    from stratplan import write_outputs
+
+    params = {k: float(v) for k, v in result.robot.parameters.items()}
+    with tempfile.TemporaryDirectory() as folder:
+        write_outputs(result, folder, plots=False)
+        final, err, _ = replayed_error(Path(folder), robot_path, params)
+    np.testing.assert_allclose(final, result.final, atol=atol)
+    assert abs(err - result.error) <= atol
+    return err
 
 
 def assert_moves_start_touching(out_dir: Path, robot_path: Path, params=None):

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings, strategies as st
 
-from conftest import replayed_error
+from conftest import assert_replays, replayed_error
 from stratplan import PlanningError, load_robot, plan, write_outputs
 from stratplan.lie_algebra import free_nilpotent_algebra
 from stratplan.model import build_robot
@@ -62,7 +62,8 @@ def test_esig_log_signature_equals_bch_product_of_moves():
 def test_higher_order_lowers_the_one_pass_error():
     for name, goal in [("hexapod", {"x": 0.5, "y": 0.5}), ("unicycle", {"y": 0.5}), ("unicycle", {"y": 1})]:
         robot = load_robot(ROOT / "robots" / f"{name}.yaml")
-        errors = [plan(robot, goal=goal, iterations=1, order=k).error for k in (2, 3, 4, 5)]
+        path = ROOT / "robots" / f"{name}.yaml"
+        errors = [assert_replays(plan(robot, goal=goal, iterations=1, order=k), path) for k in (2, 3, 4, 5)]
         assert all(b < a for a, b in zip(errors, errors[1:])), (name, goal, errors)
 
 
@@ -79,7 +80,8 @@ def test_car_iteration_matches_method_notes(tmp_path):
 
 def test_auto_order_and_refusal():
     robot = load_robot(ROOT / "robots/chained5.yaml")
-    assert plan(robot, task="reach", order="auto", iterations=1).orders == {"smooth": 4}
+    result = plan(robot, task="reach", order="auto", iterations=1)
+    assert result.orders == {"smooth": 4} and assert_replays(result, ROOT / "robots/chained5.yaml") < 1e-12
     with pytest.raises(PlanningError) as exc:
         plan(robot, task="reach", order=3)
     msg = str(exc.value)

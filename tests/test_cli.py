@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import replayed_error
+from conftest import assert_replays, replayed_error
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -142,6 +142,7 @@ def test_progress_bar_for_a_tracking_plan(monkeypatch, capsys):
             return True
 
     stream = Tty()
-    plan(load_robot(ROOT / "robots/heisenberg.yaml"), "circle", progress=terminal_progress(stream, "segments"))
+    result = plan(load_robot(ROOT / "robots/heisenberg.yaml"), "circle", progress=terminal_progress(stream, "segments"))
+    assert assert_replays(result, ROOT / "robots/heisenberg.yaml") < 1e-6
     assert "8/8 segments" in stream.getvalue() and stream.getvalue().endswith("\n")
     assert terminal_progress(io.StringIO()) is None

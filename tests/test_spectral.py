@@ -8,6 +8,7 @@ import sympy
 from hypothesis import given, settings, strategies as st
 from scipy.integrate import solve_ivp
 
+from conftest import assert_replays
 from stratplan import chebyshev, load_robot, plan
 from stratplan.flows import cascade_depth, cascade_flow
 from stratplan.lie_algebra import free_nilpotent_algebra
@@ -55,6 +56,7 @@ def _extended(name):
     robot = load_robot(ROBOTS / f"{name}.yaml")
     task = next(iter(robot.tasks))
     result = plan(robot, task)
+    assert assert_replays(result, ROBOTS / f"{name}.yaml") <= result.problem.tol
     return robot, result, list(robot._extended_cache.values())[-1]  # one the plan built
 
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import assert_moves_start_touching, replayed_error
+from conftest import assert_moves_start_touching, assert_replays, replayed_error
 from stratplan import load_robot, plan, write_outputs
 from stratplan.expand import expand_spec
 from stratplan.model import build_robot
@@ -38,8 +38,9 @@ def test_coupled_robot_default_is_exact_and_one_pass_exact(tmp_path):
 
 def test_switching_schemes_compared_on_the_coupled_robot(tmp_path):
     robot = load_robot(ROBOTS / "coupled_walker.yaml")
-    blocks = plan(robot, "reach", switching="blocks", iterations=1).error
-    rapid = [plan(robot, "reach", switching=f"rapid:{k}", iterations=1).error for k in (2, 4)]
+    walker = ROBOTS / "coupled_walker.yaml"
+    blocks = assert_replays(plan(robot, "reach", switching="blocks", iterations=1), walker)
+    rapid = [assert_replays(plan(robot, "reach", switching=f"rapid:{k}", iterations=1), walker) for k in (2, 4)]
     assert blocks == pytest.approx(0.25, rel=1e-6)  # the coupling [S12.u1, S1.u2] = d/dz, not cancelled
     assert rapid[0] == pytest.approx(blocks / 2, rel=1e-6) and rapid[1] == pytest.approx(blocks / 4, rel=1e-6)
     for sw in ("blocks", "rapid:3", "exact"):
@@ -75,6 +76,8 @@ def test_clearance_lifts_feet_without_changing_the_body(tmp_path):
     robot = load_robot(ROBOTS / "hexapod.yaml")
     lifted = plan(robot, goal={"x": 1, "y": 1}, iterations=1, clearance=0.08)
     flat = plan(robot, goal={"x": 1, "y": 1}, iterations=1, clearance=0)
+    hexapod = ROBOTS / "hexapod.yaml"
+    assert assert_replays(lifted, hexapod) == pytest.approx(assert_replays(flat, hexapod))
     np.testing.assert_allclose(lifted.final, flat.final, atol=1e-12)
     write_outputs(lifted, tmp_path, plots=False)
     rows = list(csv.DictReader(io.StringIO((tmp_path / "trajectory.csv").read_text())))
@@ -93,6 +96,7 @@ def test_expand_loads_and_plans_like_the_template(tmp_path):
     assert [s.name for s in b.strata] == ["down_all", "up_LF", "up_RF", "up_LH", "up_RH"]
     assert b.inputs == a.inputs and b.state == a.state
     ra, rb = plan(a, "turn"), plan(b, "turn")
+    assert assert_replays(ra, ROBOTS / "quadruped.yaml") < 1e-6 and assert_replays(rb, explicit) < 1e-6
     write_outputs(ra, tmp_path / "a", plots=False)
     write_outputs(rb, tmp_path / "b", plots=False)
     assert (tmp_path / "a" / "controls.csv").read_bytes() == (tmp_path / "b" / "controls.csv").read_bytes()
@@ -106,6 +110,7 @@ def test_templates_build_strata_lazily():
     assert robot.stratum_count() == 1 + 8 + 28 and len(robot._built) == 0
     result = plan(robot, "forward")
     assert result.converged and len(robot._built) == 9  # never the 28 with two legs lifted
+    assert assert_replays(result, ROBOTS / "octopod.yaml") < 1e-6
     assert set(result.strata) == {"down_all"} | {f"up_{g}" for g in ["L1", "L2", "L3", "L4", "R1", "R2", "R3", "R4"]}
 
 
