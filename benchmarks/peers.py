@@ -135,7 +135,7 @@ class CasadiPeer:
         self.build_seconds = time.perf_counter() - t
 
     def solve(self):
-        """Pieces (one per grid interval), or raise RuntimeError when IPOPT fails."""
+        """(pieces, one per grid interval; True), or raise RuntimeError when IPOPT fails."""
         try:
             sol = self.opti.solve()
         except RuntimeError as exc:
@@ -145,7 +145,7 @@ class CasadiPeer:
             u = np.atleast_2d(sol.value(U)).reshape(-1, K)
             h = float(sol.value(T)) / K
             out.extend(Piece(stratum, h, u[:, k], u[:, k]) for k in range(K))
-        return out
+        return out, True
 
 
 # ---- python-control --------------------------------------------------------------------------------

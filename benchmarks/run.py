@@ -79,15 +79,7 @@ def stratplan_row(task: common.Task, repeats: int):
 def peer_row(task, method, grid, make, repeats, robot, start, goal):
     try:
         peer = make()
-        runs = []
-
-        def once():
-            out = peer.solve()
-            runs.append(out)
-            return out
-
-        seconds, out = common.median_time(once, repeats)
-        pieces, ok = out if isinstance(out, tuple) else (out, True)
+        seconds, (pieces, ok) = common.median_time(peer.solve, repeats)
         final, contact = common.replay(robot, start, pieces)
         err = float(np.linalg.norm(final - goal))
         return {"task": task.name, "method": method, "plan_seconds": seconds, "final_error": err,

@@ -82,7 +82,7 @@ def test_casadi_peer_solves_the_unicycle():
     result = plan(robot, "parallel_park")
     assert assert_replays(result, ROOT / "robots" / "unicycle.yaml") < 1e-6
     peer = peers.CasadiPeer(robot, result.problem, peers.mode_schedule(result), 2)
-    pieces = peer.solve()
+    pieces, ok = peer.solve()
     final, _ = common.replay(robot, result.problem.start, pieces)
     assert np.linalg.norm(final - result.problem.goal) < 1e-6
     assert common.effort(pieces) < common.effort(common.pieces_from_moves(robot, result.moves))
