@@ -19,9 +19,9 @@ from stratplan.analysis import check_controllability, check_decoupling
 from stratplan.errors import StratplanError, UsageError
 from stratplan.model import load_robot
 from stratplan.outputs import default_out_dir, write_outputs
-from stratplan.planner import plan as run_plan
+from stratplan.planning.planner import plan as run_plan
 from stratplan.batch import terminal_progress
-from stratplan.problem import parse_assignments, parse_numbers
+from stratplan.planning.problem import parse_assignments, parse_numbers
 
 ROBOT = click.argument("robot", type=click.Path(dir_okay=False))
 PARAM = click.option("--param", "param", metavar="K=V,...", help="Override parameters of the robot file.")
@@ -237,7 +237,7 @@ def batch_cmd(jobs_file, workers, out, dask_scheduler, dask_local, no_plots):
 @ROBOT
 def expand_cmd(robot):
     """Print the robot file in the explicit format, every stratum listed (expands a leg template)."""
-    from stratplan.expand import expand_spec
+    from stratplan.spec.expand import expand_spec
     from stratplan.spec import load_spec
 
     click.echo(expand_spec(load_spec(robot)), nl=False)

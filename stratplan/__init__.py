@@ -12,10 +12,10 @@ The Python API that the command line is thin over::
 """
 from .analysis import check_controllability, check_decoupling
 from .errors import PlanningError, SpecError, StratplanError, UsageError
-from .lie_algebra import free_nilpotent_algebra, hall_basis
+from .lie import free_nilpotent_algebra, hall_basis
 from .model import Robot, load_robot
 from .outputs import write_outputs
-from .planner import PlanResult, plan
+from .planning import PlanResult, plan
 from .replay import replay_moves
 
 __version__ = "0.1.0"

@@ -6,9 +6,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import sympy
 
-from .brackets import HallFields, bracket_is_zero, display_field, lie_bracket
+from .lie.brackets import HallFields, bracket_is_zero, display_field, lie_bracket
 from .errors import UsageError
-from .model import Robot, compile_vector
+from .model.robot import Robot, compile_vector
 
 __all__ = ["ControllabilityReport", "StratumClosure", "check_controllability", "DecouplingReport",
            "check_decoupling", "field_owners", "rank", "describe_direction", "MAX_BRACKETS"]
@@ -186,7 +186,7 @@ def field_owners(robot: Robot, strata) -> dict:
 
 
 def _field_owners(robot: Robot, strata) -> dict:
-    from .brackets import _sample_points
+    from .lie.brackets import _sample_points
 
     points = _sample_points(robot.n)
     prints = {}

@@ -33,7 +33,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .errors import SpecError, StratplanError, UsageError
-from .yaml_nodes import LocatedList, LocatedMap, load_located
+from .spec.files import read_text_file
+from .spec.yaml_nodes import LocatedList, LocatedMap, load_located
 
 __all__ = ["Job", "read_jobs", "run_batch", "run_job", "LocalExecutor", "DaskExecutor", "JOB_COLUMNS",
            "RESULT_COLUMNS"]
@@ -73,10 +74,7 @@ def read_jobs(path) -> list:
     """Jobs from a CSV or YAML jobs file (see the module docstring)."""
     path = Path(path)
     source = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise SpecError(f"cannot read the jobs file: {exc.strerror or exc}", source) from None
+    text = read_text_file(path, "jobs file")
     base = path.resolve().parent
     jobs = _read_yaml_jobs(text, source, base) if path.suffix.lower() in (".yaml", ".yml") else \
         _read_csv_jobs(text, source, base)
@@ -178,10 +176,10 @@ def is_up_to_date(job: Job, out: Path) -> bool:
 
 def run_job(job: Job, out_dir: str, plots: bool = True) -> dict:
     """Plan one job and write its outputs; never raises: failures become a result row."""
-    from .model import load_robot
-    from .outputs import atomic_write, write_outputs
-    from .planner import plan
-    from .problem import parse_assignments, parse_numbers
+    from .model.robot import load_robot
+    from .outputs.files import atomic_write, write_outputs
+    from .planning.planner import plan
+    from .planning.problem import parse_assignments, parse_numbers
 
     t0 = time.perf_counter()
     out = Path(out_dir) / job.id
@@ -298,11 +296,11 @@ def run_batch(jobs, out_dir, executor=None, plots: bool = True, progress=None) -
     w = csv.DictWriter(buf, fieldnames=RESULT_COLUMNS, lineterminator="\n", extrasaction="ignore")
     w.writeheader()
     w.writerows(ordered)
-    from .outputs import atomic_write
+    from .outputs.files import atomic_write
 
     atomic_write(out / "results.csv", buf.getvalue().encode())
     if plots:
-        from .plots import batch_summary_png
+        from .outputs.plots import batch_summary_png
 
         atomic_write(out / "summary.png", batch_summary_png(ordered, jobs))
     return {"rows": ordered, "skipped": skipped}

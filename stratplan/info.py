@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .brackets import display_field
-from .extended import ExtendedSystem, stratum_block
+from .lie.brackets import display_field
+from .planning.extended import ExtendedSystem, stratum_block
 
 __all__ = ["robot_info"]
 

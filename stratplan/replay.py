@@ -2,7 +2,7 @@
 
 Each move holds one input constant for its duration on its stratum: x' = g_{S, input}(x) u. Fields
 that are constant along their own flow (those that do not depend on the state, among others) are
-integrated exactly, other cascades (:mod:`stratplan.flows`) by nested spectral quadrature, and the
+integrated exactly, other cascades (:mod:`stratplan.model.flows`) by nested spectral quadrature, and the
 rest with scipy's DOP853 at tight tolerances. This is the ground truth every plan is judged by.
 """
 from __future__ import annotations
@@ -13,8 +13,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .errors import PlanningError
-from .flows import cascade_flow
-from .model import CONTACT_TOL
+from .model.flows import cascade_flow
+from .model.robot import CONTACT_TOL
 
 __all__ = ["ReplayResult", "replay_moves", "RTOL", "ATOL", "MAX_EVALUATIONS"]
 

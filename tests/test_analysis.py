@@ -1,9 +1,8 @@
 """Controllability (Eq. 9), decoupling, and the load-time contact check."""
 import pytest
-
 from stratplan import SpecError, check_controllability, check_decoupling, load_robot
-from stratplan.spec import parse_spec
 from stratplan.model import build_robot
+from stratplan.spec import parse_spec
 
 
 def hexapod_variant(robots_dir, old, new):

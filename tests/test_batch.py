@@ -5,9 +5,9 @@ import sys
 from pathlib import Path
 
 import pytest
+from stratplan.batch import DaskExecutor, read_jobs, run_batch
 
 from conftest import replayed_error
-from stratplan.batch import DaskExecutor, read_jobs, run_batch
 
 ROOT = Path(__file__).resolve().parents[1]
 

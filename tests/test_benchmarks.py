@@ -10,11 +10,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import common  # noqa: E402
-from conftest import assert_replays  # noqa: E402
 import peers  # noqa: E402
 import scaling  # noqa: E402
 from stratplan import load_robot, plan  # noqa: E402
-from stratplan.paths import ExpressionPath, PathPiece, ShiftedPath, StraightPath  # noqa: E402
+from stratplan.planning.paths import ExpressionPath, PathPiece, ShiftedPath, StraightPath  # noqa: E402
+
+from conftest import assert_replays  # noqa: E402
 
 
 @pytest.mark.parametrize("m", [2, 4])

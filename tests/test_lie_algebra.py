@@ -1,9 +1,17 @@
-"""The free nilpotent Lie algebra engine against Witt's formula, ERRATA and METHOD-NOTES oracles."""
+"""The free nilpotent Lie algebra engine (lie.algebra, lie.tensor, lie.coordinates): Witt sizes, basis
+order, BCH, exp/log, coordinates and A(h), cross-checked with esig."""
+
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
-
-from stratplan.lie_algebra import format_element, free_nilpotent_algebra, hall_basis, nilpotent_dimension, witt_dimension
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from stratplan.lie.algebra import (
+    format_element,
+    free_nilpotent_algebra,
+    hall_basis,
+    nilpotent_dimension,
+    witt_dimension,
+)
 
 
 @pytest.mark.parametrize("m, sizes", [(2, [2, 1, 2, 3, 6]), (3, [3, 3, 8, 18, 48]), (4, [4, 6, 20, 60, 204])])
@@ -140,3 +148,17 @@ def test_structure_constants_antisymmetry_and_jacobi(mk, data):
     tx, ty = L.lie_to_tensor(x), L.lie_to_tensor(y)
     comm = L.multiply(tx, ty) - L.multiply(ty, tx)
     np.testing.assert_allclose(L.tensor_to_lie(comm, check=True), L.bracket(x, y), atol=1e-11)
+
+
+def test_esig_log_signature_equals_bch_product_of_moves():
+    """Chen: a piecewise-linear input path's log-signature is the log of its product of moves."""
+    import esig  # the independent implementation (RoughPy underneath), a test dependency
+    rng = np.random.default_rng(5)
+    for m, k in [(2, 4), (3, 3), (2, 5)]:
+        L = free_nilpotent_algebra(m, k)
+        moves = [(int(rng.integers(m)), float(rng.normal())) for _ in range(7)]
+        path = np.zeros((len(moves) + 1, m))
+        for j, (g, a) in enumerate(moves):
+            path[j + 1] = path[j]
+            path[j + 1, g] += a
+        np.testing.assert_allclose(esig.stream2logsig(path, k), L.first_kind(L.moves_to_group(moves)), atol=1e-10)

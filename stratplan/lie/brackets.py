@@ -1,0 +1,179 @@
+"""Lie brackets of vector fields and the P. Hall basis evaluated on a stratum.
+
+``[f, g] = (dg/dx) f - (df/dx) g`` (paper Section 2, ERRATA conventions), computed symbolically once
+per robot. Hall elements whose field vanishes identically are marked zero, and brackets containing a
+zero element are not computed.
+"""
+from __future__ import annotations
+
+import numpy as np
+import sympy
+
+from .algebra import format_element, free_nilpotent_algebra, hall_basis
+
+__all__ = ["lie_bracket", "simplify_field", "display_field", "is_zero_field", "bracket_is_zero", "HallFields"]
+
+_SIMPLIFY_OPS = 150
+#: a bracket component with more terms than this is refused (symbolic blow-up)
+MAX_BRACKET_TERMS = 4000
+#: seconds one robot's brackets may take before the work is refused
+BRACKET_BUDGET_SECONDS = 300.0
+
+
+def lie_bracket(f, g, x):
+    """The Lie bracket [f, g] = (dg/dx) f - (df/dx) g of two column fields over symbols x.
+
+    Computed on the non-zero components only (fields of legged robots are sparse)."""
+    f, g = list(sympy.Matrix(f)), list(sympy.Matrix(g))
+    fs = [(x[j], f[j]) for j in range(len(x)) if f[j] != 0]
+    gs = [(x[j], g[j]) for j in range(len(x)) if g[j] != 0]
+    out = []
+    for gi, fi in zip(g, f):
+        a = sum((gi.diff(xj) * fj for xj, fj in fs if gi.has(xj)), sympy.Integer(0)) if gi != 0 else 0
+        b = sum((fi.diff(xj) * gj for xj, gj in gs if fi.has(xj)), sympy.Integer(0)) if fi != 0 else 0
+        out.append(sympy.expand(a - b))
+    return sympy.Matrix(out)
+
+
+def simplify_field(v):
+    """Componentwise expansion: cheap, and enough for polynomial and trigonometric fields to cancel.
+
+    Zero tests do not rely on it (:func:`is_zero_field`); :func:`display_field` simplifies for print.
+    """
+    return sympy.Matrix([sympy.expand(e) for e in v])
+
+
+def display_field(v):
+    """Componentwise simplification for printing (full simplify on small expressions only)."""
+    return [sympy.simplify(e) if sympy.count_ops(e) <= _SIMPLIFY_OPS else e for e in sympy.Matrix(v)]
+
+
+def _sample_points(n, count=4, seed=7):
+    rng = np.random.default_rng(seed)
+    return rng.uniform(-1.3, 1.3, size=(count, n))
+
+
+def is_zero_field(v, x) -> bool:
+    """Whether the field vanishes identically: symbolic zero, else zero at random points
+    (an analytic function that vanishes at random points is zero with probability one)."""
+    comps = [e for e in sympy.Matrix(v) if e != 0]
+    if not comps:
+        return True
+    x = list(x)
+    for p in _sample_points(len(x)):
+        point = {xi: sympy.Float(pi, 30) for xi, pi in zip(x, p)}
+        for e in comps:
+            try:
+                value = complex(e.xreplace(point).evalf(30))
+            except (TypeError, ValueError):
+                return all(sympy.simplify(c) == 0 for c in comps)
+            if not np.isfinite(value) or abs(value) > 1e-10:
+                if not np.isfinite(value):
+                    return all(sympy.simplify(c) == 0 for c in comps)
+                return False
+    return True
+
+
+def bracket_is_zero(f, g, x, memo=None, key=None) -> bool:
+    """Whether [f, g] vanishes identically; memoised in ``memo`` under ``key`` (a
+    :class:`~stratplan.model.cache.SymbolicCache` and a name for the pair) when both are given."""
+    if memo is None or key is None:
+        return is_zero_field(lie_bracket(f, g, x), x)
+    return memo.get("bracket_zero", key, lambda: is_zero_field(lie_bracket(f, g, x), x))
+
+
+class HallFields:
+    """The P. Hall basis of a stratum's inputs up to degree k, evaluated as vector fields.
+
+    Degrees are computed on demand (:meth:`extend_to`), so analysis can stop early.
+    """
+
+    def __init__(self, fields, x, k: int, input_names, upto: int | None = None, reuse=None, memo=None,
+                 memo_key=None):
+        self.x = list(x)
+        # memo (a SymbolicCache) and memo_key (a name for these generators, e.g. their stratum and
+        # inputs): the fields of element i are stored under (memo_key, i), valid for any k
+        self.memo = memo if memo is not None else (reuse.memo if reuse is not None else None)
+        self.memo_key = memo_key if memo_key is not None else (reuse.memo_key if reuse is not None else None)
+        self.k = k
+        self.generators = [sympy.Matrix(f) for f in fields]
+        self.basis = hall_basis(len(self.generators), min(k, upto) if upto is not None else k)
+        self.input_names = tuple(input_names)
+        self.fields: list = [None] * len(self.basis)
+        self.zero = np.zeros(len(self.basis), dtype=bool)
+        self.computed_degree = 0
+        if reuse is not None:  # the basis up to a lower degree is a prefix of this one
+            d = min(reuse.computed_degree, k)
+            n = sum(1 for b in self.basis if b.degree <= d)
+            self.fields[:n] = reuse.fields[:n]
+            self.zero[:n] = reuse.zero[:n]
+            self.computed_degree = d
+        self.extend_to(k if upto is None else upto)
+
+    def truncated(self, k: int) -> "HallFields":
+        """The same fields up to degree k (no new brackets when k <= the computed degree)."""
+        return HallFields(self.generators, self.x, k, self.input_names, reuse=self)
+
+    def extend_to(self, degree: int):
+        """Compute the fields of all Hall elements up to ``degree`` (at most k).
+
+        Raises :class:`~stratplan.errors.PlanningError` when the brackets blow up (a component with
+        more than :data:`MAX_BRACKET_TERMS` terms, or more than :data:`BRACKET_BUDGET_SECONDS`)."""
+        import time
+
+        started = time.perf_counter()
+        degree = min(degree, self.k)
+        if len(self.basis) < len(hall_basis(len(self.generators), degree)):
+            self.basis = hall_basis(len(self.generators), degree)
+            self.fields += [None] * (len(self.basis) - len(self.fields))
+            self.zero = np.concatenate([self.zero, np.zeros(len(self.basis) - len(self.zero), dtype=bool)])
+        for b in self.basis:
+            if b.degree <= self.computed_degree or b.degree > degree:  # done, or not asked for
+                continue
+            if self.memo is not None and self.memo_key is not None:
+                v, zero = self.memo.get("hall", (self.memo_key, b.index), lambda: self._element(b, started))
+            else:
+                v, zero = self._element(b, started)
+            self.fields[b.index], self.zero[b.index] = v, zero
+        self.computed_degree = max(self.computed_degree, min(degree, self.k))
+
+    def _element(self, b, started):
+        """(field, vanishes) of the Hall element b, from the fields of its children."""
+        import time
+
+        from ..errors import PlanningError
+
+        if b.is_generator:
+            v = self.generators[b.generator]
+        elif self.zero[b.left] or self.zero[b.right]:
+            return None, True
+        else:
+            # strata of one robot share many fields (a leg in stance has the same field on every
+            # stratum where it stands): brackets of equal fields are computed once per robot
+            scratch = self.memo.scratch if self.memo is not None else None
+            if scratch is not None:
+                key = (sympy.ImmutableMatrix(self.fields[b.left]), sympy.ImmutableMatrix(self.fields[b.right]))
+                if key in scratch:
+                    return scratch[key]
+            v = lie_bracket(self.fields[b.left], self.fields[b.right], self.x)
+            terms = max(len(e.args) if e.is_Add else 1 for e in v)
+            if terms > MAX_BRACKET_TERMS or time.perf_counter() - started > BRACKET_BUDGET_SECONDS:
+                raise PlanningError(
+                    f"the Lie brackets of degree {b.degree} of {', '.join(self.input_names)} grow too "
+                    f"large ({terms} terms, {time.perf_counter() - started:.0f} s); lower --order or "
+                    "--depth, or simplify the fields")
+            if scratch is not None:
+                scratch[key] = (v, is_zero_field(v, self.x))
+                return scratch[key]
+        return v, is_zero_field(v, self.x)
+
+    def indices_of_degree(self, d: int):
+        return [b.index for b in self.basis if b.degree == d]
+
+    @property
+    def algebra(self):
+        """The free nilpotent Lie algebra these elements are the basis of."""
+        return free_nilpotent_algebra(len(self.generators), self.k)
+
+    def label(self, i: int) -> str:
+        return format_element(self.basis, i, self.input_names)

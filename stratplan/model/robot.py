@@ -1,0 +1,294 @@
+"""The robot model: strata with their control vector fields (paper Eq. 8), parameters substituted.
+
+Symbolic work happens here once per robot; numeric functions are compiled for the planner and the
+replay. Only sympy objects built by :mod:`stratplan.spec.expressions` reach ``lambdify``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import sympy
+
+from ..errors import SpecError, UsageError
+from ..spec.expressions import to_number
+from .cache import SymbolicCache
+from .flows import cascade_depth
+from ..spec import RobotSpec, load_spec
+
+__all__ = ["Stratum", "Robot", "load_robot", "build_robot", "compile_vector", "CONTACT_TOL"]
+
+#: a contact touches when its expression is within this of 0
+CONTACT_TOL = 1e-9
+
+
+def compile_vector(exprs, symbols, cse: bool = True):
+    """Numeric function x -> np.ndarray for a list (or Matrix) of sympy expressions.
+
+    Compiled on first use (many compiled functions are never called). The symbols are renamed
+    ``_x0, _x1, ...`` first: the names of a robot file cannot begin with an underscore, so the
+    generated code never meets a user's name. ``f.many(X)`` evaluates at the rows of X at once.
+    ``cse=False`` compiles faster and evaluates slower: for functions called a few times."""
+    matrix = sympy.Matrix(exprs)
+    shape = matrix.shape
+    compiled = {}
+
+    def code(kind):
+        if kind not in compiled:
+            dummies = [sympy.Symbol(f"_x{i}") for i in range(len(symbols))]
+            body = matrix.xreplace(dict(zip(symbols, dummies)))
+            body = body if kind == "matrix" else list(body)
+            compiled[kind] = sympy.lambdify([dummies], body, modules="numpy", cse=cse, dummify=False)
+        return compiled[kind]
+
+    def evaluate(x):
+        return np.asarray(code("matrix")(x), dtype=float).reshape(shape)
+
+    def many(X):
+        """Values at the rows of X: an array of shape (len(X),) + shape."""
+        X = np.asarray(X, dtype=float)
+        out = np.empty((X.shape[0], len(matrix)))
+        for j, value in enumerate(code("flat")(X.T)):
+            out[:, j] = value
+        return out.reshape((X.shape[0],) + shape)
+
+    evaluate.many = many
+    return evaluate
+
+
+@dataclass
+class Stratum:
+    """One stratum S_I: where exactly the contacts in ``contacts`` touch.
+
+    ``fields[i]`` is the control vector field g_{S_I, i} of input ``inputs[i]`` (an n x 1 Matrix).
+    """
+
+    name: str
+    index: int
+    contacts: tuple[str, ...]
+    inputs: tuple[str, ...]
+    fields: list
+    order: int
+    _matrix_fn: object = field(default=None, repr=False)
+    _field_fns: list = field(default_factory=list, repr=False)
+    cascade: list = field(default_factory=list, repr=False)  # cascade[i]: its depth (stratplan.model.flows) or None
+
+    @property
+    def m(self) -> int:
+        return len(self.inputs)
+
+    def field_matrix(self, x) -> np.ndarray:
+        """n x m matrix whose columns are the stratum's fields at x."""
+        return self._matrix_fn(x)
+
+    def field_vector(self, i: int, x) -> np.ndarray:
+        """The field of input number i at x."""
+        return self._field_fns[i](x).ravel()
+
+
+class Robot:
+    """A robot model: state, contacts, strata and tasks, with parameters substituted."""
+
+    def __init__(self, spec: RobotSpec, parameters: dict, cache: SymbolicCache | None = None):
+        self.spec = spec
+        #: memo of the symbolic work (:mod:`stratplan.model.cache`); ``save_cache()`` writes it to disk
+        self.cache = cache if cache is not None else SymbolicCache()
+        self.source = spec.source
+        self.name = spec.name
+        self.description = spec.description
+        self.state = spec.state
+        self.n = len(spec.state)
+        self.x = spec.state_symbols
+        self.parameters = dict(parameters)
+        subs = {spec.parameter_symbols[k]: v for k, v in self.parameters.items()}
+        self.subs = subs
+        self.contacts = {c: e.subs(subs) for c, e in spec.contacts.items()}
+        self.inputs = spec.inputs
+        self.order = spec.order
+        self.tasks = spec.tasks
+        self.template = spec.template
+        self._built: dict = {}  # frozenset of contacts -> Stratum
+        if self.template is None:
+            for i, st in enumerate(spec.strata):
+                self._build(st, i)
+        names = list(self.contacts)
+        self._contact_fn = compile_vector([self.contacts[c] for c in names], self.x) if names else None
+        self._contact_names = names
+        if self.template is None:
+            for st in self._built.values():
+                self._check_fields_keep_contacts(st)
+
+    # ---- strata, built when first needed ---------------------------------------------------------
+    def _build(self, st, index):
+        if not st.fields:
+            raise SpecError(f"stratum {st.name!r} has no fields (no input acts there); give its legs a "
+                            "stance or air field, or disallow it", self.source, *st.mark)
+        subs = self.subs
+        fields = [sympy.Matrix([c.xreplace(subs) for c in comps]) for comps in st.fields.values()]
+        stratum = Stratum(st.name, index, tuple(st.contacts), tuple(st.fields), fields,
+                          st.order if st.order is not None else self.spec.order)
+        stratum._matrix_fn = compile_vector(sympy.Matrix.hstack(*fields), self.x)
+        stratum._field_fns = [compile_vector(g, self.x) for g in fields]
+        stratum.cascade = [cascade_depth(g, self.x) for g in fields]
+        stratum._spec_mark = st.mark
+        self._built[frozenset(st.contacts)] = stratum
+        return stratum
+
+    def _template_stratum(self, down):
+        from ..spec import StratumSpec
+        from ..spec.templates import stratum_name
+
+        down = frozenset(down)
+        if down not in self._built:
+            t = self.template
+            spec = StratumSpec(stratum_name(t.legs, down), tuple(g for g in t.legs if g in down),
+                               t.stratum_fields(down), None, t.mark)
+            self._check_fields_keep_contacts(self._build(spec, t.sort_key(down)))
+        return self._built[down]
+
+    @property
+    def strata(self) -> list:
+        """Every stratum (for a leg template: every allowed one, built now)."""
+        if self.template is not None:
+            for down in self.template.all_sets():
+                self._template_stratum(down)
+        return sorted(self._built.values(), key=lambda s: s.index)
+
+    def stratum_count(self) -> int:
+        return len(self._built) if self.template is None else self.template.count()
+
+    def stratum(self, name: str) -> Stratum:
+        for s in self._built.values():
+            if s.name == name:
+                return s
+        if self.template is not None:
+            for s in self.strata:
+                if s.name == name:
+                    return s
+        names = ", ".join(s.name for s in self._built.values())
+        raise UsageError(f"unknown stratum {name!r} (strata: {names})")
+
+    def lowest_containing(self, touching) -> Stratum | None:
+        """The stratum with the most contacts down among those whose contacts include ``touching``."""
+        touching = frozenset(touching)
+        if self.template is not None:
+            down = self.template.lowest_containing(touching)
+            return None if down is None else self._template_stratum(down)
+        below = [s for s in self._built.values() if set(s.contacts) >= touching]
+        return max(below, key=lambda s: (len(s.contacts), -s.index)) if below else None
+
+    def strata_within(self, touching, max_lifted: int | None = None) -> list:
+        """The strata whose contacts all touch (are in ``touching``), most contacts first."""
+        touching = frozenset(touching)
+        if self.template is not None:
+            found = [self._template_stratum(d) for d in self.template.subsets(touching, max_lifted)]
+        else:
+            found = [s for s in self._built.values() if set(s.contacts) <= touching and
+                     (max_lifted is None or len(touching) - len(s.contacts) <= max_lifted)]
+        return sorted(found, key=lambda s: (-len(s.contacts), s.index))
+
+    # ---- contacts ------------------------------------------------------------------------------
+
+    def contact_values(self, x) -> dict:
+        if self._contact_fn is None:
+            return {}
+        return dict(zip(self._contact_names, self._contact_fn(np.asarray(x, float)).ravel()))
+
+    def save_cache(self) -> bool:
+        """Store the symbolic work done so far in the disk cache (if the robot has one)."""
+        return self.cache.save()
+
+    def touching(self, x, tol: float = CONTACT_TOL) -> frozenset:
+        """The contacts whose expression is 0 (within tol) at x."""
+        return frozenset(c for c, v in self.contact_values(x).items() if abs(v) <= tol)
+
+    def stratum_with(self, contacts) -> Stratum | None:
+        """The stratum whose contacts are exactly ``contacts``, or None."""
+        contacts = frozenset(contacts)
+        if self.template is not None and self.template.allowed(contacts):
+            return self._template_stratum(contacts)
+        return self._built.get(contacts)
+
+    def bottom_stratum(self, x, tol: float = CONTACT_TOL) -> Stratum:
+        """The stratum whose contacts are exactly those touching at x (the paper's bottom stratum)."""
+        touching = self.touching(x, tol)
+        found = self.stratum_with(touching)
+        if found is None:
+            names = ", ".join(sorted(touching)) or "none"
+            raise UsageError(f"no stratum of {self.name} has exactly the contacts touching at this state "
+                             f"({names}); add that stratum or move the start/goal onto a listed one")
+        return found
+
+    def strata_around(self, bottom: Stratum, max_lifted: int | None = None) -> list:
+        """The bottom stratum and the higher strata that contain it (at most ``max_lifted`` of the
+        bottom's contacts lifted), bottom first, then by decreasing number of contacts."""
+        inside = self.strata_within(bottom.contacts, max_lifted)
+        return sorted(inside, key=lambda s: (s is not bottom, -len(s.contacts), s.index))
+
+    # ---- load-time check ----------------------------------------------------------------------
+    def _check_fields_keep_contacts(self, s):
+        """Every field of a stratum keeps that stratum's contacts touching: L_g c = 0 where c = 0."""
+        if s.contacts:
+            self.cache.get("keeps_contacts", s.name, lambda: self._fields_keep_contacts(s))
+
+    def _fields_keep_contacts(self, s):
+        rng = np.random.default_rng(12345)
+        cs = [self.contacts[c] for c in s.contacts]
+        jac = sympy.Matrix(cs).jacobian(self.x)
+        c_fn = compile_vector(cs, self.x)
+        jac_fn = compile_vector(jac, self.x)
+        derivs = compile_vector(jac * sympy.Matrix.hstack(*s.fields), self.x)
+        points = [_project_onto(c_fn, jac_fn, rng.uniform(-0.8, 0.8, self.n)) for _ in range(6)]
+        points = [p for p in points if p is not None]
+        if not points:
+            raise SpecError(f"the contacts {', '.join(s.contacts)} of stratum {s.name!r} cannot all "
+                            "be 0 at once; check the contact expressions", self.source)
+        for p in points:
+            with np.errstate(all="ignore"):
+                rates = derivs(p)  # (contacts, inputs): L_g c
+            for name, val in zip(s.inputs, rates.T):
+                bad = [c for c, v in zip(s.contacts, val) if np.isfinite(v) and abs(v) > 1e-7]
+                if bad:
+                    raise SpecError(
+                        f"field {name!r} of stratum {s.name!r} moves contact {bad[0]!r}, which touches "
+                        f"on that stratum; a field there must keep {bad[0]!r} at 0 (move it to a "
+                        f"stratum without {bad[0]!r})", self.source, *s._spec_mark)
+
+
+def _project_onto(c_fn, jac_fn, x, iterations=50):
+    """Newton projection of x onto {c(x) = 0}; None if it does not converge."""
+    with np.errstate(all="ignore"):
+        for _ in range(iterations):
+            c = c_fn(x).ravel()
+            if not np.all(np.isfinite(c)):
+                return None
+            if np.abs(c).max() < 1e-12:
+                return x
+            J = jac_fn(x).reshape(len(c), -1)
+            x = x - np.linalg.lstsq(J, c, rcond=None)[0]
+    return None
+
+
+def build_robot(spec: RobotSpec, params: dict | None = None, cache: bool | str | Path = False) -> Robot:
+    """Robot model from a spec, with parameter overrides ``{name: number}``.
+
+    ``cache``: False (default here) keeps the symbolic memo in memory only; True uses the disk
+    cache in :func:`stratplan.model.cache.cache_directory`; a path uses that folder."""
+    values = dict(spec.parameters)
+    for k, v in (params or {}).items():
+        if k not in spec.parameters:
+            known = ", ".join(spec.parameters) or "none"
+            raise UsageError(f"unknown parameter {k!r} for {spec.name} (parameters: {known})")
+        values[k] = v if isinstance(v, sympy.Basic) else to_number(v, f"parameter {k!r}")
+    memo = SymbolicCache.for_robot(spec.digest, spec.name, values,
+                                   None if cache is True else Path(cache) if cache else None, bool(cache))
+    return Robot(spec, values, memo)
+
+
+def load_robot(path, params: dict | None = None, cache: bool | str | Path = True) -> Robot:
+    """Load a robot file (``params`` overrides its parameters), e.g. ``load_robot("robots/hexapod.yaml")``.
+
+    The symbolic preparation is memoised on disk by default (``cache=False`` to keep it in memory,
+    or a folder); call ``robot.save_cache()`` after the work to store what was computed."""
+    return build_robot(load_spec(Path(path)), params, cache)

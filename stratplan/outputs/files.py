@@ -1,0 +1,159 @@
+"""Writing a plan's outputs: controls.csv, trajectory.csv, summary.json and the plots, atomically.
+
+Every file is first rendered in memory, then written to a temporary file in the output folder and
+renamed over the old one, so a failed run leaves earlier outputs intact.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+
+from ..errors import UsageError
+
+__all__ = ["controls_csv", "trajectory_csv", "summary", "write_outputs", "atomic_write", "default_out_dir"]
+
+
+def _num(v) -> str:
+    return format(float(v), ".17g")
+
+
+def controls_csv(result) -> str:
+    """One row per move with constant inputs: segment,move,stratum,t_start,duration,<inputs>."""
+    inputs = result.robot.inputs
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["segment", "move", "stratum", "t_start", "duration", *inputs])
+    t = 0.0
+    for k, mv in enumerate(result.moves, start=1):
+        row = ["0"] * len(inputs)
+        row[inputs.index(mv.input)] = _num(mv.amplitude)
+        w.writerow([mv.segment, k, mv.stratum, _num(t), _num(mv.duration), *row])
+        t += mv.duration
+    return buf.getvalue()
+
+
+def trajectory_csv(result) -> str:
+    """Dense samples of the replay: t,segment,stratum,<states>."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["t", "segment", "stratum", *result.robot.state])
+    first = result.robot.bottom_stratum(result.problem.start).name
+    for t, k, x in zip(result.times, result.move_of_sample, result.states):
+        if k < 0:
+            seg, stratum = 1, first
+        else:
+            seg, stratum = result.moves[k].segment, result.moves[k].stratum
+        w.writerow([_num(t), seg, stratum, *(_num(v) for v in x)])
+    return buf.getvalue()
+
+
+def _state_dict(robot, x):
+    return {name: float(v) for name, v in zip(robot.state, x)}
+
+
+def summary(result) -> dict:
+    robot, problem = result.robot, result.problem
+    return {
+        "robot": robot.name,
+        "robot_file": str(robot.source),
+        "task": problem.task,
+        "parameters": {k: float(v) for k, v in robot.parameters.items()},
+        "start": _state_dict(robot, problem.start),
+        "goal": _state_dict(robot, problem.goal),
+        "path": problem.path_exprs,
+        "final_state": _state_dict(robot, result.final),
+        "error": result.error,
+        "converged": result.converged,
+        "tol": problem.tol,
+        "segments": problem.segments,
+        "iterations": result.iterations,
+        "moves": len(result.moves),
+        "order": result.orders,
+        "bottom_stratum": result.bottom,
+        "strata": result.strata,
+        "switching": result.switching,
+        "clearance": result.clearance,
+        "notes": result.notes,
+        "extended_fields": result.extended_fields,
+        "passes": [{"segment": p.segment, "iteration": p.iteration, "error": p.error, "moves": p.moves}
+                   for p in result.passes],
+        "seconds": {k: round(v, 6) for k, v in result.seconds.items()},
+    }
+
+
+def atomic_write(path: Path, data: bytes):
+    """Write bytes to ``path`` through a temporary file in the same folder and a rename."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def default_out_dir(result, root="outputs") -> Path:
+    return Path(root) / result.robot.name / result.problem.task
+
+
+def write_outputs(result, out_dir=None, plots: bool = True, animate: bool = False) -> dict:
+    """Render and write every output of a plan into ``out_dir``; returns {file name: path}.
+
+    Plots: path.png, states.png, convergence.png, and gait.png for stratified robots; with
+    ``animate`` also animation.gif."""
+    out = Path(out_dir) if out_dir is not None else default_out_dir(result)
+    files = {
+        "controls.csv": controls_csv(result).encode(),
+        "trajectory.csv": trajectory_csv(result).encode(),
+    }
+    if plots:
+        from .plots import convergence_png, gait_png, path_png, states_png
+
+        files["path.png"] = path_png(result)
+        files["states.png"] = states_png(result)
+        if result.passes:
+            files["convergence.png"] = convergence_png(result)
+        if result.robot.contacts and result.moves:
+            files["gait.png"] = gait_png(result)
+    if animate and result.moves:
+        from .plots import animation_gif
+
+        files["animation.gif"] = animation_gif(result, drawing_functions(result.robot))
+    files["summary.json"] = (json.dumps(summary(result), indent=2) + "\n").encode()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"cannot create the output folder {out}: {exc.strerror}; choose another --out") from None
+    if not os.access(out, os.W_OK):
+        raise UsageError(f"the output folder {out} is not writable; choose another --out")
+    written = {}
+    for name, data in files.items():
+        try:
+            atomic_write(out / name, data)
+        except OSError as exc:
+            raise UsageError(f"cannot write {out / name}: {exc.strerror}; choose another --out") from None
+        written[name] = out / name
+    return written
+
+
+def drawing_functions(robot):
+    """{contact: x -> (px, py)} from the robot file's optional ``drawing`` section, or None."""
+    feet = getattr(robot.spec, "drawing", None)
+    if not feet:
+        return None
+    from ..model.robot import compile_vector
+
+    out = {}
+    for c, (ex, ey) in feet.items():
+        f = compile_vector([ex.subs(robot.subs), ey.subs(robot.subs)], robot.x)
+        out[c] = lambda x, f=f: tuple(f(x).ravel())
+    return out

@@ -1,0 +1,314 @@
+"""The stratified extended system (paper Eqs. 3, 4 and 10) and its fictitious inputs.
+
+On each stratum the P. Hall basis up to the stratum's order gives the extended fields; the stratified
+extended system is their union over the bottom stratum and the higher strata around it. Fields that
+vanish identically are left out, and a field equal to one already taken (from a stratum with at least
+as many contacts, ERRATA Section 5) is merged into it. Fictitious inputs solve Eq. 4 along gamma(t):
+the square system or the minimum-norm solution.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import sympy
+
+from ..lie.brackets import HallFields, _sample_points
+from ..errors import PlanningError
+from ..model.robot import compile_vector
+
+__all__ = ["Block", "stratum_block", "merged_block", "ExtendedColumn", "ExtendedSystem", "block_hall_fields",
+           "RANK_RTOL"]
+
+RANK_RTOL = 1e-8
+
+
+@dataclass(frozen=True)
+class Block:
+    """Generators of one free nilpotent Lie algebra: fields given as (stratum, input) pairs.
+
+    The paper's block structure has one block per stratum; exact steering of coupled strata uses one
+    block whose generators are the merged fields of all strata (moves then alternate strata)."""
+
+    name: str
+    generators: tuple  # ((stratum name, input name), ...)
+    order: int
+
+    def labels(self, single_stratum: bool):
+        return tuple(i if single_stratum else f"{s}.{i}" for s, i in self.generators)
+
+
+def stratum_block(stratum, order: int) -> Block:
+    return Block(stratum.name, tuple((stratum.name, i) for i in stratum.inputs), order)
+
+
+def merged_block(robot, strata, order: int) -> Block:
+    """One block over the fields of all these strata, each equal field once (owned by the stratum
+    with the most contacts, as :func:`stratplan.analysis.field_owners` merges them)."""
+    from ..analysis import field_owners
+
+    owners = field_owners(robot, strata)
+    gens = []
+    for s in strata:
+        for i in s.inputs:
+            if owners[(s.name, i)] == (s.name, i):
+                gens.append((s.name, i))
+    return Block("merged", tuple(gens), order)
+
+
+def block_hall_fields(robot, block: Block) -> HallFields:
+    """The block's P. Hall fields up to its order, computed once per robot and reused across orders."""
+    cache = robot.__dict__.setdefault("_hall_cache", {})
+    key = block.generators
+    have = cache.get(key)
+    if have is None or have.k < block.order:
+        fields = [robot.stratum(s).fields[robot.stratum(s).inputs.index(i)] for s, i in block.generators]
+        single = len({s for s, _ in block.generators}) == 1
+        have = HallFields(fields, robot.x, block.order, block.labels(single), reuse=have, memo=robot.cache,
+                         memo_key=block.generators)
+        cache[key] = have
+    return have if have.k == block.order else have.truncated(block.order)
+
+
+@dataclass(frozen=True)
+class ExtendedColumn:
+    block: int  # index into ExtendedSystem.blocks
+    element: int  # index of the Hall element in that block's basis
+    label: str  # e.g. "S12:[u1,u2]"
+
+
+def field_relations(hf: HallFields, n: int, seed: int = 11) -> dict:
+    """Per degree d, the independent Hall elements (pivots, greedily in basis order) and the matrix
+    T that rewrites any combination of degree-d elements on them with the same vector field.
+
+    Fields are compared as functions, by their values at random points (enough points that the
+    sample matrix has more rows than columns), so only constant-coefficient relations count."""
+    out = {}
+    rng = np.random.default_rng(seed)
+    for d in range(1, hf.k + 1):
+        idx = hf.indices_of_degree(d)
+        live = [i for i in idx if not hf.zero[i]]
+        if not live:
+            out[d] = ([], np.zeros((0, len(idx))))
+            continue
+        count = 2 * len(live) // n + 4
+        pts = rng.uniform(-1.3, 1.3, size=(count, n))
+        f = compile_vector(sympy.Matrix.hstack(*[hf.fields[i] for i in live]), hf.x, cse=False)
+        with np.errstate(all="ignore"):
+            F = np.concatenate([f(p) for p in pts], axis=0)  # (count * n, live)
+        if not np.all(np.isfinite(F)):
+            out[d] = (live, np.eye(len(idx))[[idx.index(i) for i in live]])
+            continue
+        scale = np.abs(F).max(axis=0)
+        pivots = []
+        for j in range(len(live)):
+            trial = F[:, pivots + [j]] / np.maximum(scale[pivots + [j]], 1e-300)
+            sv = np.linalg.svd(trial, compute_uv=False)
+            if sv[-1] > 1e-9 * sv[0]:
+                pivots.append(j)
+        P = F[:, pivots]
+        T = np.zeros((len(pivots), len(idx)))
+        for j, i in enumerate(live):
+            r = np.linalg.lstsq(P, F[:, j], rcond=None)[0]
+            r[np.abs(r) < 1e-12] = 0.0
+            T[:, idx.index(i)] = r
+        out[d] = ([live[p] for p in pivots], T)
+    return out
+
+
+def _rank_lost(S, n):
+    """Per row of singular values S (descending): do the fields fail to span R^n there (Eq. 4 has
+    no solution, or only an ill-conditioned one)?"""
+    return S[:, n - 1] < RANK_RTOL * np.maximum(1.0, S[:, 0])
+
+
+def _trivial(reduction, hf) -> bool:
+    return all(list(pivots) == hf.indices_of_degree(d) and np.allclose(T, np.eye(len(pivots)), rtol=0, atol=1e-12)
+               for d, (pivots, T) in reduction.items())
+
+
+def _first_equal(fields, robot):
+    """For each field, the index of the first equal one (itself if none), comparing fingerprints at
+    random points (the same test as :func:`~stratplan.lie.brackets.is_zero_field`)."""
+    finger = compile_vector(sympy.Matrix.hstack(*fields), robot.x, cse=False)
+    with np.errstate(all="ignore"):
+        prints = np.array([finger(p) for p in _sample_points(robot.n)])  # (pts, n, cols)
+    first = []
+    for j in range(len(fields)):
+        same = next((i for i in sorted(set(first))
+                     if np.allclose(prints[:, :, i], prints[:, :, j], rtol=1e-10, atol=1e-10)
+                     and np.all(np.isfinite(prints[:, :, j]))), j)
+        first.append(same)
+    return first
+
+
+class ExtendedSystem:
+    """Extended fields of a list of blocks (strata, or merged strata), compiled for numeric use."""
+
+    def __init__(self, robot, blocks):
+        self.robot = robot
+        self.blocks = list(blocks)
+        self.orders = {b.name: b.order for b in self.blocks}
+        self.hall = [block_hall_fields(robot, b) for b in self.blocks]
+        candidates = []
+        for b, hf in enumerate(self.hall):
+            for i in range(len(hf.basis)):
+                if not hf.zero[i]:
+                    candidates.append((b, i, hf.fields[i]))
+        # merge equal fields (the first of each kind is kept)
+        fields = [c[2] for c in candidates]
+        key = tuple((b.generators, b.order) for b in self.blocks)
+        first = robot.cache.get("equal_fields", key, lambda: _first_equal(fields, robot))
+        columns, kept = [], []
+        self.merged = {}  # (block, element) -> column label it was merged into
+        for j, (b, i, _) in enumerate(candidates):
+            if first[j] != j:
+                b0, i0, _ = candidates[first[j]]
+                self.merged[(b, i)] = f"{self.blocks[b0].name}:{self.hall[b0].label(i0)}"
+                continue
+            columns.append(ExtendedColumn(b, i, f"{self.blocks[b].name}:{self.hall[b].label(i)}"))
+            kept.append(j)
+        self.columns = columns
+        self.column_degree = np.array([self.hall[c.block].basis[c.element].degree for c in columns])
+        self.max_degree = int(self.column_degree.max())
+        self._matrix = compile_vector(sympy.Matrix.hstack(*[candidates[j][2] for j in kept]), robot.x)
+        self.block_dims = [len(hf.basis) for hf in self.hall]
+        self.reductions = []
+        for b, hf in zip(self.blocks, self.hall):
+            r = robot.cache.get("relations", (b.generators, b.order), lambda hf=hf: field_relations(hf, robot.n))
+            self.reductions.append(None if _trivial(r, hf) else r)  # no relation: nothing to reduce
+
+    @property
+    def algebras(self):
+        return [hf.algebra for hf in self.hall]
+
+    def matrix(self, x) -> np.ndarray:
+        """n x p matrix of the extended fields at x (Eq. 10)."""
+        return self._matrix(x)
+
+    def fictitious_inputs(self, x, xdot, t=None, degree: int | None = None):
+        """Minimum-norm v with E(x) v = xdot (Eq. 4) over the fields of degree <= ``degree`` (default
+        all); the others get v = 0. PlanningError where those fields lose rank."""
+        V, bad = self.fictitious_inputs_many(np.asarray(x, float)[None, :], np.asarray(xdot, float)[None, :], degree)
+        if bad is not None:
+            raise PlanningError(self.rank_message(x, t))
+        return V[0]
+
+    def fictitious_inputs_many(self, X, Xdot, degree: int | None = None):
+        """:meth:`fictitious_inputs` at many points at once (rows of X and Xdot): one batched inverse
+        for square systems that are well conditioned, else one batched SVD.
+
+        Returns (V, bad): V has a row per point, ``bad`` the index of the first point where the
+        fields lose rank (or are not finite), else None."""
+        n = self.robot.n
+        E = self._matrix.many(X)
+        use = self._columns_up_to(degree)
+        if use is not None:
+            E = E[:, :, use]
+        V = np.zeros((X.shape[0], len(self.columns)))
+        with np.errstate(all="ignore"):
+            if not np.isfinite(E.sum()):
+                finite = np.all(np.isfinite(E), axis=(1, 2))
+                return V, int(np.argmin(finite)) if not finite.all() else 0
+            if E.shape[2] < n:
+                return V, 0
+            vs = self._square_solve(E, Xdot) if E.shape[2] == n else None
+            if vs is None:  # the minimum-norm solution, and the rank test, by SVD
+                U, S, Wt = np.linalg.svd(E, full_matrices=False)
+                low = _rank_lost(S, n)
+                if low.any():
+                    return V, int(np.argmax(low))
+                coef = np.einsum("kij,ki->kj", U[:, :, :n], Xdot) / S[:, :n]
+                vs = np.einsum("kjl,kj->kl", Wt[:, :n, :], coef)
+        if use is None:
+            return vs, None
+        V[:, use] = vs
+        return V, None
+
+    @staticmethod
+    def _square_solve(E, Xdot):
+        """v = E^-1 xdot for square E when every E is surely well conditioned, else None (then the
+        SVD decides). With Frobenius norms, 1/|E^-1|_F <= s_min and |E|_F >= s_max, so passing this
+        test implies the rank test s_min >= RANK_RTOL max(1, s_max)."""
+        try:
+            Einv = np.linalg.inv(E)
+        except np.linalg.LinAlgError:
+            return None
+        big = np.sqrt(np.einsum("kij,kij->k", Einv, Einv))
+        scale = np.maximum(1.0, np.sqrt(np.einsum("kij,kij->k", E, E)))
+        if not np.all(big * scale * RANK_RTOL <= 1.0):
+            return None
+        return np.einsum("kij,kj->ki", Einv, Xdot)
+
+    def _columns_up_to(self, degree):
+        """Indices of the columns of degree <= ``degree`` (None: all of them)."""
+        memo = self.__dict__.setdefault("_columns_memo", {})
+        if degree not in memo:
+            idx = np.flatnonzero(self.column_degree <= degree) if degree is not None else None
+            memo[degree] = None if idx is None or len(idx) == len(self.columns) else idx
+        return memo[degree]
+
+    def spanning_degree(self, path):
+        """The smallest degree d whose fields (degree <= d) span along the path, or None.
+
+        Fictitious inputs go on these fields only (Lafferriere-Sussmann): the coordinates of deeper
+        Hall elements are still integrated from h' = A(h) v and realised by the moves, which is what a
+        higher order adds; putting inputs on deep brackets that repeat spanned directions only makes
+        the moves larger."""
+        for d in range(1, self.max_degree + 1):
+            if self.rank_failure(path, degree=d) is None:
+                return d
+        return None
+
+    def rank_failure(self, path, samples: int = 21, degree: int | None = None):
+        """First (t, x) in a grid on [0, 1] where the fields (of degree <= ``degree``) do not span
+        at path(t), or None."""
+        if degree is not None and degree >= self.max_degree:
+            degree = None  # every field
+        memo = self.__dict__.setdefault("_rank_memo", {})
+        key = (id(path), samples, degree)
+        if key in memo and memo[key][0] is path:
+            return memo[key][1]
+        if len(memo) > 64:
+            memo.clear()
+        use = slice(None) if degree is None else self.column_degree <= degree
+        ts = np.linspace(0.0, 1.0, samples)
+        X = path.points(ts)
+        n = self.robot.n
+        if (len(self.columns) if degree is None else int(np.count_nonzero(use))) < n:  # too few fields
+            memo[key] = (path, (0.0, X[0]))
+            return memo[key][1]
+        with np.errstate(all="ignore"):
+            E = self._matrix.many(X)[:, :, use]
+            bad = ~np.all(np.isfinite(E), axis=(1, 2))
+            bad |= _rank_lost(np.linalg.svd(np.where(bad[:, None, None], 0.0, E), compute_uv=False), n)
+        failure = None
+        if bad.any():
+            k = int(np.argmax(bad))
+            failure = float(ts[k]), X[k]
+        memo[key] = (path, failure)
+        return failure
+
+    def rank_message(self, x, t=None, hint: bool = True) -> str:
+        from ..analysis import complement, describe_direction, rank
+
+        E = self.matrix(x)
+        where = f" at t={t:.4g}" if t is not None else ""
+        state = ", ".join(f"{k}={v:.4g}" for k, v in zip(self.robot.state, x))
+        if not np.all(np.isfinite(E)):
+            return f"the extended system is not defined{where} (state {state}); choose another path"
+        missing = "; ".join(describe_direction(v, self.robot.state) for v in complement(E.T, self.robot.n))
+        text = (f"the extended system loses rank{where} (rank {rank(E.T, self.robot.n)} of {self.robot.n}, "
+                f"state {state}); missing directions: {missing}")
+        return text + (". Choose another path or a higher --order" if hint else "")
+
+    def split_many(self, V):
+        """:meth:`split` for rows of V: per stratum, an array (rows, Hall basis)."""
+        out = [np.zeros((V.shape[0], d)) for d in self.block_dims]
+        for j, c in enumerate(self.columns):
+            out[c.block][:, c.element] = V[:, j]
+        return out
+
+    def split(self, v):
+        """Fictitious inputs per stratum, as vectors over each stratum's Hall basis."""
+        return [rows[0] for rows in self.split_many(np.asarray(v, float)[None, :])]

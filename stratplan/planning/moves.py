@@ -1,0 +1,127 @@
+"""Moves: realising a group element of the free nilpotent group by flows along the generators.
+
+A move is a flow of amplitude ``a`` along one generator (unit time, constant input ``a``). A word of
+moves is read left to right in time. For a Hall element ``B = [P, Q]`` of degree d the commutator word
+``W(P, a) W(Q, a) W(P, a)^-1 W(Q, a)^-1`` has ``log = a^d B + (terms of degree > d)``
+(Campbell-Baker-Hausdorff; for [X, Y] this is the 4-move sequence X, Y, -X, -Y of the paper).
+
+:func:`synthesize_moves` realises the backward P. Hall product ``e^{h_s B_s} ... e^{h_1 B_1}``: first
+each factor by its leading word (B_s first, as the product is executed), then a graded correction:
+compute the group element the moves really produce, and realise the residual degree by degree.
+Leading words are used for degrees 1 and 2 only; higher degrees come from the correction alone.
+Degree-d elements are central modulo degree d+1, so after the pass at degree k the word equals the
+target in the free nilpotent group of step k: exact for systems nilpotent of order k
+(METHOD-NOTES, "Exactness by graded correction"; the paper's Example 2.2 is the case k = 3).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..lie.algebra import FreeNilpotentLieAlgebra
+
+__all__ = ["Move", "bracket_word", "word_for", "synthesize_moves", "merge_moves", "invert_word"]
+
+#: residual components smaller than this are left alone (they are round-off)
+RESIDUAL_TOL = 1e-13
+
+
+@dataclass(frozen=True)
+class Move:
+    """Flow along ``generator`` (an index into the block's generators) with input ``amplitude`` for unit time."""
+
+    generator: int
+    amplitude: float
+
+
+def invert_word(word):
+    """The inverse of a word of moves: reversed, with negated amplitudes."""
+    return [(g, -a) for g, a in reversed(word)]
+
+
+def bracket_word(algebra: FreeNilpotentLieAlgebra, index: int, a: float):
+    """Word whose log is ``a^d B_index`` plus terms of degree above d (nested commutators)."""
+    b = algebra.basis[index]
+    if b.is_generator:
+        return [(b.generator, a)]
+    p = bracket_word(algebra, b.left, a)
+    q = bracket_word(algebra, b.right, a)
+    return p + q + invert_word(p) + invert_word(q)
+
+
+def word_for(algebra: FreeNilpotentLieAlgebra, index: int, c: float):
+    """Word whose log is ``c B_index`` to leading order, with the root and sign rules.
+
+    Odd degree: amplitude ``cbrt``-like signed root of c. Even degree: amplitude ``|c|^(1/d)`` and,
+    for c < 0, the inverse word (for [X,Y]: Y, X, -Y, -X; ERRATA Section 2).
+    """
+    d = algebra.basis[index].degree
+    if d % 2 == 1:
+        return bracket_word(algebra, index, float(np.sign(c)) * abs(c) ** (1.0 / d))
+    w = bracket_word(algebra, index, abs(c) ** (1.0 / d))
+    return w if c > 0 else invert_word(w)
+
+
+def merge_moves(word, tol: float = 0.0):
+    """Merge consecutive moves along the same generator and drop the ones that cancel."""
+    out: list[list] = []
+    for g, a in word:
+        if out and out[-1][0] == g:
+            out[-1][1] += a
+            if abs(out[-1][1]) <= tol:
+                out.pop()
+        elif abs(a) > tol:
+            out.append([g, a])
+    return [(g, a) for g, a in out if abs(a) > tol]
+
+
+def _reduced(algebra, coeffs, reduction):
+    """Coefficients with each degree's part replaced by its representative on that degree's pivots."""
+    if reduction is None:
+        return coeffs
+    out = np.zeros_like(coeffs)
+    for d, (pivots, T) in reduction.items():
+        idx = algebra.elements_of_degree(d)
+        out[pivots] = T @ coeffs[idx]
+    return out
+
+
+def synthesize_moves(algebra: FreeNilpotentLieAlgebra, h, reduction=None, correct: bool = True):
+    """Moves realising ``S = e^{h_s B_s} ... e^{h_1 B_1}`` (backward P. Hall coordinates h).
+
+    ``reduction`` (optional) maps a degree d to ``(pivots, T)``: the vector fields of the Hall
+    elements of degree d satisfy constant-coefficient linear relations (some vanish, some repeat
+    others, e.g. [X,[X,Y]] = -[Y,[X,Y]]), and ``T @ c`` rewrites a degree-d combination ``c`` on the
+    independent elements ``pivots`` with the same field. Realising only that representative is exact:
+    the relations span the degree-d part of the kernel of the evaluation map, an ideal that acts
+    trivially. It also spares the moves that a dependent direction would cost.
+    With ``correct=False`` only the leading words are used (the paper's order-2 recipe).
+    Returns a list of :class:`Move`.
+    """
+    h = np.asarray(h, dtype=float)
+    first = _reduced(algebra, h, reduction)  # only the first guess; the target keeps h itself
+    word = []
+    for i in reversed(range(algebra.dim)):
+        # leading words for degrees 1 and 2 (the paper's recipe); higher degrees are left to the
+        # graded correction, which realises them once instead of twice (fewer moves)
+        if algebra.basis[i].degree <= 2 and abs(first[i]) > RESIDUAL_TOL:
+            word += word_for(algebra, i, first[i])
+    word = merge_moves(word)
+    if correct:
+        target = algebra.from_backward(h)
+        undo = algebra.moves_to_group(invert_word(word))  # the inverse of what the moves produce
+        # degree 1 is exact already: the degree-1 part of the log of a word is the sum of its
+        # amplitudes per generator, which the leading words match and the commutators leave alone
+        for d in range(2, algebra.k + 1):
+            residual = algebra.first_kind(algebra.multiply(undo, target), degree=d)
+            residual = _reduced(algebra, residual, reduction)
+            extra = []
+            for i in algebra.elements_of_degree(d):
+                if abs(residual[i]) > RESIDUAL_TOL:
+                    extra += word_for(algebra, i, residual[i])
+            if extra:
+                extra = merge_moves(extra)
+                undo = algebra.multiply(algebra.moves_to_group(invert_word(extra)), undo)
+                word = merge_moves(word + extra)
+    return [Move(g, a) for g, a in word]

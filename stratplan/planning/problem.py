@@ -1,0 +1,186 @@
+"""A planning problem: start, goal or path, and the options, from a task and/or explicit values."""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+import numpy as np
+import sympy
+
+from ..errors import SpecError, UsageError
+from ..spec.expressions import parse_expression
+from ..model.robot import Robot
+from .paths import ExpressionPath, StraightPath
+from ..spec import PATH_VARIABLE
+
+__all__ = ["PlanningProblem", "resolve_problem", "parse_assignments", "parse_numbers", "DEFAULTS"]
+
+DEFAULTS = {"segments": 1, "tol": 1e-6, "iterations": 10}
+
+
+@dataclass
+class PlanningProblem:
+    task: str  # task name, or "custom"
+    start: np.ndarray
+    goal: np.ndarray
+    path: object  # StraightPath or ExpressionPath, from start to goal
+    segments: int
+    order: int | str | None  # None: each stratum's own order; "auto": the smallest that spans
+    tol: float
+    iterations: int
+    path_exprs: dict  # coordinate -> expression text, for the summary
+
+
+def parse_assignments(text: str, what: str) -> dict:
+    """``"x=1, y=cos(2*pi*t)"`` -> {"x": "1", "y": "cos(2*pi*t)"}; commas inside parentheses are kept."""
+    if text is None:
+        return {}
+    out, depth, cur = {}, 0, ""
+    parts = []
+    for ch in text:
+        if ch in "([":
+            depth += 1
+        elif ch in ")]":
+            depth -= 1
+        if ch == "," and depth == 0:
+            parts.append(cur)
+            cur = ""
+        else:
+            cur += ch
+    parts.append(cur)
+    for part in parts:
+        if not part.strip():
+            continue
+        if "=" not in part:
+            raise UsageError(f"{what}: {part.strip()!r} is not of the form name=value (e.g. {what} x=1,y=0.5)")
+        key, value = part.split("=", 1)
+        key = key.strip()
+        if not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", key):
+            raise UsageError(f"{what}: {key!r} is not a valid name")
+        if key in out:
+            raise UsageError(f"{what}: {key!r} is given twice")
+        if not value.strip():
+            raise UsageError(f"{what}: {key!r} has no value")
+        out[key] = value.strip()
+    return out
+
+
+def parse_numbers(text: str, what: str) -> dict:
+    """``"l=0.3, w=pi/8"`` -> {"l": 3/10, "w": pi/8} as real sympy numbers (for --param, --at)."""
+    out = {}
+    for k, v in parse_assignments(text, what).items():
+        try:
+            e = parse_expression(v, {})
+        except SpecError as exc:
+            raise UsageError(f"{what} {k}: {exc.message}") from None
+        if not e.is_number or not e.is_real:
+            raise UsageError(f"{what} {k}: {v!r} is not a real number")
+        out[k] = e
+    return out
+
+
+def _values(robot: Robot, values: dict, what: str, allow_t: bool = False) -> dict:
+    symbols = dict(robot.spec.parameter_symbols)
+    if allow_t:
+        symbols[PATH_VARIABLE] = sympy.Symbol(PATH_VARIABLE, real=True)
+    out = {}
+    for k, v in (values or {}).items():
+        if k not in robot.state:
+            raise UsageError(f"{what}: {k!r} is not a state coordinate of {robot.name} "
+                             f"(state: {', '.join(robot.state)})")
+        if isinstance(v, sympy.Basic):
+            expr = v
+        else:
+            try:
+                expr = parse_expression(v, symbols)
+            except SpecError as exc:
+                raise UsageError(f"{what}, {k}: {exc.message}") from None
+        expr = expr.subs(robot.subs)
+        free = expr.free_symbols - ({symbols[PATH_VARIABLE]} if allow_t else set())
+        if free:
+            raise UsageError(f"{what}, {k}: unknown names {sorted(map(str, free))}")
+        out[k] = expr
+    return out
+
+
+def _numeric(expr, what):
+    try:
+        v = float(expr)
+    except (TypeError, ValueError):
+        raise UsageError(f"{what} is not a number: {expr}") from None
+    if not np.isfinite(v):
+        raise UsageError(f"{what} is not finite")
+    return v
+
+
+def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None, path=None,
+                    segments=None, order=None, tol=None, iterations=None) -> PlanningProblem:
+    """Combine a named task of the robot file with explicit values (explicit values win).
+
+    ``start``/``goal``: {coordinate: number or expression}; ``path``: {coordinate: expression in t}.
+    Coordinates not named keep their start value; a path fixes start and goal.
+    """
+    spec_task = None
+    if task is not None:
+        if task not in robot.tasks:
+            known = ", ".join(robot.tasks) or "none"
+            raise UsageError(f"unknown task {task!r} for {robot.name} (tasks: {known})")
+        spec_task = robot.tasks[task]
+    t_start = _values(robot, spec_task.start if spec_task else {}, "task start")
+    t_goal = _values(robot, spec_task.goal if spec_task else {}, "task goal")
+    t_path = _values(robot, spec_task.path if spec_task else {}, "task path", allow_t=True)
+    start_v = {**t_start, **_values(robot, start, "--start")}
+    if goal or path:  # explicit goal or path replaces the task's
+        t_goal, t_path = {}, {}
+    goal_v = {**t_goal, **_values(robot, goal, "--goal")}
+    path_v = {**t_path, **_values(robot, path, "--path", allow_t=True)}
+    if goal_v and path_v:
+        raise UsageError("give either a goal or a path, not both (a path fixes the goal)")
+    if not goal_v and not path_v:
+        raise UsageError("nothing to plan: give --task, --goal or --path")
+
+    x0 = np.zeros(robot.n)
+    for k, e in start_v.items():
+        x0[robot.state.index(k)] = _numeric(e, f"start {k}")
+    tsym = sympy.Symbol(PATH_VARIABLE, real=True)
+    if path_v:
+        exprs = []
+        for i, name in enumerate(robot.state):
+            if name in path_v:
+                e = path_v[name]
+                exprs.append(e)
+                x0[i] = _numeric(e.subs(tsym, 0), f"path {name} at t=0")
+            else:
+                exprs.append(sympy.Float(x0[i]))
+        gamma = ExpressionPath(exprs, tsym)
+        with np.errstate(all="raise"):
+            try:
+                samples = np.array([gamma.point(t) for t in np.linspace(0, 1, 101)] +
+                                   [gamma.velocity(t) for t in np.linspace(0, 1, 101)])
+            except (FloatingPointError, ZeroDivisionError, ValueError):
+                samples = np.array([np.nan])
+        if not np.all(np.isfinite(samples)):
+            raise UsageError("the path is not defined (or not finite) for some t in [0, 1]; check its expressions")
+        x1 = gamma.point(1.0)
+        path_text = {k: str(v) for k, v in path_v.items()}
+    else:
+        x1 = x0.copy()
+        for k, e in goal_v.items():
+            x1[robot.state.index(k)] = _numeric(e, f"goal {k}")
+        gamma = StraightPath(x0, x1)
+        path_text = {}
+
+    def pick(explicit, from_task, default, name, check):
+        v = explicit if explicit is not None else (from_task if from_task is not None else default)
+        if v is not None and not check(v):
+            raise UsageError(f"--{name} {v!r} is out of range")
+        return v
+
+    segments = pick(segments, spec_task.segments if spec_task else None, DEFAULTS["segments"], "segments",
+                    lambda v: isinstance(v, int) and v >= 1)
+    order = pick(order, spec_task.order if spec_task else None, None, "order",
+                 lambda v: v == "auto" or (isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 8))
+    tol = pick(tol, spec_task.tol if spec_task else None, DEFAULTS["tol"], "tol", lambda v: v > 0)
+    iterations = pick(iterations, spec_task.iterations if spec_task else None, DEFAULTS["iterations"],
+                      "iterations", lambda v: isinstance(v, int) and v >= 1)
+    return PlanningProblem(task or "custom", x0, x1, gamma, segments, order, float(tol), iterations, path_text)

@@ -1,0 +1,72 @@
+"""``stratplan expand``: the explicit robot file (every stratum listed) equivalent to a leg template."""
+from __future__ import annotations
+
+import yaml
+
+from .reader import RobotSpec
+from .templates import stratum_name
+
+__all__ = ["expand_spec"]
+
+
+def _value(e):
+    """A YAML value our expression parser reads back to the same sympy object."""
+    if isinstance(e, (int, float)):
+        return e
+    if e.is_Integer:
+        return int(e)
+    return str(e)
+
+
+def _number(v):
+    return int(v) if v.is_Integer else float(v)
+
+
+def _field(spec_state, comps):
+    return {name: _value(c) for name, c in zip(spec_state, comps) if c != 0} or {spec_state[0]: 0}
+
+
+def expand_spec(spec: RobotSpec) -> str:
+    """YAML text of the robot in the explicit format: parameters, state, contacts, every stratum
+    (most contacts first, as the template orders them), and the same tasks."""
+    doc = {"name": spec.name}
+    if spec.description:
+        doc["description"] = spec.description
+    if spec.parameters:
+        doc["parameters"] = {k: _number(v) for k, v in spec.parameters.items()}
+    doc["state"] = list(spec.state)
+    if spec.contacts:
+        doc["contacts"] = {k: _value(v) for k, v in spec.contacts.items()}
+    doc["order"] = spec.order
+    doc["inputs"] = list(spec.inputs)
+    strata = []
+    if spec.template is not None:
+        t = spec.template
+        for down in t.all_sets():
+            strata.append({"name": stratum_name(t.legs, down), "contacts": [g for g in t.legs if g in down],
+                           "fields": {i: _field(spec.state, f) for i, f in t.stratum_fields(down).items()}})
+    else:
+        for st in spec.strata:
+            entry = {"name": st.name, "contacts": list(st.contacts)}
+            if st.order is not None:
+                entry["order"] = st.order
+            entry["fields"] = {i: _field(spec.state, f) for i, f in st.fields.items()}
+            strata.append(entry)
+    doc["strata"] = strata
+    if spec.tasks:
+        tasks = {}
+        for name, task in spec.tasks.items():
+            entry = {}
+            if task.description:
+                entry["description"] = task.description
+            for key in ("start", "goal", "path"):
+                values = getattr(task, key)
+                if values:
+                    entry[key] = {k: _value(v) for k, v in values.items()}
+            for key in ("segments", "order", "iterations", "tol"):
+                if getattr(task, key) is not None:
+                    entry[key] = getattr(task, key)
+            tasks[name] = entry
+        doc["tasks"] = tasks
+    header = f"# expanded by stratplan from {spec.source}: every stratum listed explicitly\n"
+    return header + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=100)

@@ -1,0 +1,62 @@
+"""The ``tasks:`` section: named starts, goals or paths, with their planning options."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy
+
+from .validate import MAX_ORDER, PATH_VARIABLE, Validator
+
+__all__ = ["TaskSpec", "read_task", "TASK_KEYS"]
+
+TASK_KEYS = {"start": False, "goal": False, "path": False, "segments": False, "order": False,
+             "iterations": False, "tol": False, "description": False}
+
+
+@dataclass
+class TaskSpec:
+    name: str
+    start: dict  # state name -> sympy expression over parameters
+    goal: dict
+    path: dict  # state name -> sympy expression over parameters and t
+    segments: int | None
+    order: int | None
+    iterations: int | None
+    tol: float | None
+    description: str = ""
+
+
+def read_task(r: Validator, name, value, mark, state, parameter_symbols) -> TaskSpec:
+    t = r.mapping(value, mark, f"task {name!r}")
+    r.check_keys(t, TASK_KEYS, f"task {name!r}")
+    path_symbols = dict(parameter_symbols)
+    path_symbols[PATH_VARIABLE] = sympy.Symbol(PATH_VARIABLE, real=True)
+    parts = {}
+    for key in ("start", "goal", "path"):
+        if t.get(key) is None:
+            parts[key] = {}
+            continue
+        m = r.mapping(t[key], t.value_marks[key], f"{key} of task {name!r}")
+        out = {}
+        for coord, expr in m.items():
+            r.member(coord, state, m.key_marks[coord], f"task {name!r}: {coord!r} is not a state coordinate", "state")
+            syms = path_symbols if key == "path" else parameter_symbols
+            out[coord] = r.expr(expr, syms, m.value_marks[coord], f"task {name!r}, {key} of {coord}")
+        parts[key] = out
+    if parts["path"] and parts["goal"]:
+        raise r.err(f"task {name!r} has both a path and a goal; a path fixes the goal (its value at t=1)",
+                    t.key_marks["goal"])
+    if not parts["path"] and not parts["goal"]:
+        raise r.err(f"task {name!r} needs a goal or a path", t.mark)
+    segments = r.integer(t["segments"], t.value_marks["segments"], f"segments of task {name!r}", 1, 100000) \
+        if "segments" in t else None
+    order = None
+    if "order" in t:
+        order = "auto" if t["order"] == "auto" else \
+            r.integer(t["order"], t.value_marks["order"], f"order of task {name!r} (or auto)", 1, MAX_ORDER)
+    iterations = r.integer(t["iterations"], t.value_marks["iterations"], f"iterations of task {name!r}", 1, 1000) \
+        if "iterations" in t else None
+    tol = r.positive(t["tol"], t.value_marks["tol"], f"tol of task {name!r}") if "tol" in t else None
+    desc = t.get("description") or ""
+    return TaskSpec(name, parts["start"], parts["goal"], parts["path"], segments, order, iterations, tol,
+                    str(desc))

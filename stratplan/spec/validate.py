@@ -1,0 +1,90 @@
+"""Checks shared by every section of a robot file: keys, names, numbers and expressions, each error
+naming the file, line and column, what is wrong and how to fix it."""
+from __future__ import annotations
+
+import difflib
+
+from ..errors import SpecError
+from .expressions import parse_expression, validate_name
+from .yaml_nodes import LocatedList, LocatedMap
+
+__all__ = ["Validator", "kind", "PATH_VARIABLE", "RESERVED_COLUMNS", "MAX_ORDER"]
+
+#: the path variable of task paths
+PATH_VARIABLE = "t"
+#: output column names no robot name may take
+RESERVED_COLUMNS = {"segment", "move", "stratum", "t_start", "duration", "t"}
+MAX_ORDER = 8
+
+
+class Validator:
+    """Validation helpers bound to one file (``source``); each raises a located SpecError."""
+
+    def __init__(self, source: str):
+        self.source = source
+
+    def err(self, message, mark=None):
+        line, col = mark if mark else (None, None)
+        return SpecError(message, self.source, line, col)
+
+    def check_keys(self, mapping, allowed: dict, where: str):
+        for key in mapping:
+            if key not in allowed:
+                close = difflib.get_close_matches(key, list(allowed), n=1)
+                hint = f"; did you mean {close[0]!r}?" if close else f"; allowed keys: {', '.join(allowed)}"
+                raise self.err(f"unknown key {key!r} in {where}{hint}", mapping.key_marks[key])
+        for key, required in allowed.items():
+            if required and key not in mapping:
+                raise self.err(f"{where} is missing the required key {key!r}", mapping.mark)
+
+    def member(self, name, allowed, mark, message, listing=None):
+        """Raise ``message`` with a "did you mean" hint (else the list of allowed names) unless
+        ``name`` is in ``allowed``."""
+        if name in allowed:
+            return name
+        close = difflib.get_close_matches(str(name), list(allowed), n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else (f" ({listing}: {', '.join(allowed)})" if listing else "")
+        raise self.err(message + hint, mark)
+
+    def mapping(self, value, mark, what):
+        if not isinstance(value, LocatedMap):
+            raise self.err(f"{what} must be a mapping (key: value), got {kind(value)}", mark)
+        return value
+
+    def sequence(self, value, mark, what):
+        if not isinstance(value, LocatedList):
+            raise self.err(f"{what} must be a list, got {kind(value)}", mark)
+        return value
+
+    def name(self, value, mark, what):
+        try:
+            return validate_name(value, what)
+        except SpecError as exc:
+            raise self.err(exc.message, mark) from None
+
+    def expr(self, value, symbols, mark, what):
+        try:
+            return parse_expression(value, symbols)
+        except SpecError as exc:
+            raise self.err(f"{what}: {exc.message}", mark) from None
+
+    def integer(self, value, mark, what, low=1, high=None):
+        if isinstance(value, bool) or not isinstance(value, int) or value < low or (high and value > high):
+            rng = f"between {low} and {high}" if high else f"at least {low}"
+            raise self.err(f"{what} must be an integer {rng}, got {value!r}", mark)
+        return value
+
+    def positive(self, value, mark, what):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+            raise self.err(f"{what} must be a positive number, got {value!r}", mark)
+        return float(value)
+
+
+def kind(value):
+    if isinstance(value, dict):
+        return "a mapping"
+    if isinstance(value, list):
+        return "a list"
+    if value is None:
+        return "nothing"
+    return f"{type(value).__name__} {value!r}"

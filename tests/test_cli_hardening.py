@@ -1,0 +1,196 @@
+"""Hardening (issue 5): hostile and malformed input gets one clean line, exit 2, no side effects."""
+import json
+import os
+from pathlib import Path
+
+import pytest
+import yaml
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from stratplan.cli.main import main
+
+ROOT = Path(__file__).resolve().parents[1]
+ROBOTS = ROOT / "robots"
+
+
+def cli(capsys, *args):
+    with pytest.raises(SystemExit) as exc:
+        main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    return exc.value.code, out, err
+
+
+def assert_clean_error(code, err, where):
+    assert code == 2, err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    assert err.startswith("stratplan: error: ") and where in err, err
+
+
+SENTINEL = "hacked_sentinel"
+HOSTILE_EXPRESSIONS = [
+    f"__import__('os').system('touch {SENTINEL}')",
+    f"open('{SENTINEL}', 'w')",
+    "().__class__.__bases__[0].__subclasses__()",
+    "x.__class__.__mro__",
+    f"(lambda: open('{SENTINEL}', 'w'))()",
+    f"[open('{SENTINEL}', 'w') for _ in 'a']",
+    f"f'{{open(\"{SENTINEL}\", \"w\")}}'",
+    "cos(x=1)",
+    f"exec('open(\"{SENTINEL}\", \"w\")')",
+    f"eval('1')",
+    "globals()",
+    "x if x else y",
+    "sin.__globals__",
+    "1; import os",
+    "import os",
+    "x := 1",
+    "*x",
+    "'a' + 'b'",
+    "b'bytes'",
+    "cos(*[x])",
+]
+
+
+@pytest.mark.parametrize("expr", HOSTILE_EXPRESSIONS)
+def test_hostile_expressions_in_a_robot_file_are_refused(tmp_path, capsys, expr):
+    os.chdir(tmp_path)
+    text = (ROBOTS / "unicycle.yaml").read_text().replace("drive: [cos(theta), sin(theta), 0]",
+                                                          f"drive: [cos(theta), {json.dumps(expr)}, 0]")
+    robot = tmp_path / "hostile.yaml"
+    robot.write_text(text)
+    code, _, err = cli(capsys, "plan", robot, "--goal", "y=1", "--out", tmp_path / "out")
+    assert_clean_error(code, err, "hostile.yaml:")
+    assert not (tmp_path / SENTINEL).exists() and not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("name", ["os.system('ls')", "__class__", "lambda", "import", "print", "open", "eval",
+                                  "numpy", "sin", "pi", "_x", "x-y", "1x", "a b", "t"])
+def test_names_that_are_code_are_refused(tmp_path, capsys, name):
+    text = (ROBOTS / "heisenberg.yaml").read_text().replace("state: [x1, x2, x3]", f"state: [x1, x2, {json.dumps(name)}]")
+    text = text.replace("x3: 1", f"{json.dumps(name)}: 1")
+    robot = tmp_path / "names.yaml"
+    robot.write_text(text)
+    code, _, err = cli(capsys, "check-controllability", robot)
+    assert_clean_error(code, err, "names.yaml:")
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--goal", "y=1", "--path", "x=t"], "either a goal or a path"),
+    (["--path", "x=1/(t-0.5)"], "not defined"),
+    (["--path", "q=t"], "'q' is not a state coordinate"),
+    (["--start", "x=1e999"], "must be finite"),
+    (["--goal", "y=1", "--tol", "0"], "--tol"),
+    (["--goal", "y=1", "--iterations", "0"], "--iterations"),
+    (["--goal", "y=1", "--order", "two"], "--order"),
+    (["--goal", "y=1", "--order", "auto", "--switching", "rapid:0"], "--switching"),
+    (["--goal", "y=1", "--param", "l=1"], "unknown parameter 'l'"),
+])
+def test_more_bad_arguments(tmp_path, capsys, args, message):
+    code, _, err = cli(capsys, "plan", ROBOTS / "unicycle.yaml", "--out", tmp_path / "o", *args)
+    assert_clean_error(code, err, message)
+
+
+def test_unwritable_output_folder(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    code, _, err = cli(capsys, "plan", ROBOTS / "heisenberg.yaml", "--task", "lift", "--out", blocker / "sub")
+    assert_clean_error(code, err, "cannot create the output folder")
+
+
+def test_a_failed_run_leaves_earlier_outputs_intact(tmp_path, capsys):
+    out = tmp_path / "out"
+    code, _, _ = cli(capsys, "plan", ROBOTS / "heisenberg.yaml", "--task", "corner", "--out", out)
+    assert code == 0
+    before = {f.name: f.read_bytes() for f in out.iterdir()}
+    code, _, err = cli(capsys, "plan", ROBOTS / "heisenberg.yaml", "--goal", "x3=1", "--order", "1", "--out", out)
+    assert_clean_error(code, err, "loses rank")
+    assert {f.name: f.read_bytes() for f in out.iterdir()} == before  # no temporary files left either
+
+
+def test_singular_path_names_t_and_state(capsys, tmp_path):
+    # the car's fields blow up at phi = pi/2 (tan): a path through it is refused, naming t and the state
+    code, _, err = cli(capsys, "plan", ROBOTS / "car.yaml", "--path", "phi=pi*t,x=t", "--out", tmp_path / "o")
+    assert code == 2 and "t=0.5" in err and "phi=1.571" in err and "another path" in err
+
+
+def test_repeated_runs_are_byte_identical(tmp_path, capsys):
+    files = ("controls.csv", "trajectory.csv", "path.png", "states.png", "gait.png", "convergence.png",
+             "animation.gif")
+    for k in range(2):
+        code, _, _ = cli(capsys, "plan", ROBOTS / "hexapod.yaml", "--goal", "x=0.3,y=0.2", "--animate",
+                         "--out", tmp_path / str(k))
+        assert code == 0
+    for f in files:
+        assert (tmp_path / "0" / f).read_bytes() == (tmp_path / "1" / f).read_bytes(), f
+
+
+# ---- fuzz: mutated robot files give a plan or a clean exit 2, never a traceback -------------------
+
+FUZZ_ROBOTS = ["unicycle.yaml", "heisenberg.yaml", "hexapod.yaml", "quadruped.yaml", "chained4.yaml"]
+GARBAGE = st.sampled_from(["", "x +", "cos(", "1/0", "y**y**y**y**y", "__x__", "[1, 2]", "l*l*l", "nan",
+                           "theta", "2e308", "-0", "exp(1000)", "log(0)", "sqrt(-1)", "h1", "zz", "1e-300"])
+
+
+def _paths(obj, prefix=()):
+    yield prefix
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            yield from _paths(v, prefix + (k,))
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            yield from _paths(v, prefix + (i,))
+
+
+def _mutate(doc, path, how, garbage):
+    if not path:
+        return garbage if how == "type" else doc
+    parent = doc
+    for k in path[:-1]:
+        parent = parent[k]
+    key = path[-1]
+    if how == "delete":
+        del parent[key]
+    elif how == "type":
+        parent[key] = {"replace": [1, {"a": None}], "int": 7, "none": None, "bool": True}[garbage] \
+            if garbage in ("replace", "int", "none", "bool") else [garbage]
+    else:
+        parent[key] = garbage
+    return doc
+
+
+@settings(max_examples=int(os.environ.get("FUZZ_EXAMPLES", 60)), deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.sampled_from(FUZZ_ROBOTS), st.data())
+def test_fuzzed_robot_files(tmp_path_factory, capsys, name, data):
+    text = (ROBOTS / name).read_text()
+    doc = yaml.safe_load(text)
+    first = doc["state"][0]
+    how = data.draw(st.sampled_from(["delete", "type", "garbage", "truncate"]))
+    if how == "truncate":
+        mutated = text[: data.draw(st.integers(0, len(text)))]
+    else:
+        paths = list(_paths(doc))
+        path = data.draw(st.sampled_from(paths))
+        garbage = data.draw(st.sampled_from(["replace", "int", "none", "bool"]) if how == "type" else GARBAGE)
+        mutated = yaml.safe_dump(_mutate(doc, path, how, garbage), sort_keys=False)
+    folder = tmp_path_factory.mktemp("fuzz")
+    robot = folder / "robot.yaml"
+    robot.write_text(mutated)
+    code, _, err = cli(capsys, "plan", robot, "--goal", f"{first}=0.2", "--iterations", "2",
+                       "--no-plots", "--out", folder / "out")
+    assert code in (0, 1, 2), err
+    assert "Traceback" not in err and "internal error" not in err, err
+    if code == 2:
+        assert len(err.strip().splitlines()) == 1 and "robot.yaml" in err, err
+
+
+def test_an_order_whose_algebra_is_too_large_is_refused(tmp_path, capsys):
+    text = (ROBOTS / "quadruped.yaml").read_text().replace("order: 2", "order: 7")
+    robot = tmp_path / "q7.yaml"
+    robot.write_text(text)
+    code, _, err = cli(capsys, "plan", robot, "--goal", "x=0.2", "--no-plots", "--out", tmp_path / "out")
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert "dimension 3304" in err and "lower the order" in err and "q7.yaml" in err
+    code, _, err = cli(capsys, "plan", ROBOTS / "quadruped.yaml", "--goal", "x=0.2", "--order", "7", "--no-plots",
+                       "--out", tmp_path / "out2")
+    assert code == 2 and "lower the order" in err

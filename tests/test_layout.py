@@ -1,0 +1,90 @@
+"""The layout (README, "Layout"): one folder per stage of the method, data flowing one way.
+
+Every module is import-scanned with :mod:`ast`, imports inside functions included, and the stages
+it imports are checked against the rules; no module is over 450 lines."""
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "stratplan"
+SHARED = {"errors", "chebyshev"}  # may be imported by every stage
+#: stage -> the stages it may import (besides itself and SHARED)
+ALLOWED = {
+    "spec": set(),
+    "lie": set(),
+    "model": {"spec", "lie"},
+    "analysis": {"model", "lie", "spec"},
+    "replay": {"model", "spec"},
+    "planning": {"spec", "model", "lie", "analysis", "replay"},
+    "outputs": {"spec", "model", "lie", "analysis", "replay", "planning"},
+    "info": {"spec", "model", "lie", "analysis", "replay", "planning"},
+    "batch": {"spec", "model", "lie", "analysis", "replay", "planning", "outputs", "info", "package"},
+    "errors": set(),
+    "chebyshev": set(),
+    "cli": {"spec", "model", "lie", "analysis", "replay", "planning", "outputs", "info", "batch", "package"},
+}
+
+
+def modules():
+    out = [(p, ("stratplan",) + p.relative_to(PACKAGE).with_suffix("").parts) for p in PACKAGE.rglob("*.py")]
+    out += [(p, ("stratplan", "cli", p.stem)) for p in (ROOT / "cli").glob("*.py")]
+    return out
+
+
+def stage_of(dotted: tuple) -> str:
+    """The stage of a module path such as ('stratplan', 'planning', 'moves')."""
+    if len(dotted) == 1 or dotted[1] in ("__init__", "__version__"):
+        return "package"
+    return dotted[1]
+
+
+def imported(path: Path, dotted: tuple):
+    """Every stratplan module the file imports (absolute or relative, anywhere in the file)."""
+    here = dotted[:-1]  # the package the module is in (for __init__.py: the package itself)
+    tree = ast.parse(path.read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.split(".")[0] == "stratplan":
+                    yield tuple(a.name.split(".")), node.lineno
+        elif isinstance(node, ast.ImportFrom):
+            if node.level == 0:
+                if node.module and node.module.split(".")[0] == "stratplan":
+                    base = tuple(node.module.split("."))
+                else:
+                    continue
+            else:
+                base = here[: len(here) - (node.level - 1)] + (tuple(node.module.split(".")) if node.module else ())
+            if node.module is None or len(base) == 1:  # `from . import x`: x may be a module
+                for a in node.names:
+                    yield base + (a.name,), node.lineno
+            else:
+                yield base, node.lineno
+
+
+def test_the_stage_folders_exist():
+    for folder in ("spec", "model", "lie", "planning", "outputs"):
+        init = PACKAGE / folder / "__init__.py"
+        doc = ast.get_docstring(ast.parse(init.read_text()))
+        assert doc and len(doc.splitlines()) == 2, folder  # which part of the paper it is, in two lines
+    top = {p.stem for p in PACKAGE.glob("*.py")}
+    assert top == {"__init__", "analysis", "replay", "info", "batch", "errors", "chebyshev"}
+
+
+@pytest.mark.parametrize("path, dotted", modules(), ids=lambda v: ".".join(v) if isinstance(v, tuple) else "")
+def test_imports_follow_the_data_flow(path, dotted):
+    mine = stage_of(dotted)
+    if mine == "package":
+        return  # stratplan/__init__.py gathers the public API
+    for target, line in imported(path, dotted):
+        theirs = stage_of(target)
+        if theirs == mine or theirs in SHARED:
+            continue
+        assert theirs in ALLOWED[mine], f"{path.relative_to(ROOT)}:{line} ({mine}) imports {'.'.join(target)} ({theirs})"
+
+
+@pytest.mark.parametrize("path, dotted", modules(), ids=lambda v: ".".join(v) if isinstance(v, tuple) else "")
+def test_no_module_over_450_lines(path, dotted):
+    assert len(path.read_text().splitlines()) <= 450, path

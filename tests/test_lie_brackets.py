@@ -1,0 +1,49 @@
+"""Symbolic Lie brackets: antisymmetry, Jacobi, and the paper's hexapod brackets."""
+import sympy
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from stratplan.lie.brackets import is_zero_field, lie_bracket
+from stratplan.model import load_robot
+
+X = sympy.symbols("a b c", real=True)
+
+coef = st.integers(-3, 3)
+monomial = st.tuples(coef, st.integers(0, 2), st.integers(0, 2), st.integers(0, 1))
+
+
+def poly(terms):
+    a, b, c = X
+    return sum(k * a ** i * b ** j * sympy.cos(c) ** l for k, i, j, l in terms)
+
+
+field = st.lists(st.lists(monomial, max_size=3), min_size=3, max_size=3).map(lambda comps: sympy.Matrix([poly(t) for t in comps]))
+
+
+@settings(max_examples=25, deadline=None)
+@given(field, field, field)
+def test_bracket_antisymmetry_and_jacobi(f, g, h):
+    assert is_zero_field(lie_bracket(f, g, X) + lie_bracket(g, f, X), X)
+    jac = (lie_bracket(f, lie_bracket(g, h, X), X) + lie_bracket(g, lie_bracket(h, f, X), X)
+           + lie_bracket(h, lie_bracket(f, g, X), X))
+    assert is_zero_field(jac, X)
+
+
+def test_bracket_convention():
+    """[f, g] = (dg/dx) f - (df/dx) g: for f = d/dx1 and g = x1 d/dx2 it is +d/dx2."""
+    x1, x2 = sympy.symbols("x1 x2")
+    assert lie_bracket(sympy.Matrix([1, 0]), sympy.Matrix([0, x1]), [x1, x2]) == sympy.Matrix([0, 1])
+
+
+def test_hexapod_brackets_from_paper_and_errata(robots_dir):
+    robot = load_robot(robots_dir / "hexapod.yaml", {"l": sympy.Symbol("l", positive=True)})
+    x, y, theta = robot.x[:3]
+    l = sympy.Symbol("l", positive=True)
+    s12 = robot.stratum("S12")
+    g1, g2 = s12.fields
+    g3 = lie_bracket(g1, g2, robot.x)
+    assert sympy.simplify(g3 - sympy.Matrix([-2 * l * sympy.sin(theta), 2 * l * sympy.cos(theta), 0, 0, 0, 0, 0])) == sympy.zeros(7, 1)
+    g13 = lie_bracket(g1, g3, robot.x)
+    g23 = lie_bracket(g2, g3, robot.x)
+    want = -2 * l ** 2 * sympy.Matrix([sympy.cos(theta), sympy.sin(theta), 0, 0, 0, 0, 0])
+    assert sympy.simplify(g13 - want) == sympy.zeros(7, 1)
+    assert sympy.simplify(g23 + want) == sympy.zeros(7, 1)

@@ -1,0 +1,186 @@
+"""Moves (planning.moves): commutator words, sign rules, exact synthesis in the free group, and exact
+steering at any nilpotent order, judged by independent replay."""
+import itertools
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+from scipy.integrate import solve_ivp
+from stratplan import PlanningError, load_robot, plan, write_outputs
+from stratplan.lie.algebra import free_nilpotent_algebra
+from stratplan.model import build_robot
+from stratplan.planning.moves import merge_moves, synthesize_moves, word_for
+from stratplan.spec import parse_spec
+
+from conftest import replayed_error
+
+
+def flow(f, x, a):
+    return solve_ivp(lambda t, y: a * f(y), (0, 1), x, method="LSODA", rtol=1e-12, atol=1e-14).y[:, -1]
+
+
+def unicycle_x(x):
+    return np.array([np.cos(x[2]), np.sin(x[2]), 0.0])
+
+
+def unicycle_y(x):
+    return np.array([0.0, 0.0, 1.0])
+
+
+def test_four_move_commutator_displaces_by_plus_e2_bracket():
+    """X, Y, -X, -Y of amplitude e displaces by +e^2 [X, Y] + O(e^3) (ERRATA conventions)."""
+    x0 = np.array([0.2, -0.1, 0.7])
+    bracket = np.array([np.sin(x0[2]), -np.cos(x0[2]), 0.0])  # [g_drive, g_turn] = (dg_turn/dx) g_drive - ...
+    errs = []
+    for e in [0.1, 0.05, 0.025]:
+        x = x0
+        for f, a in [(unicycle_x, e), (unicycle_y, e), (unicycle_x, -e), (unicycle_y, -e)]:
+            x = flow(f, x, a)
+        errs.append(np.linalg.norm((x - x0) / e ** 2 - bracket))
+    assert errs[0] < 0.2 and errs[1] < errs[0] / 1.8 and errs[2] < errs[1] / 1.8  # O(e) remainder
+
+
+def test_word_sign_rules():
+    L = free_nilpotent_algebra(2, 2)
+    assert word_for(L, 2, 0.25) == [(0, 0.5), (1, 0.5), (0, -0.5), (1, -0.5)]
+    assert word_for(L, 2, -0.25) == [(1, 0.5), (0, 0.5), (1, -0.5), (0, -0.5)]
+    L3 = free_nilpotent_algebra(2, 3)
+    w = word_for(L3, 3, -0.008)  # odd degree: the cube root keeps the sign
+    assert abs(L3.first_kind(L3.moves_to_group(w))[3] + 0.008) < 1e-12
+
+
+def test_merge_moves():
+    assert merge_moves([(0, 1.0), (0, 2.0), (1, 1.0), (1, -1.0), (0, 1.0)]) == [(0, 4.0)]
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.sampled_from([(2, 2), (2, 3), (3, 2), (2, 4), (3, 3)]), st.lists(st.floats(-2, 2), min_size=14, max_size=14))
+def test_synthesis_is_exact_in_the_free_group(mk, values):
+    L = free_nilpotent_algebra(*mk)
+    h = np.array(values[:L.dim])
+    moves = synthesize_moves(L, h)
+    got = L.moves_to_group([(m.generator, m.amplitude) for m in moves])
+    want = L.from_backward(h)
+    assert np.abs(got - want).max() < 1e-10
+    assert all(a.generator != b.generator for a, b in zip(moves, moves[1:]))  # merged
+
+
+def test_free_step_three_move_count():
+    """METHOD-NOTES: the free step-3 two-input system is steered exactly in about 23 moves."""
+    L = free_nilpotent_algebra(2, 3)
+    h = np.array([1, 0.5, -0.3, 0.2, 0.4])
+    assert len(synthesize_moves(L, h)) <= 23
+
+
+def test_order_two_recipe_is_the_papers():
+    """Order 2: commutator for h3, then h2 along Y, then h1 along X (B_s first)."""
+    L = free_nilpotent_algebra(2, 2)
+    h = np.array([0.5, 0.5, 0.75])
+    moves = synthesize_moves(L, h)
+    e = np.sqrt(0.75)
+    assert [m.generator for m in moves] == [0, 1, 0, 1, 0]
+    assert [m.amplitude for m in moves] == pytest.approx([e, e, -e, -e + 0.5, 0.5])
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def replay_plan(tmp_path, robot_path, **kw):
+    robot = load_robot(robot_path)
+    result = plan(robot, **kw)
+    write_outputs(result, tmp_path, plots=False)
+    _, err, _ = replayed_error(tmp_path, robot_path)
+    return result, err
+
+
+@pytest.mark.parametrize("robot, task, order", [
+    ("robots/chained4.yaml", "reach", 3), ("robots/chained4.yaml", "park", 3),
+    ("robots/chained5.yaml", "reach", 4), ("robots/free_step3.yaml", "reference", 3),
+    ("tests/robots/free_step2_three_inputs.yaml", "far", 3),
+    ("tests/robots/stratified_step3.yaml", "reach", 3),
+    ("tests/robots/stratified_step3.yaml", "reach", 4),
+    ("robots/chained4.yaml", "reach", 4),
+])
+def test_one_pass_one_segment_exact(tmp_path, robot, task, order):
+    result, err = replay_plan(tmp_path, ROOT / robot, task=task, order=order, iterations=1, segments=1)
+    assert err < 1e-10 and result.iterations == 1
+
+
+def test_free_step_three_reference(tmp_path):
+    """METHOD-NOTES: 0 -> (1, .5, -.3, .2, .4) in 23 moves to about 2e-15."""
+    result, err = replay_plan(tmp_path, ROOT / "robots/free_step3.yaml", task="reference", iterations=1)
+    assert result.error < 1e-13 and len(result.moves) <= 23  # DOP853 replay at 1e-12 tolerances
+    assert err < 1e-12
+
+
+def monomials(weights, target):
+    """Exponent tuples over the coordinates whose weighted degree is ``target``."""
+    out = []
+    ranges = [range(target // w + 1) for w in weights]
+    for exps in itertools.product(*ranges):
+        if sum(e * w for e, w in zip(exps, weights)) == target:
+            out.append(exps)
+    return out
+
+
+def random_system_text(weights, m, coeffs, stratified):
+    """Generator i moves x_i at unit speed; coordinate j of weight w_j gets a polynomial of weighted
+    degree w_j - 1 in the lighter coordinates. Each bracket of length r has weighted degree -r, so
+    the system is nilpotent of order max(weights)."""
+    n = len(weights)
+    names = [f"x{j + 1}" for j in range(n)]
+    c = iter(coeffs)
+    fields = []
+    for i in range(m):
+        comps = []
+        for j in range(n):
+            if j < m:
+                comps.append("1" if j == i else "0")
+                continue
+            lighter = [k for k in range(n) if weights[k] < weights[j]]
+            terms = []
+            for exps in monomials([weights[k] for k in lighter], weights[j] - 1):
+                a = next(c)
+                if a:
+                    mono = "*".join(f"{names[k]}**{e}" for k, e in zip(lighter, exps) if e) or "1"
+                    terms.append(f"({a})*{mono}")
+            comps.append(" + ".join(terms) or "0")
+        fields.append(comps)
+    state = names + (["s", "h"] if stratified else [])
+    pad = (["0", "0"] if stratified else [])
+    lines = [f"name: random", f"state: [{', '.join(state)}]", f"order: {max(weights)}"]
+    if stratified:
+        lines += ["contacts: {A: h}", "strata:", "  - name: down", "    contacts: [A]", "    fields:"]
+    else:
+        lines += ["strata:", "  - name: smooth", "    fields:"]
+    for i, comps in enumerate(fields):
+        lines.append(f"      u{i + 1}: [{', '.join(repr(v) for v in comps + pad)}]")
+    if stratified:  # the foot swings and lifts in the air, decoupled from the body
+        lines += ["  - name: air", "    contacts: []", "    fields:", "      swing: {s: 1}", "      lift: {h: 1}"]
+    return "\n".join(lines) + "\n", state
+
+
+SHAPES = [((1, 1, 2, 3), 2), ((1, 1, 2, 3, 3), 2), ((1, 1, 2, 3, 4), 2), ((1, 1, 1, 2, 2, 3), 3)]
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.sampled_from(SHAPES), st.lists(st.integers(-2, 2), min_size=60, max_size=60), st.booleans(),
+       st.lists(st.floats(-0.8, 0.8), min_size=8, max_size=8))
+def test_random_nilpotent_systems_one_pass_exact(tmp_path_factory, shape, coeffs, stratified, goal):
+    weights, m = shape
+    text, state = random_system_text(weights, m, coeffs, stratified)
+    folder = tmp_path_factory.mktemp("nil")
+    (folder / "robot.yaml").write_text(text)
+    robot = build_robot(parse_spec(text, str(folder / "robot.yaml")))
+    target = dict(zip(state[: len(weights)], goal))
+    if stratified:
+        target["s"] = goal[-1]
+    try:
+        result = plan(robot, goal=target, iterations=1, tol=1e-14)
+    except PlanningError:
+        assume(False)  # this draw is not controllable along the path
+    write_outputs(result, folder / "out", plots=False)
+    _, err, _ = replayed_error(folder / "out", folder / "robot.yaml")
+    assert err < 1e-10, text

@@ -1,0 +1,253 @@
+"""The planner (planning.planner), judged by an independent replay of controls.csv on the true equations;
+the spectral P. Hall coordinates against the ODE they replace; orders and iteration."""
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import sympy
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from stratplan import PlanningError, load_robot, plan, write_outputs
+from stratplan.model import build_robot
+from stratplan.planning.paths import ExpressionPath, PathPiece, StraightPath
+from stratplan.planning.planner import backward_coordinates, extended_system
+from stratplan.spec import parse_spec
+
+from conftest import assert_replays, replayed_error
+
+HERE = Path(__file__).parent
+
+
+def plan_and_replay(tmp_path, robot_path, **kw):
+    robot = load_robot(robot_path, kw.pop("params", None))
+    result = plan(robot, **kw)
+    write_outputs(result, tmp_path, plots=False)
+    final, err, summary = replayed_error(tmp_path, robot_path,
+                                         {k: float(v) for k, v in robot.parameters.items()})
+    np.testing.assert_allclose(final, result.final, atol=1e-9)  # the file replays to the reported state
+    assert summary["moves"] == len(result.moves)
+    return result, err
+
+
+def hexapod_extended(robots_dir, l=0.5):
+    robot = load_robot(robots_dir / "hexapod.yaml", {"l": l})
+    strata = robot.strata_around(robot.stratum("S12"))
+    return robot, extended_system(robot, strata, {s.name: 2 for s in strata})
+
+
+def test_paper_fictitious_inputs(robots_dir):
+    for l in (0.5, 1.0):
+        robot, ext = hexapod_extended(robots_dir, l)
+        v = ext.fictitious_inputs(np.zeros(7), np.array([1, 1, 0, 0, 0, 0, 0.0]))
+        got = dict(zip([c.label for c in ext.columns], v))
+        assert got == pytest.approx({"S12:u1": 0.5, "S12:u2": 0.5, "S12:[u1,u2]": 1 / (2 * l),
+                                     "S1:u2": -0.5, "S1:u4": 0, "S2:u1": -0.5, "S2:u3": 0}, abs=1e-12)
+        assert "S1:u1" not in got and "S2:u2" not in got  # merged into S12 (ERRATA Section 5)
+
+
+def test_paper_backward_coordinates(robots_dir):
+    """h3(1) = 1/(2l) + 1/8 (ERRATA; the paper's 3/4 holds only for l = 4/5)."""
+    for l in (0.5, 0.8):
+        robot, ext = hexapod_extended(robots_dir, l)
+        h = backward_coordinates(ext, StraightPath(np.zeros(7), [1, 1, 0, 0, 0, 0, 0]))
+        np.testing.assert_allclose(h[0], [0.5, 0.5, 1 / (2 * l) + 1 / 8], atol=1e-11)
+        np.testing.assert_allclose(h[1][:3], [0, -0.5, 0], atol=1e-12)
+
+
+@pytest.mark.parametrize("l, one_pass", [(0.5, 2.75e-2), (1.0, 7.2e-2)])
+def test_hexapod_reference_replays(tmp_path, robots_dir, l, one_pass):
+    """ERRATA reference: one pass 2.75e-2 (7.2e-2 at l=1), x error ~ l^2/24."""
+    result, err = plan_and_replay(tmp_path, robots_dir / "hexapod.yaml", params={"l": l},
+                                  goal={"x": 1, "y": 1}, iterations=1)
+    assert err == pytest.approx(one_pass, rel=0.03)
+    assert 1 - result.final[0] == pytest.approx(l ** 2 / 24, rel=0.15)
+
+
+def test_hexapod_iterated_and_segmented(tmp_path, robots_dir):
+    result, err = plan_and_replay(tmp_path / "a", robots_dir / "hexapod.yaml", goal={"x": 1, "y": 1},
+                                  iterations=3, tol=1e-14)
+    errors = [p.error for p in result.passes]
+    assert errors[1] == pytest.approx(1.35e-5, rel=0.05) and errors[2] < 1e-11 and err < 1e-11
+    result, err = plan_and_replay(tmp_path / "b", robots_dir / "hexapod.yaml", goal={"x": 1, "y": 1},
+                                  segments=4, iterations=1)
+    assert err == pytest.approx(1.4e-3, rel=0.05)
+
+
+def test_hexapod_straight_task_reaches_tol(tmp_path, robots_dir):
+    result, err = plan_and_replay(tmp_path, robots_dir / "hexapod.yaml", task="straight")
+    assert result.converged and err < 1e-6 and result.problem.segments == 4
+
+
+@pytest.mark.parametrize("robot, task", [("robots/heisenberg.yaml", "corner"),
+                                         ("robots/heisenberg.yaml", "lift"),
+                                         ("tests/robots/free_step2_three_inputs.yaml", "far"),
+                                         ("tests/robots/nilpotent_hexapod.yaml", "corner")])
+def test_one_pass_exact_on_nilpotent_order_two(tmp_path, robot, task):
+    result, err = plan_and_replay(tmp_path, HERE.parent / robot, task=task, iterations=1)
+    assert err < 1e-10 and len(result.passes) == 1
+
+
+def test_unicycle_iteration_matches_method_notes(tmp_path, robots_dir):
+    result, err = plan_and_replay(tmp_path, robots_dir / "unicycle.yaml", goal={"y": 1}, iterations=4, tol=1e-12)
+    errors = [p.error for p in result.passes]
+    np.testing.assert_allclose(errors, [0.486, 0.031, 1.3e-4, 2.4e-9], rtol=0.05)
+    assert err == pytest.approx(errors[-1], rel=1e-3)
+
+
+def test_path_tracking_stays_near_the_path(tmp_path, robots_dir):
+    result, err = plan_and_replay(tmp_path, robots_dir / "hexapod.yaml", task="ellipse")
+    assert result.converged and err < 1e-6
+    targets = np.array([p.target for p in result.passes])
+    t = np.arange(1, 21) / 20
+    want = np.stack([np.cos(2 * np.pi * t) - 1, 0.5 * np.sin(2 * np.pi * t)], axis=1)
+    reached = {p.segment: p.reached for p in result.passes}
+    got = np.array([reached[k][:2] for k in range(1, 21)])
+    np.testing.assert_allclose(got, want, atol=1e-6)
+
+
+coef = st.floats(-2, 2).filter(lambda c: abs(c) > 1e-3)
+
+
+def random_nilpotent_text(a, b, c, d, e, stratified):
+    """Triangular polynomial systems, nilpotent of order 2: [u1, u2] = (0, 0, c - a + ...) is constant."""
+    if not stratified:
+        return f"""
+name: random_smooth
+state: [p, q, r]
+strata:
+  - name: smooth
+    fields:
+      u1: [1, 0, {a}*q + {b}*p]
+      u2: [0, 1, {c}*p + {d}*q + {e}]
+"""
+    return f"""
+name: random_stratified
+state: [p, q, r, s1, s2, h1, h2]
+contacts: {{A: h1, B: h2}}
+strata:
+  - name: S12
+    contacts: [A, B]
+    fields:
+      u1: {{p: 1, r: {a}*q + {b}*p, s1: 1}}
+      u2: {{q: 1, r: {c}*p + {d}*q + {e}, s2: 1}}
+  - name: S1
+    contacts: [A]
+    fields:
+      u1: {{p: 1, r: {a}*q + {b}*p, s1: 1}}
+      u2: {{s2: 1}}
+      u4: {{h2: 1}}
+  - name: S2
+    contacts: [B]
+    fields:
+      u1: {{s1: 1}}
+      u2: {{q: 1, r: {c}*p + {d}*q + {e}, s2: 1}}
+      u3: {{h1: 1}}
+"""
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(coef, coef, coef, coef, coef, st.booleans(), st.lists(st.floats(-1, 1), min_size=5, max_size=5))
+def test_random_nilpotent_systems_exact_in_one_pass(tmp_path_factory, a, b, c, d, e, stratified, goal):
+    if abs(c - a) < 0.05:
+        return  # [u1, u2] vanishes: not controllable
+    text = random_nilpotent_text(a, b, c, d, e, stratified)
+    path = tmp_path_factory.mktemp("rnd") / "robot.yaml"
+    path.write_text(text)
+    robot = build_robot(parse_spec(text, str(path)))
+    names = ["p", "q", "r", "s1", "s2"][: robot.n if not stratified else 5]
+    result = plan(robot, goal=dict(zip(names, goal)), iterations=1, tol=1e-14)
+    out = path.parent / "out"
+    write_outputs(result, out, plots=False)
+    _, err, _ = replayed_error(out, path)
+    assert err < 1e-10
+
+
+ROBOTS = Path(__file__).resolve().parents[1] / "robots"
+
+
+LIBRARY = ["unicycle", "car", "chained5", "hexapod", "quadruped", "fingers", "biped", "free_step3",
+           "coupled_walker"]
+
+
+def _extended(name):
+    robot = load_robot(ROBOTS / f"{name}.yaml")
+    task = next(iter(robot.tasks))
+    result = plan(robot, task)
+    assert assert_replays(result, ROBOTS / f"{name}.yaml") <= result.problem.tol
+    return robot, result, list(robot._extended_cache.values())[-1]  # one the plan built
+
+
+@pytest.mark.parametrize("name", LIBRARY)
+def test_spectral_coordinates_match_the_ode(name):
+    robot, result, ext = _extended(name)
+    x0, x1 = result.problem.start, result.problem.goal
+    for gamma in (StraightPath(x0, x1), PathPiece(StraightPath(x0, x1), 0.2, 0.7, x0 + 0.01)):
+        degree = ext.spanning_degree(gamma)
+        fast = backward_coordinates(ext, gamma, degree)
+        slow = backward_coordinates(ext, gamma, degree, method="ode")
+        for a, b in zip(fast, slow):
+            np.testing.assert_allclose(a, b, atol=1e-11)
+
+
+def test_spectral_coordinates_on_a_curved_path_and_with_the_fallback(monkeypatch):
+    robot = load_robot(ROBOTS / "hexapod.yaml")
+    strata = robot.strata_around(robot.stratum("S12"))
+    ext = extended_system(robot, strata, {s.name: 3 for s in strata})
+    t = sympy.Symbol("t")
+    gamma = ExpressionPath([sympy.cos(4 * t) - 1, sympy.sin(4 * t), t, 0, 0, 0, 0], t)
+    slow = backward_coordinates(ext, gamma, 2, method="ode")
+    for a, b in zip(backward_coordinates(ext, gamma, 2), slow):
+        np.testing.assert_allclose(a, b, atol=1e-11)
+    # no node count resolves the inputs: the DOP853 integration takes over, with the same answer
+    monkeypatch.setattr("stratplan.planning.planner.NODE_COUNTS", (3,))
+    for a, b in zip(backward_coordinates(ext, gamma, 2), slow):
+        np.testing.assert_allclose(a, b, atol=1e-14)
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_higher_order_lowers_the_one_pass_error():
+    for name, goal in [("hexapod", {"x": 0.5, "y": 0.5}), ("unicycle", {"y": 0.5}), ("unicycle", {"y": 1})]:
+        robot = load_robot(ROOT / "robots" / f"{name}.yaml")
+        path = ROOT / "robots" / f"{name}.yaml"
+        errors = [assert_replays(plan(robot, goal=goal, iterations=1, order=k), path) for k in (2, 3, 4, 5)]
+        assert all(b < a for a, b in zip(errors, errors[1:])), (name, goal, errors)
+
+
+@pytest.mark.parametrize("order", [2, 3, 4])
+def test_iteration_converges_at_every_order(tmp_path, order):
+    result, err = plan_and_replay(tmp_path, ROOT / "robots/unicycle.yaml", goal={"y": 1}, order=order, tol=1e-9)
+    assert result.converged and err < 1e-9
+
+
+def test_car_iteration_matches_method_notes(tmp_path):
+    result, err = plan_and_replay(tmp_path, ROOT / "robots/car.yaml", task="sideways", iterations=4, tol=1e-12)
+    np.testing.assert_allclose([p.error for p in result.passes], [0.255, 8.3e-3, 6.5e-5, 2.3e-8], rtol=0.1)
+
+
+def test_auto_order_and_refusal():
+    robot = load_robot(ROOT / "robots/chained5.yaml")
+    result = plan(robot, task="reach", order="auto", iterations=1)
+    assert result.orders == {"smooth": 4} and assert_replays(result, ROOT / "robots/chained5.yaml") < 1e-12
+    with pytest.raises(PlanningError) as exc:
+        plan(robot, task="reach", order=3)
+    msg = str(exc.value)
+    assert "missing directions: x5" in msg and "smallest order that spans along the path is 4" in msg
+
+
+def test_cli_refuses_too_low_an_order_and_unicycle_reaches_tol(tmp_path):
+    cmd = [sys.executable, "-m", "stratplan.cli.main", "plan"]
+    p = subprocess.run(cmd + ["robots/chained4.yaml", "--task", "park", "--order", "2", "--out", tmp_path / "a"],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert p.returncode == 2 and "x4" in p.stderr and "--order 3" in p.stderr and "Traceback" not in p.stderr
+    p = subprocess.run(cmd + ["robots/unicycle.yaml", "--task", "parallel_park", "--tol", "1e-9", "--order", "3",
+                              "--out", tmp_path / "b"], capture_output=True, text=True, cwd=ROOT)
+    assert p.returncode == 0, p.stderr
+    _, err, _ = replayed_error(tmp_path / "b", ROOT / "robots/unicycle.yaml")
+    assert err < 1e-9
+
+
+# ---- random nilpotent systems: weighted-homogeneous triangular polynomial fields ---------------

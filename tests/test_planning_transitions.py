@@ -1,0 +1,82 @@
+"""Beyond the paper's assumptions: coupled strata and the switching schemes, start and goal on
+different strata, clearance (planning.transitions). Every plan is replayed independently."""
+import csv
+import io
+from pathlib import Path
+
+import numpy as np
+import pytest
+from stratplan import load_robot, plan, write_outputs
+
+from conftest import assert_moves_start_touching, assert_replays, replayed_error
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+ROBOTS = ROOT / "robots"
+
+
+def run_and_check(tmp_path, robot_path, **kw):
+    robot = load_robot(robot_path)
+    result = plan(robot, **kw)
+    write_outputs(result, tmp_path, plots=False)
+    _, err, summary = replayed_error(tmp_path, robot_path)
+    assert_moves_start_touching(tmp_path, robot_path)
+    return result, err, summary
+
+
+def test_coupled_robot_default_is_exact_and_one_pass_exact(tmp_path):
+    result, err, summary = run_and_check(tmp_path, ROBOTS / "coupled_walker.yaml", task="reach", iterations=1)
+    assert summary["switching"] == "exact" and err < 1e-10
+    strata_used = {m.stratum for m in result.moves}
+    assert strata_used == {"S12", "S1", "S2"}
+
+
+def test_switching_schemes_compared_on_the_coupled_robot(tmp_path):
+    robot = load_robot(ROBOTS / "coupled_walker.yaml")
+    walker = ROBOTS / "coupled_walker.yaml"
+    blocks = assert_replays(plan(robot, "reach", switching="blocks", iterations=1), walker)
+    rapid = [assert_replays(plan(robot, "reach", switching=f"rapid:{k}", iterations=1), walker) for k in (2, 4)]
+    assert blocks == pytest.approx(0.25, rel=1e-6)  # the coupling [S12.u1, S1.u2] = d/dz, not cancelled
+    assert rapid[0] == pytest.approx(blocks / 2, rel=1e-6) and rapid[1] == pytest.approx(blocks / 4, rel=1e-6)
+    for sw in ("blocks", "rapid:3", "exact"):
+        _, err, _ = run_and_check(tmp_path / sw.replace(":", "_"), ROBOTS / "coupled_walker.yaml", task="reach",
+                                  switching=sw)
+        assert err < 1e-6
+
+
+def test_decoupled_hexapod_keeps_the_block_structure(tmp_path):
+    _, err, summary = run_and_check(tmp_path, ROBOTS / "hexapod.yaml", goal={"x": 1, "y": 1}, iterations=1,
+                                    clearance=0)
+    assert summary["switching"] == "blocks"
+    strata = [r["stratum"] for r in csv.DictReader(io.StringIO((tmp_path / "controls.csv").read_text()))]
+    assert strata == ["S12"] * 5 + ["S1", "S2"]  # one block per stratum, as in the paper
+    assert err == pytest.approx(2.75e-2, rel=0.03)
+
+
+def test_start_with_a_lifted_foot_reaches_the_bottom_goal(tmp_path):
+    result, err, summary = run_and_check(tmp_path, ROBOTS / "hexapod.yaml", start={"h2": 0.2},
+                                         goal={"x": 1, "y": 1, "h2": 0})
+    assert result.converged and err < 1e-6
+    first = next(csv.DictReader(io.StringIO((tmp_path / "controls.csv").read_text())))
+    assert first["stratum"] == "S1" and float(first["u4"]) == pytest.approx(-0.2)  # lower foot B first
+
+
+def test_goal_on_a_higher_stratum(tmp_path):
+    result, err, summary = run_and_check(tmp_path, ROBOTS / "biped.yaml", start={"h1": 0.1},
+                                         goal={"x": 0.5, "h2": 0.05, "h1": 0})
+    assert err < 1e-6 and result.final[6] == pytest.approx(0.05) and summary["bottom_stratum"] == "S12"
+
+
+def test_clearance_lifts_feet_without_changing_the_body(tmp_path):
+    robot = load_robot(ROBOTS / "hexapod.yaml")
+    lifted = plan(robot, goal={"x": 1, "y": 1}, iterations=1, clearance=0.08)
+    flat = plan(robot, goal={"x": 1, "y": 1}, iterations=1, clearance=0)
+    hexapod = ROBOTS / "hexapod.yaml"
+    assert assert_replays(lifted, hexapod) == pytest.approx(assert_replays(flat, hexapod))
+    np.testing.assert_allclose(lifted.final, flat.final, atol=1e-12)
+    write_outputs(lifted, tmp_path, plots=False)
+    rows = list(csv.DictReader(io.StringIO((tmp_path / "trajectory.csv").read_text())))
+    h2_on_s1 = [float(r["h2"]) for r in rows if r["stratum"] == "S1"]
+    assert max(h2_on_s1) == pytest.approx(0.08) and float(rows[-1]["h2"]) == 0.0
+    assert_moves_start_touching(tmp_path, ROBOTS / "hexapod.yaml")

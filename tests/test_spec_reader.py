@@ -1,0 +1,61 @@
+"""Robot files (spec.reader): errors that name file, line and column."""
+import pytest
+from stratplan import SpecError
+from stratplan.model import build_robot
+from stratplan.spec import parse_spec
+
+GOOD = """name: toy
+parameters: {k: 2}
+state: [x, y, z]
+strata:
+  - name: smooth
+    fields:
+      u1: [1, 0, -y]
+      u2: {y: 1, z: k*x}
+"""
+
+
+def err(text):
+    with pytest.raises(SpecError) as exc:
+        build_robot(parse_spec(text, "robot.yaml"))
+    return str(exc.value)
+
+
+def test_good_file_loads_with_both_field_forms():
+    robot = build_robot(parse_spec(GOOD, "robot.yaml"))
+    x, y, z = robot.x
+    assert list(robot.strata[0].fields[1]) == [0, 1, 2 * x]
+    assert robot.inputs == ("u1", "u2")
+
+
+@pytest.mark.parametrize("old, new, message, where", [
+    ("u1: [1, 0, -y]", "u1: [1, 0]", "has 2 components but the state has 3", "robot.yaml:7:11"),
+    ("z: k*x", "z: k*w", "unknown name 'w'", "robot.yaml:8:21"),
+    ("z: k*x", "q: k*x", "'q', which is not a state coordinate", "robot.yaml:8:18"),
+    ("name: toy", "nam: toy", "did you mean 'name'", "robot.yaml:1:1"),
+    ("{k: 2}", "{k: two}", "parameter 'k' must be a number", "robot.yaml:2:17"),
+    ("state: [x, y, z]", "state: [x, y, x]", "listed twice", "robot.yaml:3:15"),
+    ("state: [x, y, z]", "state: [x, y, 'z-1']", "invalid state name", "robot.yaml:3:15"),
+    ("state: [x, y, z]", "state: [x, y, lambda]", "Python keyword", "robot.yaml:3:15"),
+    ("u1: [1, 0, -y]", "u1: [1, 0, -y]\n      u1: [0, 0, 1]", "duplicate key 'u1'", "robot.yaml:8:7"),
+    ("u1: [1, 0, -y]", "u1: [1, 0, 'x.__class__']", "Attribute is not allowed", "robot.yaml:7:18"),
+    ("    fields:", "    contacts: [A]\n    fields:", "unknown contact 'A'", "robot.yaml:6:16"),
+    ("strata:", "strata: [\n", "YAML syntax error", "robot.yaml:"),
+])
+def test_errors_name_file_line_and_column(old, new, message, where):
+    assert old in GOOD
+    text = err(GOOD.replace(old, new, 1))
+    assert message in text and text.startswith(where), text
+
+
+def test_not_a_mapping_and_empty():
+    assert "must be a mapping" in err("- a\n- b\n")
+    assert "empty" in err("")
+    assert "give either 'strata'" in err("name: a\nstate: [x]\n")
+
+
+def test_alias_bomb_is_refused():
+    bomb = "a: &a [1,1,1,1,1,1,1,1,1]\n" + "".join(
+        f"{chr(98 + i)}: &{chr(98 + i)} [*{chr(97 + i)},*{chr(97 + i)},*{chr(97 + i)},*{chr(97 + i)},*{chr(97 + i)},*{chr(97 + i)},*{chr(97 + i)},*{chr(97 + i)},*{chr(97 + i)}]\n"
+        for i in range(8))
+    assert "alias bomb" in err(bomb)

@@ -1,0 +1,53 @@
+"""Leg templates (spec.templates): lazily built strata, explicit allowed sets, and `stratplan expand`.
+
+Every plan is replayed independently."""
+import subprocess
+import sys
+from pathlib import Path
+
+from stratplan import load_robot, plan, write_outputs
+from stratplan.model import build_robot
+from stratplan.spec import load_spec, parse_spec
+from stratplan.spec.expand import expand_spec
+
+from conftest import assert_replays
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+ROBOTS = ROOT / "robots"
+
+
+def test_expand_loads_and_plans_like_the_template(tmp_path):
+    spec = load_spec(ROBOTS / "quadruped.yaml")
+    text = expand_spec(spec)
+    explicit = tmp_path / "quadruped_explicit.yaml"
+    explicit.write_text(text)
+    a = build_robot(spec)
+    b = load_robot(explicit)
+    assert [s.name for s in b.strata] == ["down_all", "up_LF", "up_RF", "up_LH", "up_RH"]
+    assert b.inputs == a.inputs and b.state == a.state
+    ra, rb = plan(a, "turn"), plan(b, "turn")
+    assert assert_replays(ra, ROBOTS / "quadruped.yaml") < 1e-6 and assert_replays(rb, explicit) < 1e-6
+    write_outputs(ra, tmp_path / "a", plots=False)
+    write_outputs(rb, tmp_path / "b", plots=False)
+    assert (tmp_path / "a" / "controls.csv").read_bytes() == (tmp_path / "b" / "controls.csv").read_bytes()
+    p = subprocess.run([sys.executable, "-m", "stratplan.cli.main", "expand", ROBOTS / "quadruped.yaml"],
+                       capture_output=True, text=True)
+    assert p.returncode == 0 and p.stdout == text
+
+
+def test_templates_build_strata_lazily():
+    robot = load_robot(ROBOTS / "octopod.yaml")
+    assert robot.stratum_count() == 1 + 8 + 28 and len(robot._built) == 0
+    result = plan(robot, "forward")
+    assert result.converged and len(robot._built) == 9  # never the 28 with two legs lifted
+    assert assert_replays(result, ROBOTS / "octopod.yaml") < 1e-6
+    assert set(result.strata) == {"down_all"} | {f"up_{g}" for g in ["L1", "L2", "L3", "L4", "R1", "R2", "R3", "R4"]}
+
+
+def test_explicit_allowed_sets_template():
+    text = (ROBOTS / "quadruped.yaml").read_text().replace(
+        "allowed: {min_down: 3}", "allowed: [[RF, LH, RH], [LF, LH, RH], [LF, RF, RH], [LF, RF, LH], [LF, RH]]")
+    robot = build_robot(parse_spec(text, "q.yaml"))
+    assert robot.stratum_count() == 6 and "up_RF_LH" in [s.name for s in robot.strata]
