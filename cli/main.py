@@ -57,6 +57,22 @@ def _params(text):
     return parse_numbers(text, "--param")
 
 
+def _limits(text):
+    """``phi=-1.2:1.2, h1=0:`` -> {"phi": (-1.2, 1.2), "h1": (0.0, None)}."""
+    out = {}
+    for k, v in parse_assignments(text, "--limit").items():
+        if v.count(":") != 1:
+            raise UsageError(f"--limit {k}: give LOW:HIGH (an empty side is open), got {v!r}")
+        sides = []
+        for part in v.split(":"):
+            if not part.strip():
+                sides.append(None)
+                continue
+            sides.append(float(parse_numbers(f"{k}={part}", "--limit")[k]))
+        out[k] = tuple(sides)
+    return out
+
+
 def _numbers(text, what):
     return {k: float(v) for k, v in parse_numbers(text, what).items()}
 
@@ -120,7 +136,10 @@ def check_decoupling_cmd(robot, param, as_json):
 @click.option("--start", metavar="K=V,...", help="Start state (default all 0).")
 @click.option("--goal", metavar="K=V,...", help="Goal state (coordinates not named keep their start value).")
 @click.option("--path", "path", metavar="K=EXPR(t),...", help="A path, t from 0 to 1 (fixes start and goal).")
-@click.option("--segments", type=int, help="Track the path in N equal pieces.")
+@click.option("--segments", type=int, help="Cut the path into at least N equal pieces (the planner subdivides "
+              "where needed).")
+@click.option("--fixed-segments", is_flag=True, default=None,
+              help="Exactly --segments pieces, each iterated from the reached state (the paper's scheme).")
 @click.option("--order", metavar="K|auto", help="Nilpotent approximation order for every stratum, or auto: "
               "the smallest that spans along the path (up to 6).")
 @click.option("--tol", type=float, help="Target error (default 1e-6).")
@@ -129,13 +148,19 @@ def check_decoupling_cmd(robot, param, as_json):
               help="How strata alternate: blocks (the paper, exact when decoupled), rapid:K (K rounds of "
                    "blocks per pass) or exact (one algebra over all strata). Default: from the decoupling verdict.")
 @click.option("--clearance", type=float, help="Lift free contacts this high during a swing (default 0.05; 0 disables).")
+@click.option("--limit", "limit", metavar="K=LOW:HIGH,...", help="State limits on top of the robot file's "
+              "(an empty side is open: phi=-1.2:1.2, h1=0:).")
+@click.option("--tube", type=float, help="The largest distance from a --path (default for a path without "
+              "--segments: a quarter of its extent).")
+@click.option("--max-moves", type=int, help="Stop with the best plan beyond this many moves (default 100000).")
+@click.option("--time-limit", type=float, help="Stop with the best plan after this many seconds (default 30).")
 @PARAM
 @click.option("--out", "out", type=click.Path(file_okay=False), help="Output folder (default outputs/<robot>/<task>).")
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
 @click.option("--animate", is_flag=True, help="Also write animation.gif, a top view of the robot moving.")
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors.")
-def plan_cmd(robot, task, start, goal, path, segments, order, tol, iterations, switching, clearance, param, out,
-             no_plots, animate, quiet):
+def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, tol, iterations, switching, clearance,
+             limit, tube, max_moves, time_limit, param, out, no_plots, animate, quiet):
     """Plan controls, replay them on the true equations and write CSV, JSON and PNG outputs.
 
     Exit 0 when the goal is reached within --tol, 1 when not (outputs are still written).
@@ -154,7 +179,9 @@ def plan_cmd(robot, task, start, goal, path, segments, order, tol, iterations, s
         result = run_plan(model, task, start=parse_assignments(start, "--start"),
                           goal=parse_assignments(goal, "--goal"), path=parse_assignments(path, "--path"),
                           segments=segments, order=order, tol=tol, iterations=iterations, switching=switching,
-                          clearance=clearance, progress=None if quiet else terminal_progress(unit="segments"))
+                          clearance=clearance, fixed_segments=fixed_segments, limits=_limits(limit), tube=tube,
+                          max_moves=max_moves, time_limit=time_limit,
+                          progress=None if quiet else terminal_progress(unit="segments"))
     out_dir = out if out is not None else default_out_dir(result)
     write_outputs(result, out_dir, plots=not no_plots, animate=animate)
     if not quiet:
@@ -164,6 +191,8 @@ def plan_cmd(robot, task, start, goal, path, segments, order, tol, iterations, s
                    f"segment(s), {result.switching} switching; outputs in {out_dir}")
         for note in result.notes:
             click.echo(f"note: {note}")
+    if result.stop is not None and quiet:
+        click.echo(f"stratplan: not converged: {result.stop['reason']}; {result.stop['hint']}", err=True)
     sys.exit(0 if result.converged else 1)
 
 

@@ -39,15 +39,19 @@ tasks:
     description: Figure 3, a straight line to (1, 1) in four segments
     goal: {x: 1, y: 1}
     segments: 4
+    fixed_segments: true  # the paper's scheme, as in its figures
   ellipse:
     description: Figure 4, an ellipse at constant orientation
     path: {x: "cos(2*pi*t) - 1", y: "0.5*sin(2*pi*t)"}
     segments: 20
+    fixed_segments: true  # the paper's scheme, as in its figures
   ellipse_fine:
     description: Figure 5, the same ellipse with a smaller step
     path: {x: "cos(2*pi*t) - 1", y: "0.5*sin(2*pi*t)"}
     segments: 40
+    fixed_segments: true  # the paper's scheme, as in its figures
   ellipse_rotating:
     description: Figures 6 and 7, the ellipse while rotating at a constant rate (one turn)
     path: {x: "cos(2*pi*t) - 1", y: "0.5*sin(2*pi*t)", theta: "2*pi*t"}
     segments: 40
+    fixed_segments: true  # the paper's scheme, as in its figures

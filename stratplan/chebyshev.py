@@ -12,7 +12,7 @@ from functools import lru_cache
 import numpy as np
 from numpy.polynomial import chebyshev as C
 
-__all__ = ["nodes", "cumulative_integral", "resolved", "interpolate", "NODE_COUNTS", "RESOLUTION_TOL"]
+__all__ = ["nodes", "cumulative_integral", "quadrature_matrix", "resolved", "interpolate", "NODE_COUNTS", "RESOLUTION_TOL"]
 
 #: node counts tried in turn (nested: each contains the nodes of the one before)
 NODE_COUNTS = (17, 33, 65, 129, 257)
@@ -46,13 +46,20 @@ def cumulative_integral(values: np.ndarray) -> np.ndarray:
     return _tables(values.shape[0])[2] @ values
 
 
+def quadrature_matrix(N: int) -> np.ndarray:
+    """The matrix Q of :func:`cumulative_integral` for N nodes (read-only)."""
+    return _tables(N)[2]
+
+
 def resolved(values: np.ndarray, tol: float = RESOLUTION_TOL) -> bool:
     """True when the samples (axis 0: nodes) are resolved: the last eighth of every column's
     Chebyshev coefficients is below ``tol`` times the column's size (and 1)."""
     N = values.shape[0]
     flat = values.reshape(N, -1)
     tail = np.abs(_tail_rows(N) @ flat).max(axis=0)  # NaN or inf in the samples propagates here
-    return bool(np.all(tail <= tol * np.maximum(np.abs(flat).max(axis=0), 1.0)))
+    size = np.abs(flat).max(axis=0)
+    np.maximum(size, 1.0, out=size)
+    return bool((tail <= tol * size).all())
 
 
 @lru_cache(maxsize=None)

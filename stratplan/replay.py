@@ -13,7 +13,6 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .errors import PlanningError
-from .model.flows import cascade_flow
 from .model.robot import CONTACT_TOL
 
 __all__ = ["ReplayResult", "replay_moves", "RTOL", "ATOL", "MAX_EVALUATIONS"]
@@ -77,9 +76,8 @@ def replay_moves(robot, start, moves, samples_per_move: int = 0, t0: float = 0.0
                                         f"{off[0]!r} off the ground ({values[off[0]]:.3g}); the plan is not executable")
             u, dur = float(mv.amplitude), float(mv.duration)
             ts = np.linspace(0.0, dur, samples_per_move + 1)[1:] if samples_per_move else np.array([dur])
-            xs = None
-            if stratum.cascade[j] is not None:
-                xs = cascade_flow(stratum._field_fns[j].many, stratum.cascade[j], x, u, dur, ts)
+            flow = stratum.flows[j]
+            xs = flow.flow(x, u, dur, ts) if flow is not None else None
             if xs is None:
                 try:
                     sol = solve_ivp(_counted(lambda _t, y: u * stratum.field_vector(j, y)), (0.0, dur), x,

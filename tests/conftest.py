@@ -16,7 +16,7 @@ if os.environ.get("CI"):
 if "STRATPLAN_CACHE" not in os.environ:
     os.environ["STRATPLAN_CACHE"] = tempfile.mkdtemp(prefix="stratplan-test-cache-")
 
-from independent_replay import contact_values, replay_controls, stratum_contacts
+from independent_replay import contact_values, replay_controls, requested_problem, stratum_contacts
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ROOT / "robots"
@@ -27,34 +27,49 @@ def robots_dir():
     return ROBOTS
 
 
-def replayed_error(out_dir: Path, robot_path: Path, params=None):
-    """Replay controls.csv of a written plan independently; return (final, error to goal, summary)."""
+REQUEST_KEYS = ("task", "start", "goal", "path")
+
+
+def request_of(kw) -> dict:
+    """The part of plan()'s keyword arguments that says what was asked for."""
+    return {k: kw[k] for k in REQUEST_KEYS if kw.get(k) is not None}
+
+
+def requested(robot_path, params=None, **request):
+    """(start, goal) the test asked for (``task``, ``start``, ``goal``, ``path``), from its own values and
+    the robot file, evaluated by independent_replay.py: never taken from the planner's outputs."""
+    _, x0, x1 = requested_problem(Path(robot_path).read_text(), params, **request)
+    return x0, x1
+
+
+def replayed_error(out_dir: Path, robot_path: Path, params=None, **request):
+    """Replay controls.csv of a written plan independently from the start the test asked for; return
+    (final, error to the goal the test asked for, summary). ``request``: task, start, goal, path."""
+    x0, goal = requested(robot_path, params, **request)
     summary = json.loads((out_dir / "summary.json").read_text())
-    state = list(summary["start"])
-    x0 = [summary["start"][k] for k in state]
-    goal = np.array([summary["goal"][k] for k in state])
+    np.testing.assert_allclose([summary["start"][k] for k in summary["start"]], x0, atol=1e-12)
     final, _ = replay_controls((out_dir / "controls.csv").read_text(), Path(robot_path).read_text(), x0, params)
     return final, float(np.linalg.norm(final - goal)), summary
 
 
-def assert_replays(result, robot_path, atol: float = 1e-9) -> float:
-    """Write the plan's controls.csv and replay it with independent_replay.py (no planner code): it
-    must end where the planner says, with the error it reports. Returns that replayed error."""
+def assert_replays(result, robot_path, atol: float = 1e-9, **request) -> float:
+    """Write the plan's controls.csv and replay it with independent_replay.py (no planner code) from
+    the start the test asked for: it must end where the planner says, with the error it reports
+    against the goal the test asked for. Returns that replayed error."""
     from stratplan import write_outputs
 
     params = {k: float(v) for k, v in result.robot.parameters.items()}
     with tempfile.TemporaryDirectory() as folder:
         write_outputs(result, folder, plots=False)
-        final, err, _ = replayed_error(Path(folder), robot_path, params)
+        final, err, _ = replayed_error(Path(folder), robot_path, params, **request)
     np.testing.assert_allclose(final, result.final, atol=atol)
     assert abs(err - result.error) <= atol
     return err
 
 
-def assert_moves_start_touching(out_dir: Path, robot_path: Path, params=None):
+def assert_moves_start_touching(out_dir: Path, robot_path: Path, params=None, **request):
     """Every move of controls.csv begins with its stratum's contacts touching (within 1e-9)."""
-    summary = json.loads((out_dir / "summary.json").read_text())
-    x0 = [summary["start"][k] for k in summary["start"]]
+    x0, _ = requested(robot_path, params, **request)
     text = Path(robot_path).read_text()
     _, starts = replay_controls((out_dir / "controls.csv").read_text(), text, x0, params)
     owned = stratum_contacts(text)

@@ -140,8 +140,9 @@ def true_fields(robot_text: str, params: dict | None = None):
     return state, out
 
 
-def replay_controls(controls_text: str, robot_text: str, x0, params=None):
-    """Final state and the state at the start of each move, replaying every row from x0."""
+def replay_controls(controls_text: str, robot_text: str, x0, params=None, samples: int = 0, dense=None):
+    """Final state and the state at the start of each move, replaying every row from x0. With
+    ``samples`` > 0, ``dense`` (a list) receives the states at that many instants inside each move."""
     state, fields = true_fields(robot_text, params)
     rows = list(csv.DictReader(io.StringIO(controls_text)))
     x = np.array(x0, dtype=float)
@@ -156,7 +157,38 @@ def replay_controls(controls_text: str, robot_text: str, x0, params=None):
         def rhs(_t, y, inputs=inputs, f=f):
             return sum(u * f[name](y) for name, u in inputs.items()) if inputs else np.zeros_like(y)
 
-        sol = solve_ivp(rhs, (0.0, float(row["duration"])), x, method="DOP853", rtol=1e-13, atol=1e-14)
+        T = float(row["duration"])
+        t_eval = np.linspace(0.0, T, samples + 1) if samples else None
+        sol = solve_ivp(rhs, (0.0, T), x, method="DOP853", rtol=1e-13, atol=1e-14, t_eval=t_eval)
         assert sol.success
+        if samples:
+            dense.extend(sol.y.T)
         x = sol.y[:, -1]
     return x, starts
+
+
+def _number(value, env) -> float:
+    return float(value) if isinstance(value, (int, float)) else _evaluate(ast.parse(str(value), mode="eval"), env)
+
+
+def requested_problem(robot_text: str, params=None, task=None, start=None, goal=None, path=None):
+    """(state names, start, goal) that a test asked for: its own start/goal/path (dicts of numbers or
+    expressions) over a task of the robot file, by the rules of the README (coordinates not named keep
+    their start value; a path fixes start and goal), evaluated here, never read from a planner's output."""
+    doc = yaml.safe_load(robot_text)
+    values = {**(doc.get("parameters") or {}), **(params or {})}
+    state = _TemplateFields(doc, values).state if "legs" in doc else list(doc["state"])
+    spec = (doc.get("tasks") or {})[task] if task else {}
+    start_v = {**(spec.get("start") or {}), **(start or {})}
+    goal_v, path_v = (goal or {}, path or {}) if (goal or path) else (spec.get("goal") or {}, spec.get("path") or {})
+    x0 = np.zeros(len(state))
+    for k, v in start_v.items():
+        x0[state.index(k)] = _number(v, values)
+    x1 = x0.copy()
+    for k, v in path_v.items():
+        x0[state.index(k)] = _number(v, {**values, "t": 0.0})
+        x1[state.index(k)] = _number(v, {**values, "t": 1.0})
+    for k, v in goal_v.items():
+        x1[state.index(k)] = _number(v, values)
+    assert goal_v or path_v, "the test must say what it asked for"
+    return state, x0, x1

@@ -45,9 +45,12 @@ def test_batch_cli_with_a_broken_job_and_resume(tmp_path):
     assert "YAML syntax error" in rows["broken"]["message"] and "Traceback" not in p.stdout + p.stderr
     params = {"wave": {"l": 0.6}}
     robots = {"hex": "hexapod", "uni": "unicycle", "heis_l": "heisenberg", "wave": "hexapod"}
+    asked = {"hex": {"task": "straight"}, "uni": {"goal": {"x": 0.2, "y": 0.4}},
+             "heis_l": {"start": {"x1": 0.1}, "goal": {"x3": 0.5}},
+             "wave": {"path": {"x": "0.5*sin(pi*t)", "y": "0.3*t"}}}
     for job, robot in robots.items():
         assert rows[job]["status"] == "ok" and int(rows[job]["moves"]) > 0
-        _, err, _ = replayed_error(out / job, ROOT / "robots" / f"{robot}.yaml", params.get(job))
+        _, err, _ = replayed_error(out / job, ROOT / "robots" / f"{robot}.yaml", params.get(job), **asked[job])
         assert err < 1e-6
     stamp = (out / "hex" / "controls.csv").stat().st_mtime_ns
     p = subprocess.run(cmd, capture_output=True, text=True)
@@ -77,7 +80,8 @@ jobs:
     report = run_batch(jobs[:3], tmp_path / "out", plots=True)
     assert [r["status"] for r in report["rows"]] == ["ok"] * 3
     assert (tmp_path / "out" / "summary.png").exists()
-    _, err, _ = replayed_error(tmp_path / "out" / "lever-2", ROOT / "robots/hexapod.yaml", {"l": 0.7})
+    _, err, _ = replayed_error(tmp_path / "out" / "lever-2", ROOT / "robots/hexapod.yaml", {"l": 0.7},
+                               task="straight", goal={"x": 0.5, "y": 0.5})
     assert err < 1e-6
 
 
@@ -92,7 +96,7 @@ def test_batch_on_a_local_dask_cluster(tmp_path):
         executor.close()
     status = {r["id"]: r["status"] for r in report["rows"]}
     assert status == {"uni": "ok", "heis_l": "ok", "broken": "failed"}
-    _, err, _ = replayed_error(tmp_path / "dask" / "uni", ROOT / "robots/unicycle.yaml")
+    _, err, _ = replayed_error(tmp_path / "dask" / "uni", ROOT / "robots/unicycle.yaml", goal={"x": 0.2, "y": 0.4})
     assert err < 1e-6
 
 

@@ -23,8 +23,8 @@ def test_free_step2_systems_are_steered_exactly_in_one_pass(tmp_path, m):
     (tmp_path / "f.yaml").write_text(scaling.free_step2_text(m))
     robot = load_robot(tmp_path / "f.yaml", cache=False)
     assert robot.n == m + m * (m - 1) // 2
-    result = plan(robot, "reach", iterations=1)
-    assert assert_replays(result, tmp_path / "f.yaml") < 1e-12
+    result = plan(robot, "reach", iterations=1, fixed_segments=True)
+    assert assert_replays(result, tmp_path / "f.yaml", task="reach") < 1e-12
     final, _ = common.replay(robot, result.problem.start, common.pieces_from_moves(robot, result.moves))
     assert np.linalg.norm(final - result.problem.goal) < 1e-12
 
@@ -34,7 +34,7 @@ def test_walker_template_and_the_common_replay(tmp_path):
     robot = load_robot(tmp_path / "w.yaml", cache=False)
     assert robot.n == 9 and robot.stratum_count() == 4
     result = plan(robot, "forward", tol=1e-10)
-    assert assert_replays(result, tmp_path / "w.yaml") < 1e-9
+    assert assert_replays(result, tmp_path / "w.yaml", task="forward") < 1e-9
     pieces = common.pieces_from_moves(robot, result.moves)
     final, contact = common.replay(robot, result.problem.start, pieces)
     np.testing.assert_allclose(final, result.final, atol=1e-10)  # the planner's own replay agrees
@@ -46,7 +46,7 @@ def test_walker_template_and_the_common_replay(tmp_path):
 def test_mode_schedule_and_waypoints():
     robot = load_robot(ROOT / "robots" / "hexapod.yaml", cache=False)
     result = plan(robot, "straight")
-    assert assert_replays(result, ROOT / "robots" / "hexapod.yaml") < 1e-6
+    assert assert_replays(result, ROOT / "robots" / "hexapod.yaml", task="straight") < 1e-6
     schedule = peers.mode_schedule(result)
     assert sum(d for _, _, d in schedule) == len(result.moves)
     assert all(a[:2] != b[:2] for a, b in zip(schedule, schedule[1:]))  # consecutive phases differ
@@ -81,8 +81,8 @@ def test_vectorised_paths_match_pointwise():
 def test_casadi_peer_solves_the_unicycle():
     robot = load_robot(ROOT / "robots" / "unicycle.yaml", cache=False)
     result = plan(robot, "parallel_park")
-    assert assert_replays(result, ROOT / "robots" / "unicycle.yaml") < 1e-6
-    peer = peers.CasadiPeer(robot, result.problem, peers.mode_schedule(result), 2)
+    assert assert_replays(result, ROOT / "robots" / "unicycle.yaml", task="parallel_park") < 1e-6
+    peer = peers.CasadiPeer(robot, result.problem, peers.mode_schedule(result), 8)
     pieces, ok = peer.solve()
     final, _ = common.replay(robot, result.problem.start, pieces)
     assert np.linalg.norm(final - result.problem.goal) < 1e-6

@@ -27,7 +27,7 @@ def test_plan_writes_every_output_and_replays(tmp_path):
     assert header == "segment,move,stratum,t_start,duration,u1,u2,u4,u3"
     traj = (out / "trajectory.csv").read_text().splitlines()
     assert traj[0] == "t,segment,stratum,x,y,theta,phi1,phi2,h1,h2" and len(traj) > 100
-    final, err, summary = replayed_error(out, ROOT / "robots/hexapod.yaml")
+    final, err, summary = replayed_error(out, ROOT / "robots/hexapod.yaml", task="straight")
     assert summary["converged"] and err < 1e-6
     np.testing.assert_allclose(final, list(summary["final_state"].values()), atol=1e-9)
     assert set(summary["seconds"]) == {"analysis", "planning", "replay"}
@@ -50,17 +50,19 @@ def test_plan_with_explicit_goal_start_path_and_params(tmp_path):
     assert p.returncode == 0, p.stderr
     s = json.loads((tmp_path / "a" / "summary.json").read_text())
     assert s["task"] == "custom" and s["start"]["x"] == 0.1 and s["parameters"]["l"] == 0.7
-    _, err, _ = replayed_error(tmp_path / "a", ROOT / "robots/hexapod.yaml", {"l": 0.7})
+    _, err, _ = replayed_error(tmp_path / "a", ROOT / "robots/hexapod.yaml", {"l": 0.7}, start={"x": 0.1},
+                               goal={"x": 0.5, "y": -0.2, "theta": "pi/8"})
     assert err < 1e-6
     p = run("plan", "robots/unicycle.yaml", "--path", "x=sin(pi*t),y=atan2(t, 1)", "--segments", "3",
             "--out", tmp_path / "b")
     assert p.returncode == 0, p.stderr
-    _, err, _ = replayed_error(tmp_path / "b", ROOT / "robots/unicycle.yaml")
+    _, err, _ = replayed_error(tmp_path / "b", ROOT / "robots/unicycle.yaml", path={"x": "sin(pi*t)", "y": "atan2(t, 1)"})
     assert err < 1e-6
 
 
 def test_not_converged_exits_1_and_still_writes(tmp_path):
-    p = run("plan", "robots/unicycle.yaml", "--goal", "y=1", "--iterations", "1", "--out", tmp_path)
+    p = run("plan", "robots/unicycle.yaml", "--goal", "y=1", "--iterations", "1", "--fixed-segments",
+            "--out", tmp_path)
     assert p.returncode == 1
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["converged"] is False and s["iterations"] == 1
@@ -143,6 +145,6 @@ def test_progress_bar_for_a_tracking_plan(monkeypatch, capsys):
 
     stream = Tty()
     result = plan(load_robot(ROOT / "robots/heisenberg.yaml"), "circle", progress=terminal_progress(stream, "segments"))
-    assert assert_replays(result, ROOT / "robots/heisenberg.yaml") < 1e-6
+    assert assert_replays(result, ROOT / "robots/heisenberg.yaml", task="circle") < 1e-6
     assert "8/8 segments" in stream.getvalue() and stream.getvalue().endswith("\n")
     assert terminal_progress(io.StringIO()) is None

@@ -26,7 +26,7 @@ def test_second_load_skips_the_symbolic_work_and_plans_the_same(tmp_path):
     b = plan(again, "forward")
     assert again.cache.misses == 0 and again.cache.hits > 0  # every bracket came from the file
     assert not again.save_cache()  # nothing new: the file is not rewritten
-    assert assert_replays(a, QUADRUPED) < 1e-6 and assert_replays(b, QUADRUPED) < 1e-6
+    assert assert_replays(a, QUADRUPED, task="forward") < 1e-6 and assert_replays(b, QUADRUPED, task="forward") < 1e-6
     assert [(m.stratum, m.input) for m in a.moves] == [(m.stratum, m.input) for m in b.moves]
     np.testing.assert_array_equal([m.amplitude for m in a.moves], [m.amplitude for m in b.moves])
 
@@ -37,7 +37,7 @@ def test_the_key_is_the_text_and_the_parameters(tmp_path):
     names = set()
     for params in (None, {"l": 0.7}):
         r = load_robot(tmp_path / "h.yaml", params, cache=tmp_path / "c")
-        assert assert_replays(plan(r, "straight"), tmp_path / "h.yaml") < 1e-6
+        assert assert_replays(plan(r, "straight"), tmp_path / "h.yaml", task="straight") < 1e-6
         r.save_cache()
         names.add(r.cache.path.name)
     (tmp_path / "h.yaml").write_text(hexapod.replace("l: 0.5", "l: 0.6"))
@@ -56,7 +56,7 @@ def test_a_broken_or_foreign_cache_file_is_ignored(tmp_path):
     broken = load_robot(QUADRUPED, cache=tmp_path)
     assert not broken.cache.loaded
     result = plan(broken, "forward")
-    assert result.converged and assert_replays(result, QUADRUPED) < 1e-6
+    assert result.converged and assert_replays(result, QUADRUPED, task="forward") < 1e-6
     assert broken.save_cache() and load_robot(QUADRUPED, cache=tmp_path).cache.loaded  # rewritten
     if hasattr(os, "getuid"):
         path.chmod(0o666)  # others could have written it: it must not be unpickled
@@ -83,7 +83,7 @@ def test_the_cli_writes_the_cache_once(tmp_path):
                             "--out", str(tmp_path / f"o{k}"), "--no-plots", "-q"], capture_output=True, text=True,
                            env=env, timeout=300)
         assert p.returncode == 0, p.stderr
-        assert replayed_error(tmp_path / f"o{k}", QUADRUPED)[1] < 1e-6
+        assert replayed_error(tmp_path / f"o{k}", QUADRUPED, task="turn")[1] < 1e-6
         files = list((tmp_path / "cache").iterdir())
         assert len(files) == 1
         outs.append((files[0].stat().st_mtime_ns, (tmp_path / f"o{k}" / "controls.csv").read_text()))

@@ -1,46 +1,77 @@
-"""Cascade flows of one field (model.flows) against DOP853, and the batched field evaluation."""
+"""Flows of one field (model.flows): the structure (levels, quadratures, blocks), and the flows against
+DOP853 at tight tolerances on every library robot, the trailer's cycle and a rotation."""
 from pathlib import Path
 
 import numpy as np
 import pytest
 import sympy
 from scipy.integrate import solve_ivp
+
 from stratplan import load_robot
-from stratplan.model import compile_vector
-from stratplan.model.flows import cascade_depth, cascade_flow
+from stratplan.model import build_robot, compile_vector
+from stratplan.model.flows import flow_structure
+from stratplan.spec import parse_spec
 
 ROBOTS = Path(__file__).resolve().parents[1] / "robots"
+LIBRARY = ["unicycle", "car", "car_trailer", "chained5", "hexapod", "quadruped", "fingers", "biped",
+           "free_step3", "coupled_walker"]
+ROTOR = ("name: rotor\nstate: [x, y, z, w]\nstrata:\n  - name: s\n    fields:\n"
+         "      spin: [-y, x, 0, 0]\n      screw: [-y, x, 1, z*x]\n      lift: [0, 0, 1, 0]\n")
 
 
-LIBRARY = ["unicycle", "car", "chained5", "hexapod", "quadruped", "fingers", "biped", "free_step3",
-           "coupled_walker"]
+def test_flow_structures():
+    x, y, th, phi, th1 = sympy.symbols("x y theta phi theta1")
+    X = [x, y, th, phi, th1]
+    levels = lambda g: flow_structure(sympy.Matrix(g), X).levels  # noqa: E731
+    assert levels([sympy.cos(th), sympy.sin(th), 0, 0, 0]) == (((0, 1), ()),)  # a straight line
+    assert levels([sympy.cos(th), sympy.sin(th), sympy.tan(phi), 0, 0]) == (((2,), ()), ((0, 1), ()))
+    assert flow_structure(sympy.Matrix([1, x, y, th, 0]), X).depth == 3
+    assert levels([-y, x, 0, 0, 0]) == (((), ((0, 1),)),)  # a rotation: one block of two
+    assert levels([x, 0, 0, 0, 0]) == (((), ((0,),)),)  # x' = x: a cycle of length one
+    trailer = [sympy.cos(th), sympy.sin(th), sympy.tan(phi), 0, sympy.sin(th - th1)]
+    assert levels(trailer) == (((2,), ()), ((0, 1), ((4,),)))  # theta, then x, y and the block theta1
+    assert flow_structure(sympy.Matrix([0] * 5), X).depth == 0
+    big = [X[(i + 1) % 5] for i in range(5)]  # one cycle through all five: a block of 5 (allowed)
+    assert flow_structure(sympy.Matrix(big), X).blocks == ((0, 1, 2, 3, 4),)
 
 
-def test_cascade_depths():
-    x, y, th, phi = sympy.symbols("x y theta phi")
-    X = [x, y, th, phi]
-    assert cascade_depth(sympy.Matrix([sympy.cos(th), sympy.sin(th), 0, 0]), X) == 0
-    assert cascade_depth(sympy.Matrix([sympy.cos(th), sympy.sin(th), sympy.tan(phi), 0]), X) == 1
-    assert cascade_depth(sympy.Matrix([1, x, y, th]), X) == 3
-    assert cascade_depth(sympy.Matrix([-y, x, 0, 0]), X) is None  # a rotation: x and y drive each other
-    assert cascade_depth(sympy.Matrix([x, 0, 0, 0]), X) is None  # x' = x: a cycle of length one
+def _dop853(field, x0, u, T, ts):
+    return solve_ivp(lambda _t, z: u * field(z).ravel(), (0, T), x0, method="DOP853", rtol=1e-13,
+                     atol=1e-14, t_eval=ts).y.T
 
 
-@pytest.mark.parametrize("name", LIBRARY)
-def test_cascade_flows_match_dop853(name):
-    robot = load_robot(ROBOTS / f"{name}.yaml")
+@pytest.mark.parametrize("name", LIBRARY + ["rotor"])
+def test_flows_match_dop853(name):
+    robot = build_robot(parse_spec(ROTOR, "rotor.yaml")) if name == "rotor" else load_robot(ROBOTS / f"{name}.yaml")
     rng = np.random.default_rng(abs(hash(name)) % 2**32)
-    s = np.array([0.25, 0.5, 1.0])
+    s = np.array([0.0, 0.25, 0.5, 1.0])
+    checked = 0
     for stratum in robot.strata[:4]:
-        for j, depth in enumerate(stratum.cascade):
-            if depth is None:
-                continue
+        for j, flow in enumerate(stratum.flows):
+            assert flow is not None, (stratum.name, stratum.inputs[j])
             for _ in range(3):
                 x0, u, T = rng.uniform(-1, 1, robot.n), rng.uniform(-1.5, 1.5), rng.uniform(0.2, 2.0)
-                got = cascade_flow(stratum._field_fns[j].many, depth, x0, u, T, s * T)
-                ref = solve_ivp(lambda _t, z: u * stratum.field_vector(j, z), (0, T), x0, method="DOP853",
-                                rtol=1e-13, atol=1e-14, t_eval=s * T).y.T
+                got = flow.flow(x0, u, T, s * T)
+                ref = _dop853(stratum._field_fns[j], x0, u, T, s * T)
                 np.testing.assert_allclose(got, ref, atol=1e-12)
+                checked += 1
+    assert checked >= 6
+
+
+def test_long_moves_are_halved_and_the_rotation_is_exact():
+    robot = build_robot(parse_spec(ROTOR, "rotor.yaml"))
+    spin = robot.stratum("s").flows[0]
+    ts = np.linspace(0, 1, 9) * 4 * np.pi  # two turns in one move: Picard alone would be slow
+    got = spin.flow([1.0, 0.0, 0.3, 0.0], 1.0, 4 * np.pi, ts)
+    np.testing.assert_allclose(got[:, :2], np.column_stack([np.cos(ts), np.sin(ts)]), atol=1e-12)
+
+
+def test_a_flow_that_blows_up_is_declined():
+    text = "name: blow\nstate: [x, y]\nstrata:\n  - name: s\n    fields:\n      up: [x**2, 0]\n      side: [0, 1]\n"
+    robot = build_robot(parse_spec(text, "blow.yaml"))
+    up = robot.stratum("s").flows[0]
+    assert up.flow([1.0, 0.0], 1.0, 2.0, [2.0]) is None  # x(t) = 1 / (1 - t) is infinite at t = 1
+    np.testing.assert_allclose(up.flow([1.0, 0.0], 1.0, 0.5, [0.5]), [[2.0, 0.0]], atol=1e-12)
 
 
 def test_batched_field_evaluation_broadcasts_constants():

@@ -14,7 +14,7 @@ from stratplan.model import build_robot
 from stratplan.planning.moves import merge_moves, synthesize_moves, word_for
 from stratplan.spec import parse_spec
 
-from conftest import replayed_error
+from conftest import replayed_error, request_of
 
 
 def flow(f, x, a):
@@ -91,7 +91,7 @@ def replay_plan(tmp_path, robot_path, **kw):
     robot = load_robot(robot_path)
     result = plan(robot, **kw)
     write_outputs(result, tmp_path, plots=False)
-    _, err, _ = replayed_error(tmp_path, robot_path)
+    _, err, _ = replayed_error(tmp_path, robot_path, **request_of(kw))
     return result, err
 
 
@@ -104,13 +104,13 @@ def replay_plan(tmp_path, robot_path, **kw):
     ("robots/chained4.yaml", "reach", 4),
 ])
 def test_one_pass_one_segment_exact(tmp_path, robot, task, order):
-    result, err = replay_plan(tmp_path, ROOT / robot, task=task, order=order, iterations=1, segments=1)
+    result, err = replay_plan(tmp_path, ROOT / robot, task=task, order=order, iterations=1, fixed_segments=True, segments=1)
     assert err < 1e-10 and result.iterations == 1
 
 
 def test_free_step_three_reference(tmp_path):
     """METHOD-NOTES: 0 -> (1, .5, -.3, .2, .4) in 23 moves to about 2e-15."""
-    result, err = replay_plan(tmp_path, ROOT / "robots/free_step3.yaml", task="reference", iterations=1)
+    result, err = replay_plan(tmp_path, ROOT / "robots/free_step3.yaml", task="reference", iterations=1, fixed_segments=True)
     assert result.error < 1e-13 and len(result.moves) <= 23  # DOP853 replay at 1e-12 tolerances
     assert err < 1e-12
 
@@ -178,9 +178,9 @@ def test_random_nilpotent_systems_one_pass_exact(tmp_path_factory, shape, coeffs
     if stratified:
         target["s"] = goal[-1]
     try:
-        result = plan(robot, goal=target, iterations=1, tol=1e-14)
+        result = plan(robot, goal=target, iterations=1, fixed_segments=True, tol=1e-14)
     except PlanningError:
         assume(False)  # this draw is not controllable along the path
     write_outputs(result, folder / "out", plots=False)
-    _, err, _ = replayed_error(folder / "out", folder / "robot.yaml")
+    _, err, _ = replayed_error(folder / "out", folder / "robot.yaml", goal=target)
     assert err < 1e-10, text

@@ -15,7 +15,7 @@ from stratplan.planning.paths import ExpressionPath, PathPiece, StraightPath
 from stratplan.planning.planner import backward_coordinates, extended_system
 from stratplan.spec import parse_spec
 
-from conftest import assert_replays, replayed_error
+from conftest import assert_replays, replayed_error, request_of
 
 HERE = Path(__file__).parent
 
@@ -24,8 +24,8 @@ def plan_and_replay(tmp_path, robot_path, **kw):
     robot = load_robot(robot_path, kw.pop("params", None))
     result = plan(robot, **kw)
     write_outputs(result, tmp_path, plots=False)
-    final, err, summary = replayed_error(tmp_path, robot_path,
-                                         {k: float(v) for k, v in robot.parameters.items()})
+    final, err, summary = replayed_error(tmp_path, robot_path, {k: float(v) for k, v in robot.parameters.items()},
+                                         **request_of(kw))
     np.testing.assert_allclose(final, result.final, atol=1e-9)  # the file replays to the reported state
     assert summary["moves"] == len(result.moves)
     return result, err
@@ -60,18 +60,18 @@ def test_paper_backward_coordinates(robots_dir):
 def test_hexapod_reference_replays(tmp_path, robots_dir, l, one_pass):
     """ERRATA reference: one pass 2.75e-2 (7.2e-2 at l=1), x error ~ l^2/24."""
     result, err = plan_and_replay(tmp_path, robots_dir / "hexapod.yaml", params={"l": l},
-                                  goal={"x": 1, "y": 1}, iterations=1)
+                                  goal={"x": 1, "y": 1}, iterations=1, fixed_segments=True)
     assert err == pytest.approx(one_pass, rel=0.03)
     assert 1 - result.final[0] == pytest.approx(l ** 2 / 24, rel=0.15)
 
 
 def test_hexapod_iterated_and_segmented(tmp_path, robots_dir):
     result, err = plan_and_replay(tmp_path / "a", robots_dir / "hexapod.yaml", goal={"x": 1, "y": 1},
-                                  iterations=3, tol=1e-14)
+                                  iterations=3, fixed_segments=True, tol=1e-14)
     errors = [p.error for p in result.passes]
     assert errors[1] == pytest.approx(1.35e-5, rel=0.05) and errors[2] < 1e-11 and err < 1e-11
     result, err = plan_and_replay(tmp_path / "b", robots_dir / "hexapod.yaml", goal={"x": 1, "y": 1},
-                                  segments=4, iterations=1)
+                                  segments=4, iterations=1, fixed_segments=True)
     assert err == pytest.approx(1.4e-3, rel=0.05)
 
 
@@ -85,12 +85,12 @@ def test_hexapod_straight_task_reaches_tol(tmp_path, robots_dir):
                                          ("tests/robots/free_step2_three_inputs.yaml", "far"),
                                          ("tests/robots/nilpotent_hexapod.yaml", "corner")])
 def test_one_pass_exact_on_nilpotent_order_two(tmp_path, robot, task):
-    result, err = plan_and_replay(tmp_path, HERE.parent / robot, task=task, iterations=1)
+    result, err = plan_and_replay(tmp_path, HERE.parent / robot, task=task, iterations=1, fixed_segments=True)
     assert err < 1e-10 and len(result.passes) == 1
 
 
 def test_unicycle_iteration_matches_method_notes(tmp_path, robots_dir):
-    result, err = plan_and_replay(tmp_path, robots_dir / "unicycle.yaml", goal={"y": 1}, iterations=4, tol=1e-12)
+    result, err = plan_and_replay(tmp_path, robots_dir / "unicycle.yaml", goal={"y": 1}, iterations=4, fixed_segments=True, tol=1e-12)
     errors = [p.error for p in result.passes]
     np.testing.assert_allclose(errors, [0.486, 0.031, 1.3e-4, 2.4e-9], rtol=0.05)
     assert err == pytest.approx(errors[-1], rel=1e-3)
@@ -157,10 +157,10 @@ def test_random_nilpotent_systems_exact_in_one_pass(tmp_path_factory, a, b, c, d
     path.write_text(text)
     robot = build_robot(parse_spec(text, str(path)))
     names = ["p", "q", "r", "s1", "s2"][: robot.n if not stratified else 5]
-    result = plan(robot, goal=dict(zip(names, goal)), iterations=1, tol=1e-14)
+    result = plan(robot, goal=dict(zip(names, goal)), iterations=1, fixed_segments=True, tol=1e-14)
     out = path.parent / "out"
     write_outputs(result, out, plots=False)
-    _, err, _ = replayed_error(out, path)
+    _, err, _ = replayed_error(out, path, goal=dict(zip(names, goal)))
     assert err < 1e-10
 
 
@@ -175,7 +175,7 @@ def _extended(name):
     robot = load_robot(ROBOTS / f"{name}.yaml")
     task = next(iter(robot.tasks))
     result = plan(robot, task)
-    assert assert_replays(result, ROBOTS / f"{name}.yaml") <= result.problem.tol
+    assert assert_replays(result, ROBOTS / f"{name}.yaml", task=task) <= result.problem.tol
     return robot, result, list(robot._extended_cache.values())[-1]  # one the plan built
 
 
@@ -201,7 +201,7 @@ def test_spectral_coordinates_on_a_curved_path_and_with_the_fallback(monkeypatch
     for a, b in zip(backward_coordinates(ext, gamma, 2), slow):
         np.testing.assert_allclose(a, b, atol=1e-11)
     # no node count resolves the inputs: the DOP853 integration takes over, with the same answer
-    monkeypatch.setattr("stratplan.planning.planner.NODE_COUNTS", (3,))
+    monkeypatch.setattr("stratplan.planning.coordinates.NODE_COUNTS", (3,))
     for a, b in zip(backward_coordinates(ext, gamma, 2), slow):
         np.testing.assert_allclose(a, b, atol=1e-14)
 
@@ -213,7 +213,8 @@ def test_higher_order_lowers_the_one_pass_error():
     for name, goal in [("hexapod", {"x": 0.5, "y": 0.5}), ("unicycle", {"y": 0.5}), ("unicycle", {"y": 1})]:
         robot = load_robot(ROOT / "robots" / f"{name}.yaml")
         path = ROOT / "robots" / f"{name}.yaml"
-        errors = [assert_replays(plan(robot, goal=goal, iterations=1, order=k), path) for k in (2, 3, 4, 5)]
+        errors = [assert_replays(plan(robot, goal=goal, iterations=1, fixed_segments=True, order=k), path, goal=goal)
+                  for k in (2, 3, 4, 5)]
         assert all(b < a for a, b in zip(errors, errors[1:])), (name, goal, errors)
 
 
@@ -224,14 +225,14 @@ def test_iteration_converges_at_every_order(tmp_path, order):
 
 
 def test_car_iteration_matches_method_notes(tmp_path):
-    result, err = plan_and_replay(tmp_path, ROOT / "robots/car.yaml", task="sideways", iterations=4, tol=1e-12)
+    result, err = plan_and_replay(tmp_path, ROOT / "robots/car.yaml", task="sideways", iterations=4, fixed_segments=True, tol=1e-12)
     np.testing.assert_allclose([p.error for p in result.passes], [0.255, 8.3e-3, 6.5e-5, 2.3e-8], rtol=0.1)
 
 
 def test_auto_order_and_refusal():
     robot = load_robot(ROOT / "robots/chained5.yaml")
-    result = plan(robot, task="reach", order="auto", iterations=1)
-    assert result.orders == {"smooth": 4} and assert_replays(result, ROOT / "robots/chained5.yaml") < 1e-12
+    result = plan(robot, task="reach", order="auto", iterations=1, fixed_segments=True)
+    assert result.orders == {"smooth": 4} and assert_replays(result, ROOT / "robots/chained5.yaml", task="reach") < 1e-12
     with pytest.raises(PlanningError) as exc:
         plan(robot, task="reach", order=3)
     msg = str(exc.value)
@@ -246,7 +247,7 @@ def test_cli_refuses_too_low_an_order_and_unicycle_reaches_tol(tmp_path):
     p = subprocess.run(cmd + ["robots/unicycle.yaml", "--task", "parallel_park", "--tol", "1e-9", "--order", "3",
                               "--out", tmp_path / "b"], capture_output=True, text=True, cwd=ROOT)
     assert p.returncode == 0, p.stderr
-    _, err, _ = replayed_error(tmp_path / "b", ROOT / "robots/unicycle.yaml")
+    _, err, _ = replayed_error(tmp_path / "b", ROOT / "robots/unicycle.yaml", task="parallel_park")
     assert err < 1e-9
 
 

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from stratplan import load_robot, plan, write_outputs
 
-from conftest import assert_moves_start_touching, assert_replays, replayed_error
+from conftest import assert_moves_start_touching, assert_replays, replayed_error, request_of, requested
+from independent_replay import replay_controls
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -20,13 +21,15 @@ def run_and_check(tmp_path, robot_path, **kw):
     robot = load_robot(robot_path)
     result = plan(robot, **kw)
     write_outputs(result, tmp_path, plots=False)
-    _, err, summary = replayed_error(tmp_path, robot_path)
-    assert_moves_start_touching(tmp_path, robot_path)
+    final, err, summary = replayed_error(tmp_path, robot_path, **request_of(kw))
+    np.testing.assert_allclose(final, result.final, atol=1e-9)  # the replay ends where the planner says
+    assert abs(err - result.error) <= 1e-9
+    assert_moves_start_touching(tmp_path, robot_path, **request_of(kw))
     return result, err, summary
 
 
 def test_coupled_robot_default_is_exact_and_one_pass_exact(tmp_path):
-    result, err, summary = run_and_check(tmp_path, ROBOTS / "coupled_walker.yaml", task="reach", iterations=1)
+    result, err, summary = run_and_check(tmp_path, ROBOTS / "coupled_walker.yaml", task="reach", iterations=1, fixed_segments=True)
     assert summary["switching"] == "exact" and err < 1e-10
     strata_used = {m.stratum for m in result.moves}
     assert strata_used == {"S12", "S1", "S2"}
@@ -35,8 +38,10 @@ def test_coupled_robot_default_is_exact_and_one_pass_exact(tmp_path):
 def test_switching_schemes_compared_on_the_coupled_robot(tmp_path):
     robot = load_robot(ROBOTS / "coupled_walker.yaml")
     walker = ROBOTS / "coupled_walker.yaml"
-    blocks = assert_replays(plan(robot, "reach", switching="blocks", iterations=1), walker)
-    rapid = [assert_replays(plan(robot, "reach", switching=f"rapid:{k}", iterations=1), walker) for k in (2, 4)]
+    blocks = assert_replays(plan(robot, "reach", switching="blocks", iterations=1, fixed_segments=True), walker,
+                            task="reach")
+    rapid = [assert_replays(plan(robot, "reach", switching=f"rapid:{k}", iterations=1, fixed_segments=True), walker,
+                            task="reach") for k in (2, 4)]
     assert blocks == pytest.approx(0.25, rel=1e-6)  # the coupling [S12.u1, S1.u2] = d/dz, not cancelled
     assert rapid[0] == pytest.approx(blocks / 2, rel=1e-6) and rapid[1] == pytest.approx(blocks / 4, rel=1e-6)
     for sw in ("blocks", "rapid:3", "exact"):
@@ -46,7 +51,7 @@ def test_switching_schemes_compared_on_the_coupled_robot(tmp_path):
 
 
 def test_decoupled_hexapod_keeps_the_block_structure(tmp_path):
-    _, err, summary = run_and_check(tmp_path, ROBOTS / "hexapod.yaml", goal={"x": 1, "y": 1}, iterations=1,
+    _, err, summary = run_and_check(tmp_path, ROBOTS / "hexapod.yaml", goal={"x": 1, "y": 1}, iterations=1, fixed_segments=True,
                                     clearance=0)
     assert summary["switching"] == "blocks"
     strata = [r["stratum"] for r in csv.DictReader(io.StringIO((tmp_path / "controls.csv").read_text()))]
@@ -70,13 +75,19 @@ def test_goal_on_a_higher_stratum(tmp_path):
 
 def test_clearance_lifts_feet_without_changing_the_body(tmp_path):
     robot = load_robot(ROBOTS / "hexapod.yaml")
-    lifted = plan(robot, goal={"x": 1, "y": 1}, iterations=1, clearance=0.08)
-    flat = plan(robot, goal={"x": 1, "y": 1}, iterations=1, clearance=0)
+    lifted = plan(robot, goal={"x": 1, "y": 1}, iterations=1, fixed_segments=True, clearance=0.08)
+    flat = plan(robot, goal={"x": 1, "y": 1}, iterations=1, fixed_segments=True, clearance=0)
     hexapod = ROBOTS / "hexapod.yaml"
-    assert assert_replays(lifted, hexapod) == pytest.approx(assert_replays(flat, hexapod))
+    asked = {"goal": {"x": 1, "y": 1}}
+    assert assert_replays(lifted, hexapod, **asked) == pytest.approx(assert_replays(flat, hexapod, **asked))
     np.testing.assert_allclose(lifted.final, flat.final, atol=1e-12)
     write_outputs(lifted, tmp_path, plots=False)
-    rows = list(csv.DictReader(io.StringIO((tmp_path / "trajectory.csv").read_text())))
-    h2_on_s1 = [float(r["h2"]) for r in rows if r["stratum"] == "S1"]
-    assert max(h2_on_s1) == pytest.approx(0.08) and float(rows[-1]["h2"]) == 0.0
-    assert_moves_start_touching(tmp_path, ROBOTS / "hexapod.yaml")
+    # the foot's height along the independent replay, 8 samples per move
+    controls = (tmp_path / "controls.csv").read_text()
+    strata = [r["stratum"] for r in csv.DictReader(io.StringIO(controls))]
+    dense = []
+    final, _ = replay_controls(controls, hexapod.read_text(), requested(hexapod, **asked)[0], samples=8, dense=dense)
+    h2 = np.array(dense)[:, 6].reshape(len(strata), 9)
+    h2_on_s1 = h2[[s == "S1" for s in strata]]
+    assert h2_on_s1.max() == pytest.approx(0.08) and abs(final[6]) < 1e-12
+    assert_moves_start_touching(tmp_path, ROBOTS / "hexapod.yaml", **asked)

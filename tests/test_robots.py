@@ -4,6 +4,7 @@ Each plan is replayed independently of the planner, and every move must begin wi
 contacts touching."""
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from stratplan import load_robot, plan, write_outputs
@@ -32,6 +33,7 @@ def test_every_task_reaches_tol(tmp_path, robot, task):
     result = plan(load_robot(path), task)
     assert result.converged, (robot, task, result.error)
     write_outputs(result, tmp_path, plots=False)
-    _, err, _ = replayed_error(tmp_path, path)
+    final, err, _ = replayed_error(tmp_path, path, task=task)
+    np.testing.assert_allclose(final, result.final, atol=1e-9)
     assert err <= result.problem.tol * 1.01 + 1e-9
-    assert assert_moves_start_touching(tmp_path, path) == len(result.moves)
+    assert assert_moves_start_touching(tmp_path, path, task=task) == len(result.moves)

@@ -28,7 +28,8 @@ def test_expand_loads_and_plans_like_the_template(tmp_path):
     assert [s.name for s in b.strata] == ["down_all", "up_LF", "up_RF", "up_LH", "up_RH"]
     assert b.inputs == a.inputs and b.state == a.state
     ra, rb = plan(a, "turn"), plan(b, "turn")
-    assert assert_replays(ra, ROBOTS / "quadruped.yaml") < 1e-6 and assert_replays(rb, explicit) < 1e-6
+    assert assert_replays(ra, ROBOTS / "quadruped.yaml", task="turn") < 1e-6
+    assert assert_replays(rb, explicit, task="turn") < 1e-6
     write_outputs(ra, tmp_path / "a", plots=False)
     write_outputs(rb, tmp_path / "b", plots=False)
     assert (tmp_path / "a" / "controls.csv").read_bytes() == (tmp_path / "b" / "controls.csv").read_bytes()
@@ -42,7 +43,7 @@ def test_templates_build_strata_lazily():
     assert robot.stratum_count() == 1 + 8 + 28 and len(robot._built) == 0
     result = plan(robot, "forward")
     assert result.converged and len(robot._built) == 9  # never the 28 with two legs lifted
-    assert assert_replays(result, ROBOTS / "octopod.yaml") < 1e-6
+    assert assert_replays(result, ROBOTS / "octopod.yaml", task="forward") < 1e-6
     assert set(result.strata) == {"down_all"} | {f"up_{g}" for g in ["L1", "L2", "L3", "L4", "R1", "R2", "R3", "R4"]}
 
 

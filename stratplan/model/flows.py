@@ -1,72 +1,292 @@
 """Flows of one control field held at a constant input: x' = u g(x) for a duration T.
 
-Many fields of legged robots and nonholonomic systems are *cascades*: order the coordinates the
-field moves by levels, level 0 when their rate does not depend on any moving coordinate (a turning
-angle, a leg angle), level L when it depends on moving coordinates of levels below L only (x' =
-cos(theta) with theta turning). The flow of a cascade of depth d is d + 1 nested quadratures: Picard
-sweeps x <- x0 + int_0^t u g(x), each of which makes one more level exact. Here they are done by
-spectral quadrature on Chebyshev nodes (:mod:`stratplan.chebyshev`), with the resolution checked; a
-field of depth 0 flows in a straight line, exactly. Fields with a cycle among their moving coordinates
-(rotations) have no such structure and are left to an adaptive integrator.
+Order the coordinates the field moves by their dependencies: coordinate i depends on j when the rate
+g_i contains x_j. The strongly connected components of that graph, ordered by levels (level 0 when
+a component depends on no other moving coordinate), give the flow's structure:
+
+* a component of one coordinate that does not depend on itself is a *quadrature*: once the levels
+  below it are known along the move, x_i = x_i(0) + int u g_i (a turning angle, then x' = cos(theta));
+* a *block* (a cycle: x' = -y, y' = x, or the trailer's theta1' = sin(theta - theta1)) is solved by
+  spectral collocation and Newton's method on its own coordinates, the levels below it known.
+
+Everything is done on Chebyshev-Lobatto nodes of the move (:mod:`stratplan.chebyshev`), with the
+resolution of the rates checked (a cascade takes depth + 1 sweeps of the whole field on 17, 33, ...
+257 nodes; a field with blocks goes level by level on 17, 33 or 65); a move that is not resolved is
+halved in time (recursively). A field of depth 0 (no coordinate depends on a moving one) flows in a straight line,
+exactly. :class:`FieldFlow` is the entry point; its ``flow`` returns None where it cannot vouch for
+the result (blocks larger than :data:`MAX_BLOCK`, no convergence), and the replay then integrates
+with DOP853.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from ..chebyshev import NODE_COUNTS, cumulative_integral, interpolate, resolved
+from ..chebyshev import NODE_COUNTS, cumulative_integral, interpolate, quadrature_matrix, resolved
 
-__all__ = ["cascade_depth", "cascade_flow"]
+__all__ = ["FlowStructure", "flow_structure", "FieldFlow", "MAX_DEPTH", "MAX_BLOCK"]
 
-#: cascades deeper than this are integrated adaptively (each level costs one sweep)
+#: fields with more levels than this are integrated adaptively (each level costs one evaluation)
 MAX_DEPTH = 12
+#: blocks (cycles) with more coordinates than this are integrated adaptively
+MAX_BLOCK = 6
+#: node counts tried on one piece of a move before it is halved
+PIECE_NODES = (17, 33, 65)
+#: at most this many halvings of one move
+MAX_HALVINGS = 10
+NEWTON_STEPS = 12
+PICARD_SWEEPS = 30
 
 
-def cascade_depth(g, x) -> int | None:
-    """Depth of the field g (a sympy column) as a cascade in the coordinates x, or None when its
-    moving coordinates depend on each other in a cycle."""
+@dataclass(frozen=True)
+class FlowStructure:
+    """The levels of a field: per level, the quadrature coordinates and the blocks (tuples of
+    coordinate indices) that depend only on lower levels (and blocks on themselves)."""
+
+    levels: tuple  # ((singles, (block, block, ...)), ...)
+
+    @property
+    def depth(self) -> int:
+        return len(self.levels) - 1
+
+    @property
+    def blocks(self) -> tuple:
+        return tuple(b for _, blocks in self.levels for b in blocks)
+
+    @property
+    def is_cascade(self) -> bool:
+        """No cycles: the flow is nested quadratures (depth + 1 of them)."""
+        return not self.blocks
+
+
+def flow_structure(g, x) -> FlowStructure | None:
+    """The structure of the field g (a sympy column) in the coordinates x; None when it is deeper
+    than :data:`MAX_DEPTH` or has a block larger than :data:`MAX_BLOCK`."""
     moving = [i for i, gi in enumerate(g) if gi != 0]
     deps = {i: [j for j in moving if g[i].has(x[j])] for i in moving}
-    level: dict = {}
-
-    def visit(i, stack):
-        if i in level:
-            return level[i]
-        if i in stack:
-            return None
-        stack.add(i)
-        below = [visit(j, stack) for j in deps[i]]
-        stack.discard(i)
-        if any(b is None for b in below):
-            return None
-        level[i] = 1 + max(below) if below else 0
-        return level[i]
-
-    depths = [visit(i, set()) for i in moving]
-    if any(d is None for d in depths):
+    components = _strongly_connected(moving, deps)  # dependencies come first
+    component_of = {i: c for c, members in enumerate(components) for i in members}
+    level = []
+    for c, members in enumerate(components):
+        below = {component_of[j] for i in members for j in deps[i]} - {c}
+        level.append(1 + max(level[b] for b in below) if below else 0)
+    if not components:  # the zero field
+        return FlowStructure((((), ()),))
+    depth = max(level)
+    if depth > MAX_DEPTH:
         return None
-    depth = max(depths, default=0)
-    return depth if depth <= MAX_DEPTH else None
+    levels = []
+    for L in range(depth + 1):
+        singles, blocks = [], []
+        for c, members in enumerate(components):
+            if level[c] != L:
+                continue
+            cyclic = len(members) > 1 or members[0] in deps[members[0]]
+            if cyclic:
+                if len(members) > MAX_BLOCK:
+                    return None
+                blocks.append(tuple(sorted(members)))
+            else:
+                singles.append(members[0])
+        levels.append((tuple(sorted(singles)), tuple(blocks)))
+    return FlowStructure(tuple(levels))
 
 
-def cascade_flow(field, depth: int, x0, u: float, duration: float, ts):
-    """States at the times ``ts`` (in (0, duration]) of the move, an array (len(ts), n); None when
-    no node count resolves the flow, or for a move of no duration past depth 0. ``field`` evaluates
-    g at the rows of an array (``compile_vector(...).many``)."""
-    x0 = np.asarray(x0, dtype=float)
-    ts = np.asarray(ts, dtype=float)
-    if depth == 0:  # g is constant along its own flow: a straight line (a constant field too)
-        g = field(x0[None, :])[0].ravel()
-        return x0[None, :] + (u * ts)[:, None] * g[None, :]
-    if duration <= 0:
-        return None
-    s, scale = ts / duration, u * duration
-    for N in NODE_COUNTS:
-        X = np.broadcast_to(x0, (N, x0.size))
-        for _ in range(depth + 1):
-            R = scale * field(X).reshape(N, -1)
-            X = x0[None, :] + cumulative_integral(R)
-        if resolved(R):
+def _strongly_connected(vertices, edges):
+    """Tarjan's algorithm; components in an order where every component comes after those it
+    depends on (edges i -> j: i depends on j)."""
+    index, low, stack, on_stack, out = {}, {}, [], set(), []
+    counter = [0]
+
+    def visit(v):
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on_stack.add(v)
+        for w in edges[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            members = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                members.append(w)
+                if w == v:
+                    break
+            out.append(members)
+
+    for v in vertices:
+        if v not in index:
+            visit(v)
+    return out
+
+
+class FieldFlow:
+    """The flow of one field. ``field`` evaluates g at the rows of an array (``compile_vector(...).many``)
+    and ``rows`` the same at the columns of a transposed one (``compile_vector(...).rows``: a list of
+    values per component); for each block (in the order of ``structure.blocks``), ``block_rates``
+    gives its rates in the ``rows`` form and ``block_jacobians`` their derivatives by its own
+    coordinates, shape (rows, d, d)."""
+
+    def __init__(self, structure: FlowStructure, field, rows, block_rates=(), block_jacobians=()):
+        self.structure = structure
+        self.field = field
+        self.rows = rows
+        self.block_rates = dict(zip(structure.blocks, block_rates))
+        self.block_jacobians = dict(zip(structure.blocks, block_jacobians))
+
+    def flow(self, x0, u: float, duration: float, ts):
+        """States at the times ``ts`` (in [0, duration]) of the move, an array (len(ts), n); None
+        when the flow cannot be resolved (the replay then integrates adaptively)."""
+        x0 = np.asarray(x0, dtype=float)
+        ts = np.asarray(ts, dtype=float)
+        if self.structure.depth == 0 and not self.structure.blocks:  # constant along its own flow
+            g = self.field(x0[None, :])[0].ravel()
+            return x0[None, :] + (u * ts)[:, None] * g[None, :]
+        if duration <= 0:
+            return np.repeat(x0[None, :], len(ts), axis=0)
+        return self._pieces(x0, u * duration, ts / duration, 0)
+
+    def _pieces(self, x0, scale, s, halvings):
+        """States at the fractions ``s`` of a move of total "time" scale = u T from x0."""
+        X = self._piece(x0, scale)
+        if X is not None:
             out = interpolate(X, s)
             out[s == 1.0] = X[-1]  # the last node is the end of the move
             return out
-    return None
+        if halvings >= MAX_HALVINGS:
+            return None
+        first = s <= 0.5
+        mid = self._pieces(x0, scale / 2, np.append(2 * s[first], 1.0), halvings + 1)
+        if mid is None:
+            return None
+        second = self._pieces(mid[-1], scale / 2, 2 * s[~first] - 1.0, halvings + 1)
+        if second is None:
+            return None
+        out = np.empty((len(s), x0.size))
+        out[first], out[~first] = mid[:-1], second
+        return out
+
+    def _piece(self, x0, scale):
+        """The states at the nodes of one piece (nodes x n), or None (unresolved, no convergence)."""
+        if self.structure.is_cascade:
+            return self._sweeps(x0, scale)
+        for N in PIECE_NODES:
+            with np.errstate(all="ignore"):
+                XT = self._collocate(x0, scale, N)
+                if XT is None:
+                    continue
+                # the rates along the result must be resolved by the nodes (NaN fails too)
+                R = np.empty_like(XT)
+                for i, v in enumerate(self.rows(XT)):
+                    R[i] = v
+                if not resolved(R.T):
+                    continue
+            return XT.T
+        return None
+
+    def _sweeps(self, x0, scale):
+        """A cascade: depth + 1 Picard sweeps of the whole field, each making one more level exact."""
+        for N in NODE_COUNTS:
+            X = np.broadcast_to(x0, (N, x0.size))
+            with np.errstate(all="ignore"):
+                for _ in range(self.structure.depth + 1):
+                    R = scale * self.field(X).reshape(N, -1)
+                    X = x0[None, :] + cumulative_integral(R)
+            if resolved(R):
+                return X
+        return None
+
+    def _collocate(self, x0, scale, N):
+        """Level by level: quadratures, then the blocks; the states at the nodes, transposed."""
+        QT = scale * quadrature_matrix(N).T  # row @ QT: the cumulative integral of scale * row
+        XT = np.repeat(x0[:, None], N, axis=1)
+        for singles, blocks in self.structure.levels:
+            if singles:
+                values = self.rows(XT)
+                for i in singles:
+                    XT[i] = x0[i] + np.broadcast_to(values[i], (N,)) @ QT
+            for block in blocks:
+                if not self._block(XT, x0, QT, N, block):
+                    return None
+        return XT
+
+    def _block(self, XT, x0, QT, N, block):
+        """Solve Y = x0_B + Q (scale g_B) for the block's coordinates at the nodes, in place in XT:
+        Picard sweeps, which converge for any move (the integral operator is of Volterra type: the
+        error after k sweeps is like (L |u| T)^k / k!), then Newton's method if they are slow."""
+        rates = self.block_rates[block]
+        if len(block) == 1:  # the common case (a trailer, a wheel), without the loops over a block
+            c = block[0]
+            row, y0 = XT[c], x0[c]  # row: a view into XT
+            value = rates(XT)[0]
+            Y = y0 + (value @ QT if np.ndim(value) else value * QT.sum(axis=0))
+            limit = 1e-15 * (1.0 + np.abs(Y).max())
+            for _ in range(PICARD_SWEEPS):
+                row[:] = Y
+                value = rates(XT)[0]
+                new = y0 + (value @ QT if np.ndim(value) else value * QT.sum(axis=0))
+                size = np.abs(new - Y).max()
+                Y = new
+                if size <= limit:
+                    row[:] = Y
+                    return True
+                if not size < np.inf:
+                    return False
+            return self._newton(XT, x0, QT, N, block, Y[None, :])
+        cols = list(block)
+        y0 = x0[cols][:, None]
+        G = np.empty((len(cols), N))
+
+        def integral():
+            for a, v in enumerate(rates(XT)):
+                G[a] = v  # (broadcasts a constant)
+            return y0 + G @ QT
+
+        Y = integral()
+        limit = 1e-15 * (1.0 + np.abs(Y).max())
+        for _ in range(PICARD_SWEEPS):
+            XT[cols] = Y
+            new = integral()
+            size = np.abs(new - Y).max()
+            Y = new
+            if size <= limit:
+                XT[cols] = Y
+                return True
+            if not size < np.inf:
+                return False
+        return self._newton(XT, x0, QT, N, block, Y)
+
+    def _newton(self, XT, x0, QT, N, block, Y):
+        """Newton's method on the collocation equations of a block, from Y (d x nodes), in place."""
+        cols = list(block)
+        d = len(cols)
+        rates, jac = self.block_rates[block], self.block_jacobians[block]
+        Q = QT.T  # scaled
+        y0 = x0[cols][:, None]
+        G = np.empty((d, N))
+        eye = np.eye(N * d)
+        for _ in range(NEWTON_STEPS):
+            XT[cols] = Y
+            for a, v in enumerate(rates(XT)):
+                G[a] = v
+            residual = (Y - y0 - G @ QT).T  # (N, d)
+            D = jac(XT.T).reshape(N, d, d)
+            J = eye - np.einsum("ij,jab->iajb", Q, D).reshape(N * d, N * d)
+            try:
+                step = np.linalg.solve(J, residual.reshape(N * d)).reshape(N, d).T
+            except np.linalg.LinAlgError:
+                return False
+            Y = Y - step
+            size = np.abs(step).max()
+            if not size < np.inf:
+                return False
+            if size <= 1e-14 * (1.0 + np.abs(Y).max()):
+                XT[cols] = Y
+                return True
+        return False

@@ -14,7 +14,7 @@ import sympy
 from ..errors import SpecError, UsageError
 from ..spec.expressions import to_number
 from .cache import SymbolicCache
-from .flows import cascade_depth
+from .flows import FieldFlow, flow_structure
 from ..spec import RobotSpec, load_spec
 
 __all__ = ["Stratum", "Robot", "load_robot", "build_robot", "compile_vector", "CONTACT_TOL"]
@@ -53,7 +53,13 @@ def compile_vector(exprs, symbols, cse: bool = True):
             out[:, j] = value
         return out.reshape((X.shape[0],) + shape)
 
+    def rows(XT):
+        """The raw values at the columns of XT (one coordinate per row): a list with an array (or a
+        number, for a constant) per component; the cheapest call, for inner loops."""
+        return code("flat")(XT)
+
     evaluate.many = many
+    evaluate.rows = rows
     return evaluate
 
 
@@ -72,7 +78,7 @@ class Stratum:
     order: int
     _matrix_fn: object = field(default=None, repr=False)
     _field_fns: list = field(default_factory=list, repr=False)
-    cascade: list = field(default_factory=list, repr=False)  # cascade[i]: its depth (stratplan.model.flows) or None
+    flows: list = field(default_factory=list, repr=False)  # flows[i]: a FieldFlow (stratplan.model.flows) or None
 
     @property
     def m(self) -> int:
@@ -115,6 +121,8 @@ class Robot:
         names = list(self.contacts)
         self._contact_fn = compile_vector([self.contacts[c] for c in names], self.x) if names else None
         self._contact_names = names
+        self.limits = {k: tuple(self._bound(k, b, side) for b, side in zip(v, (-np.inf, np.inf)))
+                       for k, v in spec.limits.items()}
         if self.template is None:
             for st in self._built.values():
                 self._check_fields_keep_contacts(st)
@@ -130,10 +138,23 @@ class Robot:
                           st.order if st.order is not None else self.spec.order)
         stratum._matrix_fn = compile_vector(sympy.Matrix.hstack(*fields), self.x)
         stratum._field_fns = [compile_vector(g, self.x) for g in fields]
-        stratum.cascade = [cascade_depth(g, self.x) for g in fields]
+        stratum.flows = [self._field_flow(g, fn) for g, fn in zip(fields, stratum._field_fns)]
         stratum._spec_mark = st.mark
         self._built[frozenset(st.contacts)] = stratum
         return stratum
+
+    def _field_flow(self, g, fn):
+        """How the field's flow is computed (:mod:`.flows`): its levels, and for each block the
+        derivatives of its rates by its own coordinates; None to integrate adaptively."""
+        structure = flow_structure(g, self.x)
+        if structure is None:
+            return None
+        rates, jacobians = [], []
+        for block in structure.blocks:
+            rows = sympy.Matrix([g[i] for i in block])
+            rates.append(compile_vector(rows, self.x).rows)
+            jacobians.append(compile_vector(rows.jacobian([self.x[i] for i in block]), self.x).many)
+        return FieldFlow(structure, fn.many, fn.rows, rates, jacobians)
 
     def _template_stratum(self, down):
         from ..spec import StratumSpec
@@ -189,6 +210,50 @@ class Robot:
         return sorted(found, key=lambda s: (-len(s.contacts), s.index))
 
     # ---- contacts ------------------------------------------------------------------------------
+
+    # ---- limits -----------------------------------------------------------------------------
+    def _bound(self, name, expr, open_side):
+        if expr is None:
+            return float(open_side)
+        value = complex(expr.xreplace(self.subs).evalf()) if expr.free_symbols <= set(self.subs) else None
+        if value is None or value.imag or not np.isfinite(value.real):
+            raise SpecError(f"the limit of {name} ({expr}) is not a finite real number with these parameters",
+                            self.source)
+        return value.real
+
+    def with_limits(self, limits: dict) -> dict:
+        """The robot file's limits updated by ``{state name: (low, high)}`` (numbers; None or inf for
+        an open side); checked: known names, low < high."""
+        out = dict(self.limits)
+        for name, (lo, hi) in (limits or {}).items():
+            if name not in self.state:
+                raise UsageError(f"--limit names {name!r}, which is not a state coordinate of {self.name} "
+                                 f"(state: {', '.join(self.state)})")
+            lo = -np.inf if lo is None else float(lo)
+            hi = np.inf if hi is None else float(hi)
+            if np.isnan(lo) or np.isnan(hi) or not lo < hi:
+                raise UsageError(f"--limit {name}: the low bound {lo:g} must be below the high bound {hi:g}")
+            out[name] = (lo, hi)
+        return out
+
+    def limit_violation(self, X, limits: dict | None = None, tol: float = 1e-9):
+        """The first violation among the rows of X (states): a coordinate outside its limits or a
+        contact below the ground (negative), as (row, what, value, bound); None when all hold."""
+        X = np.atleast_2d(np.asarray(X, float))
+        limits = self.limits if limits is None else limits
+        for name, (lo, hi) in limits.items():
+            col = X[:, self.state.index(name)]
+            bad = np.flatnonzero((col < lo - tol) | (col > hi + tol) | np.isnan(col))
+            if len(bad):
+                k = int(bad[0])
+                return k, name, float(col[k]), lo if col[k] < lo else hi
+        if self._contact_fn is not None:
+            C = self._contact_fn.many(X).reshape(len(X), -1)
+            bad = np.argwhere(C < -CONTACT_TOL)
+            if len(bad):
+                k, c = map(int, bad[0])
+                return k, f"contact {self._contact_names[c]}", float(C[k, c]), 0.0
+        return None
 
     def contact_values(self, x) -> dict:
         if self._contact_fn is None:

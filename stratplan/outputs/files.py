@@ -12,6 +12,8 @@ import os
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import UsageError
 
 __all__ = ["controls_csv", "trajectory_csv", "summary", "write_outputs", "atomic_write", "default_out_dir"]
@@ -79,10 +81,26 @@ def summary(result) -> dict:
         "clearance": result.clearance,
         "notes": result.notes,
         "extended_fields": result.extended_fields,
-        "passes": [{"segment": p.segment, "iteration": p.iteration, "error": p.error, "moves": p.moves}
-                   for p in result.passes],
+        "fixed_segments": problem.fixed,
+        "limits": {k: [_bound(lo), _bound(hi)] for k, (lo, hi) in problem.limits.items()},
+        "tube": result.tube,
+        "max_path_deviation": result.max_path_deviation(),
+        "stopped": result.stop,
+        "passes": [{"segment": p.segment, "iteration": p.iteration, "error": p.error, "moves": p.moves,
+                    "aimed": p.aimed} for p in result.passes],
+        "rejected_passes": [{"segment": p.segment, "iteration": p.iteration, "error": _finite(p.error),
+                             "reason": p.reason} for p in result.rejected],
+        "trial_passes": result.trials,
         "seconds": {k: round(v, 6) for k, v in result.seconds.items()},
     }
+
+
+def _bound(v):
+    return None if not np.isfinite(v) else float(v)
+
+
+def _finite(v):
+    return float(v) if np.isfinite(v) else None
 
 
 def atomic_write(path: Path, data: bytes):

@@ -9,7 +9,7 @@ import sympy
 
 from ..model.robot import compile_vector
 
-__all__ = ["StraightPath", "ExpressionPath", "PathPiece", "ShiftedPath"]
+__all__ = ["StraightPath", "ExpressionPath", "PathPiece", "ShiftedPath", "arc_length", "Tube"]
 
 
 class StraightPath:
@@ -96,3 +96,43 @@ class ShiftedPath:
 
     def velocities(self, ts):
         return self.path.velocities(ts) - self.d0[None, :] + self.d1[None, :]
+
+
+def arc_length(path, columns=None, samples: int = 65) -> float:
+    """The length of a path (in the given coordinate columns), from ``samples`` points."""
+    P = path.points(np.linspace(0.0, 1.0, samples))
+    if columns is not None:
+        P = P[:, columns]
+    return float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
+
+
+class Tube:
+    """Distances to a path in the coordinates it names (``columns``), as a polyline of ``count``
+    points: ``deviation(X)`` is the largest distance of the rows of X to their nearest point."""
+
+    def __init__(self, path, columns, count: int = 4097):
+        self.columns = list(columns)
+        self.t = np.linspace(0.0, 1.0, count)
+        self.P = path.points(self.t)[:, self.columns]
+        span = self.P.max(axis=0) - self.P.min(axis=0) if len(self.P) else np.zeros(0)
+        #: the largest extent of the path over its coordinates
+        self.extent = float(span.max()) if span.size else 0.0
+
+    def deviation(self, X, t0: float = 0.0, t1: float = 1.0) -> float:
+        """Largest distance of the states X (rows) to the part of the path with t in [t0, t1]."""
+        X = np.atleast_2d(np.asarray(X, float))[:, self.columns]
+        lo = max(0, int(np.searchsorted(self.t, t0, side="right")) - 2)
+        hi = min(len(self.t), int(np.searchsorted(self.t, t1)) + 2)
+        A, B = self.P[lo:hi - 1], self.P[lo + 1:hi]
+        if len(A) == 0:
+            return float(np.linalg.norm(X - self.P[lo], axis=1).max())
+        AB = B - A
+        lengths = np.maximum(np.einsum("kd,kd->k", AB, AB), 1e-300)
+        worst = 0.0
+        rows = max(1, 2_000_000 // len(A))
+        for start in range(0, len(X), rows):
+            Y = X[start:start + rows, None, :] - A[None, :, :]  # (m, K, d)
+            s = np.clip(np.einsum("mkd,kd->mk", Y, AB) / lengths, 0.0, 1.0)
+            dist = np.linalg.norm(Y - s[:, :, None] * AB[None, :, :], axis=2).min(axis=1)
+            worst = max(worst, float(dist.max()))
+        return worst

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import sympy
@@ -11,11 +11,14 @@ from ..errors import SpecError, UsageError
 from ..spec.expressions import parse_expression
 from ..model.robot import Robot
 from .paths import ExpressionPath, StraightPath
+from .refinement import DEFAULT_MAX_MOVES, DEFAULT_TIME_LIMIT
 from ..spec import PATH_VARIABLE
 
 __all__ = ["PlanningProblem", "resolve_problem", "parse_assignments", "parse_numbers", "DEFAULTS"]
 
 DEFAULTS = {"segments": 1, "tol": 1e-6, "iterations": 10}
+#: the most segments a plan may ask for
+MAX_SEGMENTS = 100_000
 
 
 @dataclass
@@ -29,6 +32,12 @@ class PlanningProblem:
     tol: float
     iterations: int
     path_exprs: dict  # coordinate -> expression text, for the summary
+    fixed: bool = False  # exactly `segments` pieces, each iterated (the paper's scheme)
+    tube: float | None = None  # the largest distance from the path; None: none
+    default_tube: bool = False  # a path planned without segments: a fraction of its extent
+    limits: dict = field(default_factory=dict)  # state name -> (low, high), numbers
+    max_moves: int = DEFAULT_MAX_MOVES
+    time_limit: float = DEFAULT_TIME_LIMIT
 
 
 def parse_assignments(text: str, what: str) -> dict:
@@ -114,7 +123,8 @@ def _numeric(expr, what):
 
 
 def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None, path=None,
-                    segments=None, order=None, tol=None, iterations=None) -> PlanningProblem:
+                    segments=None, order=None, tol=None, iterations=None, *, fixed_segments=None, tube=None,
+                    limits=None, max_moves=None, time_limit=None) -> PlanningProblem:
     """Combine a named task of the robot file with explicit values (explicit values win).
 
     ``start``/``goal``: {coordinate: number or expression}; ``path``: {coordinate: expression in t}.
@@ -176,11 +186,54 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
             raise UsageError(f"--{name} {v!r} is out of range")
         return v
 
+    def integer(lo, hi):
+        return lambda v: isinstance(v, int) and not isinstance(v, bool) and lo <= v <= hi
+
+    def positive(v):
+        return isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) and v > 0
+
+    segments_given = segments is not None or (spec_task is not None and spec_task.segments is not None)
     segments = pick(segments, spec_task.segments if spec_task else None, DEFAULTS["segments"], "segments",
-                    lambda v: isinstance(v, int) and v >= 1)
+                    integer(1, MAX_SEGMENTS))
     order = pick(order, spec_task.order if spec_task else None, None, "order",
-                 lambda v: v == "auto" or (isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 8))
-    tol = pick(tol, spec_task.tol if spec_task else None, DEFAULTS["tol"], "tol", lambda v: v > 0)
+                 lambda v: v == "auto" or integer(1, 8)(v))
+    tol = pick(tol, spec_task.tol if spec_task else None, DEFAULTS["tol"], "tol", lambda v: positive(v) and v < 1e3)
     iterations = pick(iterations, spec_task.iterations if spec_task else None, DEFAULTS["iterations"],
-                      "iterations", lambda v: isinstance(v, int) and v >= 1)
-    return PlanningProblem(task or "custom", x0, x1, gamma, segments, order, float(tol), iterations, path_text)
+                      "iterations", integer(1, 1000))
+    fixed = bool(pick(fixed_segments, spec_task.fixed_segments if spec_task else None, False, "fixed-segments",
+                      lambda v: isinstance(v, bool)))
+    tube = pick(tube, spec_task.tube if spec_task else None, None, "tube", positive)
+    max_moves = pick(max_moves, None, DEFAULT_MAX_MOVES, "max-moves", integer(1, 10**8))
+    time_limit = pick(time_limit, None, DEFAULT_TIME_LIMIT, "time-limit", lambda v: positive(v) and v <= 86400)
+    bounds = robot.with_limits(limits)
+    _check_inside(robot, bounds, x0, "the start")
+    _check_inside(robot, bounds, x1, "the goal")
+    if path_v:
+        _check_path_inside(robot, bounds, gamma)
+    return PlanningProblem(task or "custom", x0, x1, gamma, segments, order, float(tol), iterations, path_text,
+                           fixed, None if tube is None else float(tube),
+                           bool(path_v) and tube is None and not segments_given and not fixed, bounds, max_moves,
+                           float(time_limit))
+
+
+def _check_inside(robot: Robot, limits: dict, x, what: str):
+    """A start or goal outside the limits, or with a contact below the ground, is an input error."""
+    bad = robot.limit_violation(x, limits)
+    if bad is None:
+        return
+    _, name, value, bound = bad
+    if name.startswith("contact "):
+        raise UsageError(f"{what} has {name} at {value:.6g}, below the ground: a contact's expression is 0 "
+                         "while it touches and positive while lifted; give a value >= 0")
+    lo, hi = limits[name]
+    raise UsageError(f"{what} has {name} = {value:.6g}, outside its limits [{lo:g}, {hi:g}]; move it inside "
+                     "or widen the limits (limits: in the robot file, or --limit)")
+
+
+def _check_path_inside(robot: Robot, limits: dict, gamma, samples: int = 201):
+    ts = np.linspace(0.0, 1.0, samples)
+    bad = robot.limit_violation(gamma.points(ts), limits)
+    if bad is not None:
+        k, name, value, bound = bad
+        raise UsageError(f"the path leaves the limits at t={ts[k]:.4g}: {name} = {value:.6g} (bound {bound:g}); "
+                         "choose a path inside them")

@@ -15,6 +15,7 @@ from .drawing import read_drawing
 from .expressions import to_number
 from .files import read_text_file
 from .legs import read_legs
+from .limits import read_limits
 from .strata import read_strata
 from .tasks import read_task
 from .validate import MAX_ORDER, PATH_VARIABLE, RESERVED_COLUMNS, Validator, kind
@@ -24,7 +25,7 @@ __all__ = ["RobotSpec", "load_spec", "parse_spec", "TOP_KEYS"]
 
 TOP_KEYS = {"name": True, "description": False, "parameters": False, "state": True,
             "contacts": False, "order": False, "strata": False, "legs": False, "inputs": False,
-            "drawing": False, "tasks": False}
+            "drawing": False, "limits": False, "tasks": False}
 
 
 @dataclass
@@ -44,6 +45,7 @@ class RobotSpec:
     template: object = None  # a LegTemplate when the file describes legs instead of strata
     drawing: dict = field(default_factory=dict)  # contact -> (x expr, y expr) for the animation
     digest: str = ""  # sha256 of the file's text (names the symbolic cache)
+    limits: dict = field(default_factory=dict)  # state name -> (low, high) expressions or None
 
     @property
     def symbols(self) -> dict:
@@ -89,6 +91,7 @@ def parse_spec(text: str, source: str = "<robot>") -> RobotSpec:
         strata, inputs = read_strata(r, doc["strata"], vm["strata"], state, symbols, contacts)
     inputs = _read_input_order(r, doc, inputs)
     drawing = read_drawing(r, doc, symbols if template is None else None, contacts, template)
+    limits = read_limits(r, doc, state, parameter_symbols)
 
     tasks = {}
     if doc.get("tasks") is not None:
@@ -99,7 +102,7 @@ def parse_spec(text: str, source: str = "<robot>") -> RobotSpec:
 
     return RobotSpec(source, name, description, parameters, tuple(state), contacts, order, strata,
                      tasks, tuple(inputs), tuple(state_symbols), parameter_symbols, template, drawing,
-                     hashlib.sha256(text.encode("utf-8")).hexdigest())
+                     hashlib.sha256(text.encode("utf-8")).hexdigest(), limits)
 
 
 def _read_name(r: Validator, doc) -> tuple[str, str]:

@@ -10,7 +10,7 @@ from .validate import MAX_ORDER, PATH_VARIABLE, Validator
 __all__ = ["TaskSpec", "read_task", "TASK_KEYS"]
 
 TASK_KEYS = {"start": False, "goal": False, "path": False, "segments": False, "order": False,
-             "iterations": False, "tol": False, "description": False}
+             "iterations": False, "tol": False, "tube": False, "fixed_segments": False, "description": False}
 
 
 @dataclass
@@ -24,6 +24,8 @@ class TaskSpec:
     iterations: int | None
     tol: float | None
     description: str = ""
+    tube: float | None = None  # the largest distance from the path (path tasks)
+    fixed_segments: bool | None = None  # True: exactly `segments` pieces, as the paper
 
 
 def read_task(r: Validator, name, value, mark, state, parameter_symbols) -> TaskSpec:
@@ -57,6 +59,9 @@ def read_task(r: Validator, name, value, mark, state, parameter_symbols) -> Task
     iterations = r.integer(t["iterations"], t.value_marks["iterations"], f"iterations of task {name!r}", 1, 1000) \
         if "iterations" in t else None
     tol = r.positive(t["tol"], t.value_marks["tol"], f"tol of task {name!r}") if "tol" in t else None
+    tube = r.positive(t["tube"], t.value_marks["tube"], f"tube of task {name!r}") if "tube" in t else None
+    fixed = r.boolean(t["fixed_segments"], t.value_marks["fixed_segments"], f"fixed_segments of task {name!r}") \
+        if "fixed_segments" in t else None
     desc = t.get("description") or ""
     return TaskSpec(name, parts["start"], parts["goal"], parts["path"], segments, order, iterations, tol,
-                    str(desc))
+                    str(desc), tube, fixed)

@@ -3,12 +3,13 @@ naming the file, line and column, what is wrong and how to fix it."""
 from __future__ import annotations
 
 import difflib
+import math
 
 from ..errors import SpecError
 from .expressions import parse_expression, validate_name
 from .yaml_nodes import LocatedList, LocatedMap
 
-__all__ = ["Validator", "kind", "PATH_VARIABLE", "RESERVED_COLUMNS", "MAX_ORDER"]
+__all__ = ["Validator", "kind", "excerpt", "PATH_VARIABLE", "RESERVED_COLUMNS", "MAX_ORDER"]
 
 #: the path variable of task paths
 PATH_VARIABLE = "t"
@@ -74,10 +75,34 @@ class Validator:
             raise self.err(f"{what} must be an integer {rng}, got {value!r}", mark)
         return value
 
-    def positive(self, value, mark, what):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-            raise self.err(f"{what} must be a positive number, got {value!r}", mark)
+    def number(self, value, mark, what) -> float:
+        """A finite number; YAML reads some numbers as text (``1e-6``, a YAML 1.1 rule), so a string
+        that is a number is one too."""
+        if isinstance(value, str):
+            try:
+                value = float(value.strip())
+            except ValueError:
+                pass
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise self.err(f"{what} must be a finite number, got {excerpt(value)}", mark)
         return float(value)
+
+    def positive(self, value, mark, what):
+        v = self.number(value, mark, what)
+        if not v > 0:
+            raise self.err(f"{what} must be a positive number, got {excerpt(value)}", mark)
+        return v
+
+    def boolean(self, value, mark, what) -> bool:
+        if not isinstance(value, bool):
+            raise self.err(f"{what} must be true or false, got {excerpt(value)}", mark)
+        return value
+
+
+def excerpt(value, limit: int = 60) -> str:
+    """A value as quoted in a message: its repr, cut to a short excerpt."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit] + "..."
 
 
 def kind(value):
@@ -87,4 +112,4 @@ def kind(value):
         return "a list"
     if value is None:
         return "nothing"
-    return f"{type(value).__name__} {value!r}"
+    return f"{type(value).__name__} {excerpt(value)}"

@@ -1,0 +1,341 @@
+"""The iteration around the method: passes along a path in segments, kept only when they help.
+
+The Lafferriere-Sussmann pass converges only locally (exact for nilpotent systems, with an error
+that grows faster than the step for the others). Around it:
+
+* **Accepted passes.** A pass aims at a target point from the state actually reached; it is kept when
+  its replay ends within ``tol`` of the target or at most :data:`CONTRACTION` times as far from it as
+  it began, stays inside the limits (and the contacts above the ground) at every sample, and, for a
+  path, inside the tube. Otherwise its moves are thrown away.
+* **Aim correction.** A pass that lands off its target (but not hopelessly, within
+  :data:`AIM_RATIO` times its step) is planned again from the same state aimed at a corrected point:
+  Newton's method on the map aim -> reached state (finite-difference Jacobian, then Broyden updates,
+  with a line search). At a segment's end this also replaces a slowly converging iteration.
+* **A trust region on the step.** Each segment (``--segments`` of them at least) is walked in steps
+  of at most the trust radius along its arc; a rejected step halves the radius, an accepted plain
+  pass doubles it. Below :data:`MIN_STEP` of the path's length, or past the budgets, the planner
+  stops and says why.
+* **Fixed segments** (``fixed_segments``, the paper's Figures 3-7): exactly the given segments, each
+  iterated from the reached state (a pass that makes the error worse is not kept).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import PlanningError
+from ..replay import replay_moves
+from .paths import PathPiece, ShiftedPath, StraightPath, arc_length
+
+__all__ = ["PassRecord", "Refinement", "Options", "CONTRACTION", "STRONG", "AIM_RATIO", "MIN_STEP",
+           "DEFAULT_MAX_MOVES", "DEFAULT_TIME_LIMIT", "DEFAULT_TUBE_FRACTION"]
+
+#: an accepted pass ends at most this many times as far from its target as it began
+CONTRACTION = 0.5
+#: a pass that contracts this well is iterated plainly from the reached state (the paper's way)
+STRONG = 0.1
+#: the aim is corrected only for passes that land within this many times their step of the target
+AIM_RATIO = 6.0
+#: Newton iterations of one aim correction
+AIM_ITERATIONS = 10
+#: an intermediate point is aimed at until the pass lands within this fraction of its step
+LAND = 0.05
+#: the trust radius may not fall below this fraction of the path's length (or 1e-9)
+MIN_STEP = 1e-7
+DEFAULT_MAX_MOVES = 100_000
+#: seconds of planning (the symbolic preparation is not counted)
+DEFAULT_TIME_LIMIT = 30.0
+#: a path planned without segments or a tube of its own stays within this fraction of its extent
+DEFAULT_TUBE_FRACTION = 0.25
+
+
+@dataclass
+class PassRecord:
+    """One pass: where it aimed, where it ended, and whether it was kept."""
+
+    segment: int
+    iteration: int
+    target: np.ndarray
+    reached: np.ndarray
+    error: float
+    moves: int
+    accepted: bool = True
+    reason: str = ""  # why a pass was thrown away
+    aimed: bool = False  # its aim was corrected (Newton)
+    step: float = 0.0  # the length of the arc it covered
+
+
+@dataclass
+class Options:
+    tol: float
+    iterations: int
+    fixed: bool
+    tube: object = None  # a paths.Tube with .radius, or None
+    limits: dict = field(default_factory=dict)
+    max_moves: int = DEFAULT_MAX_MOVES
+    time_limit: float = DEFAULT_TIME_LIMIT
+
+
+@dataclass
+class Attempt:
+    step: list  # [(stratum, input, amplitude)]
+    final: np.ndarray
+    error: float  # to the target
+    failure: str | None  # None when executable, inside the limits and the tube
+    moves: list = field(default_factory=list)
+
+
+class _Stop(Exception):
+    def __init__(self, reason, hint):
+        super().__init__(reason)
+        self.reason, self.hint = reason, hint
+
+
+class Refinement:
+    """Walks the segments of ``path`` from ``x``; ``make_step(gamma)`` plans one pass along gamma
+    (a list of (stratum, input, amplitude)), ``new_moves(step, segment, iteration)`` turns it into
+    PlannedMoves."""
+
+    def __init__(self, robot, path, options: Options, make_step, new_moves, seconds: dict):
+        self.robot, self.path, self.opt = robot, path, options
+        self.make_step, self.new_moves, self.seconds = make_step, new_moves, seconds
+        self.moves, self.passes, self.trials = [], [], 0
+        self.started = time.perf_counter()
+        self.samples = 8 if (options.limits or robot.contacts or options.tube is not None) else 0
+        self.jacobian = None
+        self.correction = None  # (aim - target, step length) of the last corrected pass
+        self.stop = None
+        self.violation = None  # with fixed segments: the first limit or tube a kept pass left
+        self.length = max(arc_length(path, samples=257), 1e-12)
+        self.floor = max(MIN_STEP * self.length, 1e-9)
+
+    # ---- one pass -------------------------------------------------------------------------------
+    def attempt(self, x, gamma, target, segment, iteration) -> Attempt:
+        """Plan a pass along gamma from x, replay it with every check; never raises for a pass
+        that fails (its failure says why)."""
+        self.trials += 1
+        if time.perf_counter() - self.started > self.opt.time_limit:
+            raise _Stop(f"the time limit of {self.opt.time_limit:g} s ran out",
+                        "raise --time-limit, or give more --segments or a nearer goal")
+        tp = time.perf_counter()
+        try:
+            step = self.make_step(gamma, x)
+        except PlanningError as exc:
+            self.seconds["planning"] += time.perf_counter() - tp
+            return Attempt([], x, np.inf, f"planning: {exc.message}")
+        self.seconds["planning"] += time.perf_counter() - tp
+        moves = self.new_moves(step, segment, iteration)
+        tr = time.perf_counter()
+        try:
+            rep = replay_moves(self.robot, x, moves, self.samples, check_contacts=True)
+        except PlanningError as exc:
+            self.seconds["replay"] += time.perf_counter() - tr
+            return Attempt(step, x, np.inf, f"replay: {exc.message}", moves)
+        self.seconds["replay"] += time.perf_counter() - tr
+        error = float(np.linalg.norm(rep.final - target))
+        failure = None
+        bad = self.robot.limit_violation(rep.states, self.opt.limits) if self.samples else None
+        if bad is not None:
+            k, what, value, bound = bad
+            failure = f"limit: {what} reaches {value:.4g} (bound {bound:g})"
+        elif self.opt.tube is not None:
+            dev = self.opt.tube.deviation(rep.states, *self._window(segment))
+            if dev > self.opt.tube.radius:
+                failure = f"tube: {dev:.3g} from the path (tube {self.opt.tube.radius:.3g})"
+        return Attempt(step, rep.final, error, failure, moves)
+
+    def _window(self, segment):
+        n = self.segments
+        return (segment - 1.5) / n, (segment + 0.5) / n
+
+    def aim(self, x, gamma, target, want, first: Attempt, segment, iteration, a0=None) -> Attempt | None:
+        """Newton's method on the aim: passes along gamma with its end moved to a (from ``a0``, where
+        ``first`` ended), until the replay ends within ``want`` of the target; None when it does not
+        get there (or stops making progress)."""
+        a, best = np.array(target if a0 is None else a0, float), first
+        F = first.final - target
+        start = float(np.linalg.norm(F))
+        scale = max(float(np.linalg.norm(target - x)), 1e-3)
+        J, fresh = self.jacobian, False
+
+        def run(aim):
+            return self.attempt(x, ShiftedPath(gamma, x, aim), target, segment, iteration)
+
+        def finite_differences(at, F_at):
+            h = 1e-6 * scale
+            cols = []
+            for i in range(len(at)):
+                probe = at.copy()
+                probe[i] += h
+                cols.append((run(probe).final - target - F_at) / h)
+            return np.array(cols).T
+
+        for k in range(AIM_ITERATIONS):
+            if k == 3 and np.linalg.norm(F) > 0.5 * start:
+                return None  # not converging: a shorter step is cheaper
+            if J is None:
+                J, fresh = finite_differences(a, F), True
+                if not np.all(np.isfinite(J)):
+                    return None
+            d = np.linalg.lstsq(J, -F, rcond=1e-10)[0]
+            cap = 2.0 * scale + float(np.linalg.norm(F))
+            if np.linalg.norm(d) > cap:
+                d *= cap / np.linalg.norm(d)
+            for lam in (1.0, 0.5, 0.25):
+                trial = run(a + lam * d)
+                F_new = trial.final - target
+                if trial.failure is None and np.linalg.norm(F_new) < (1 - 1e-4 * lam) * np.linalg.norm(F):
+                    break
+                if trial.failure is not None and not trial.failure.startswith("tube"):
+                    return None  # the correction runs into a limit (or a singularity): shorten the step
+            else:
+                if fresh:
+                    return best if best.failure is None and best.error <= want else None
+                J = None  # a stale Jacobian: differences again
+                continue
+            s = lam * d
+            J = J + np.outer((F_new - F) - J @ s, s) / float(s @ s)
+            fresh = False
+            a, F, best = a + s, F_new, trial
+            if best.error <= want:
+                self.jacobian = J
+                self.correction = (a - target, float(np.linalg.norm(target - x)))
+                return best
+        return best if best.failure is None and best.error <= want else None
+
+    # ---- keeping ---------------------------------------------------------------------------------
+    def keep(self, att: Attempt, target, segment, iteration, aimed, step_length):
+        self.moves.extend(att.moves)
+        self.passes.append(PassRecord(segment, iteration, np.array(target, float), att.final.copy(), att.error,
+                                      len(att.moves), True, "", aimed, step_length))
+        if len(self.moves) > self.opt.max_moves:
+            raise _Stop(f"the plan has more than {self.opt.max_moves} moves",
+                        "raise --max-moves, or give more --segments or a lower --order")
+
+    def reject(self, att: Attempt, target, segment, iteration, step_length, reason):
+        self.passes.append(PassRecord(segment, iteration, np.array(target, float), att.final.copy(), att.error,
+                                      len(att.moves), False, reason, False, step_length))
+
+    # ---- the walks -------------------------------------------------------------------------------
+    def run(self, x, segments: int, progress=None):
+        """Plan every segment from x; returns the state reached and whether every segment reached tol."""
+        self.segments = segments
+        converged = True
+        try:
+            for seg in range(1, segments + 1):
+                walk = self._fixed_segment if self.opt.fixed else self._adaptive_segment
+                x, ok = walk(x, seg)
+                converged &= ok
+                if progress is not None:
+                    progress(seg, segments)
+        except _Stop as stop:
+            self.stop = {"reason": stop.reason, "hint": stop.hint}
+            converged = False
+        return x, converged
+
+    def _fixed_segment(self, x, seg):
+        """The paper's scheme: the piece of path from the reached state, then passes toward the
+        segment's end from wherever the robot is, up to ``iterations`` of them."""
+        n = self.segments
+        t0, t1 = (seg - 1) / n, seg / n
+        target = self.path.point(t1)
+        err = float(np.linalg.norm(x - target))
+        for it in range(1, self.opt.iterations + 1):
+            if err <= self.opt.tol:
+                break
+            gamma = PathPiece(self.path, t0, t1, x) if it == 1 else StraightPath(x, target)
+            att = self.attempt(x, gamma, target, seg, it)
+            if att.failure is not None and not att.failure.startswith(("limit", "tube")):
+                raise PlanningError(att.failure.split(": ", 1)[1])
+            if att.failure is not None and self.violation is None:
+                self.violation = f"segment {seg}: {att.failure}"  # fixed segments do not refine
+            if it > 1 and not att.error < err:
+                self.reject(att, target, seg, it, 0.0, "no improvement")
+                break
+            self.keep(att, target, seg, it, False, 0.0)
+            x, err = att.final, att.error
+        return x, err <= self.opt.tol
+
+    def _adaptive_segment(self, x, seg):
+        n = self.segments
+        target_end = self.path.point(seg / n)
+        leg = PathPiece(self.path, (seg - 1) / n, seg / n, x)
+        traversed, refinements, reasons = False, 0, []
+        radius = getattr(self, "radius", np.inf)
+        while True:
+            err_end = float(np.linalg.norm(x - target_end))
+            length = arc_length(leg)
+            if length <= 1e-15 * (1 + np.abs(target_end).max()):
+                traversed = True
+            if traversed and (err_end <= self.opt.tol or refinements >= self.opt.iterations):
+                self.radius = radius
+                return x, err_end <= self.opt.tol
+            f = 1.0 if radius >= length else radius / length
+            target = leg.point(f) if f < 1 else target_end
+            sub = leg if f == 1 else PathPiece(leg, 0.0, f, x)
+            e0 = float(np.linalg.norm(x - target))
+            final = f == 1.0
+            step = f * length
+            it = refinements + 1
+            a0 = self._warm_aim(target, e0)
+            att = self.attempt(x, sub if a0 is None else ShiftedPath(sub, x, a0), target, seg, it)
+            good = att.failure is None and (att.error <= self.opt.tol or att.error <= CONTRACTION * e0)
+            strong = good and (att.error <= self.opt.tol or att.error <= STRONG * e0)
+            kept, aimed = None, False
+            if strong or (good and not final):
+                kept, aimed = att, a0 is not None
+            elif (att.failure is None or att.failure.startswith("tube")) and att.error <= AIM_RATIO * max(e0, step):
+                want = self.opt.tol if final else max(LAND * e0, self.opt.tol)
+                corrected = self.aim(x, sub, target, want, att, seg, it, a0)
+                if corrected is not None:
+                    kept, aimed = corrected, True
+                elif good:
+                    kept = att
+            if kept is None:
+                self.correction = None
+                reason = att.failure or ("no contraction: ended {:.3g} from a target {:.3g} away".format(att.error, e0))
+                self.reject(att, target, seg, it, step, reason)
+                reasons.append(reason)
+                radius = step / 2
+                if radius < self.floor:
+                    raise _Stop(self._stalled(seg, x, reasons), self._hint(reasons))
+                continue
+            self.keep(kept, target, seg, it, aimed, step)
+            x = kept.final
+            if f < 1 and not aimed:
+                radius = 2 * step
+            if final:
+                traversed = True
+                refinements += 1
+                leg = StraightPath(x, target_end)
+            else:
+                leg = PathPiece(leg, f, 1.0, x)
+
+    def _warm_aim(self, target, e0):
+        """The aim of the last corrected pass, carried over (scaled by the step): consecutive steps
+        along a path need nearly the same correction; None when there is none to carry."""
+        if self.correction is None or e0 <= 0:
+            return None
+        offset, length = self.correction
+        return target + offset * min(1.0, e0 / max(length, 1e-300))
+
+    # ---- an honest end ---------------------------------------------------------------------------
+    def _stalled(self, seg, x, reasons) -> str:
+        last = reasons[-1]
+        return (f"no step along segment {seg} of {self.segments} helps, even one of {self.floor:.2g} "
+                f"(the last: {last})")
+
+    @staticmethod
+    def _hint(reasons) -> str:
+        last = reasons[-1]
+        if last.startswith("limit"):
+            return "a limit blocks the way: widen it (limits: or --limit) or choose a goal or path that stays inside"
+        if last.startswith("tube"):
+            return "the tube is too narrow for this system: widen --tube or add --segments"
+        if "loses rank" in last or "not defined" in last:
+            return "the system loses rank or a field is undefined near there: choose a goal or path away from it"
+        if last.startswith("replay"):
+            return "a field is singular or blows up along the way: choose a goal or path away from it"
+        return "try a higher --order, more --segments, or a nearer goal"

@@ -1,0 +1,134 @@
+"""Which strata and which algebra a plan uses: the strata around the bottom stratum, the order of
+the nilpotent approximation (``auto``: the smallest that spans), and the switching scheme (blocks
+for decoupled strata, as the paper; exact or rapid switching for coupled ones)."""
+from __future__ import annotations
+
+from ..errors import PlanningError, UsageError
+from ..lie.algebra import nilpotent_dimension
+from ..model.robot import Robot
+from .extended import ExtendedSystem, merged_block, stratum_block
+from .problem import PlanningProblem
+
+__all__ = ["extended_system", "choose_extended_system", "choose_strata", "resolve_switching", "MAX_AUTO_ORDER",
+           "MAX_ALGEBRA_DIM", "MAX_EXACT_DIM", "FALLBACK_RAPID"]
+
+#: the largest order ``--order auto`` tries, and that a failing order's message searches up to
+MAX_AUTO_ORDER = 6
+#: the largest free nilpotent algebra a block may need (its structure constants are dense, dim^3)
+MAX_ALGEBRA_DIM = 400
+
+
+def extended_system(robot: Robot, strata, orders: dict, switching: str = "blocks") -> ExtendedSystem:
+    """The extended system for these strata and orders, built once per robot (cached).
+
+    ``switching="exact"`` merges the fields of all strata into one block (a single order: the
+    largest of ``orders``); otherwise there is one block per stratum."""
+    cache = robot.__dict__.setdefault("_extended_cache", {})
+    key = (tuple(s.name for s in strata), tuple(sorted(orders.items())), switching == "exact")
+    if key not in cache:
+        if switching == "exact":
+            blocks = [merged_block(robot, strata, max(orders.values()))]
+        else:
+            blocks = [stratum_block(s, orders[s.name]) for s in strata]
+        for b in blocks:
+            dim = nilpotent_dimension(len(b.generators), b.order)
+            if dim > MAX_ALGEBRA_DIM:
+                raise PlanningError(f"order {b.order} on {b.name} ({len(b.generators)} inputs) needs a free nilpotent "
+                                    f"algebra of dimension {dim}, more than {MAX_ALGEBRA_DIM}; lower the order "
+                                    "(--order, or order: in the robot file)")
+        cache[key] = ExtendedSystem(robot, blocks)
+    return cache[key]
+
+
+def choose_extended_system(robot: Robot, strata, problem: PlanningProblem, switching: str = "blocks"):
+    """The extended system at the problem's order (``"auto"``: the smallest uniform order up to
+    :data:`MAX_AUTO_ORDER` that spans along the path). PlanningError when the order cannot span,
+    naming the missing directions and the smallest order that would."""
+    if problem.order == "auto":
+        candidates = range(1, MAX_AUTO_ORDER + 1)
+    else:
+        orders = {s.name: problem.order if problem.order is not None else s.order for s in strata}
+        ext = extended_system(robot, strata, orders, switching)
+        failure = ext.rank_failure(problem.path)
+        if failure is None:
+            return ext
+        candidates = range(max(orders.values()) + 1, MAX_AUTO_ORDER + 1)
+    searched = MAX_AUTO_ORDER
+    for k in candidates:
+        try:
+            higher = extended_system(robot, strata, {s.name: k for s in strata}, switching)
+        except PlanningError:  # the algebra of this order is too large: search no further
+            if problem.order == "auto" and k == 1:
+                raise
+            searched = k - 1
+            break
+        if higher.rank_failure(problem.path) is None:
+            if problem.order == "auto":
+                return higher
+            t, x = failure
+            raise PlanningError(f"at the chosen order {_order_text(orders)} {ext.rank_message(x, t, hint=False)}; the "
+                                f"smallest order that spans along the path is {k}: use --order {k} "
+                                "(or --order auto)")
+        if problem.order == "auto":
+            ext, failure = higher, higher.rank_failure(problem.path)
+    t, x = failure
+    from ..analysis import check_controllability
+
+    at = dict(zip(robot.state, map(float, x)))
+    rep = check_controllability(robot, at=at, depth=MAX_AUTO_ORDER)
+    verdict = ("controllable there" if rep.controllable else
+               f"not controllable there (rank {rep.rank} of {rep.dimension}, missing: {'; '.join(rep.missing)})")
+    raise PlanningError(f"{ext.rank_message(x, t, hint=False)}; no order up to {searched} spans along the path; "
+                        f"check-controllability at that state: {verdict}. Choose another path, one that "
+                        "avoids this state")
+
+
+def choose_strata(robot: Robot, bottom, problem: PlanningProblem):
+    """The bottom stratum and as few levels of higher strata around it as make the extended system
+    span (a level: the strata with one more contact lifted); strata never needed cost nothing."""
+    levels = len(bottom.contacts)
+    for lifted in range(levels):
+        strata = robot.strata_around(bottom, lifted)
+        order = problem.order if isinstance(problem.order, int) else None
+        orders = {s.name: order or s.order for s in strata}
+        if extended_system(robot, strata, orders).rank_failure(problem.path) is None:
+            return strata
+    return robot.strata_around(bottom)
+
+
+#: the default switching takes "exact" only while the merged algebra has at most this many elements
+MAX_EXACT_DIM = 160
+#: ... and otherwise rapid switching with this many rounds
+FALLBACK_RAPID = 4
+
+
+def resolve_switching(robot: Robot, strata, requested: str | None, order: int = 2,
+                      notes: set | None = None) -> tuple[str, int]:
+    """("blocks" | "rapid" | "exact", K): the requested scheme, or by default blocks when the strata
+    are decoupled (the paper) and exact steering of the merged fields when they are not (rapid
+    switching when the merged free nilpotent algebra would be too large)."""
+    if requested is None:
+        from ..analysis import check_decoupling, field_owners
+
+        if len(strata) == 1 or check_decoupling(robot, strata).decoupled:
+            return "blocks", 1
+        owners = field_owners(robot, strata)
+        m = len({o for o in owners.values()})
+        dim = nilpotent_dimension(m, order)
+        if dim <= MAX_EXACT_DIM:
+            return "exact", 1
+        if notes is not None:
+            notes.add(f"strata coupled; exact switching would need a free algebra of dimension {dim} "
+                      f"({m} merged fields, order {order}), so rapid:{FALLBACK_RAPID} is used; "
+                      "ask for --switching exact to override")
+        return "rapid", FALLBACK_RAPID
+    if requested in ("blocks", "exact"):
+        return requested, 1
+    if requested.startswith("rapid:") and requested[6:].isdigit() and int(requested[6:]) >= 1:
+        return "rapid", int(requested[6:])
+    raise UsageError(f"--switching must be blocks, exact or rapid:K with K >= 1 (got {requested!r})")
+
+
+def _order_text(orders: dict) -> str:
+    values = set(orders.values())
+    return str(values.pop()) if len(values) == 1 else ", ".join(f"{k}={v}" for k, v in orders.items())
