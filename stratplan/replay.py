@@ -48,10 +48,11 @@ class ReplayResult:
 
 
 def replay_moves(robot, start, moves, samples_per_move: int = 0, t0: float = 0.0,
-                 check_contacts: bool = False) -> ReplayResult:
+                 check_contacts: bool = False, samples_for=None) -> ReplayResult:
     """Replay moves (objects with ``stratum``, ``input``, ``amplitude``, ``duration``) from ``start``.
 
-    With ``samples_per_move`` > 0 the trajectory is sampled densely (including each move's end).
+    With ``samples_per_move`` > 0 the trajectory is sampled densely (including each move's end);
+    ``samples_for(stratum, j)``, when given, says how many samples a move along input j takes.
     With ``check_contacts`` every move must begin with its stratum's contacts touching (within
     :data:`~stratplan.model.CONTACT_TOL`): a plan that fails it is not physically executable.
     """
@@ -75,7 +76,8 @@ def replay_moves(robot, start, moves, samples_per_move: int = 0, t0: float = 0.0
                     raise PlanningError(f"move {k + 1} on stratum {mv.stratum!r} would begin with contact "
                                         f"{off[0]!r} off the ground ({values[off[0]]:.3g}); the plan is not executable")
             u, dur = float(mv.amplitude), float(mv.duration)
-            ts = np.linspace(0.0, dur, samples_per_move + 1)[1:] if samples_per_move else np.array([dur])
+            count = samples_per_move if samples_for is None else samples_for(stratum, j)
+            ts = np.linspace(0.0, dur, count + 1)[1:] if count else np.array([dur])
             flow = stratum.flows[j]
             xs = flow.flow(x, u, dur, ts) if flow is not None else None
             if xs is None:

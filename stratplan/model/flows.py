@@ -130,8 +130,8 @@ class FieldFlow:
     """The flow of one field. ``field`` evaluates g at the rows of an array (``compile_vector(...).many``)
     and ``rows`` the same at the columns of a transposed one (``compile_vector(...).rows``: a list of
     values per component); for each block (in the order of ``structure.blocks``), ``block_rates``
-    gives its rates in the ``rows`` form and ``block_jacobians`` their derivatives by its own
-    coordinates, shape (rows, d, d)."""
+    gives (the coordinates its rates use, a function of those rows: ``compile_rows``) and
+    ``block_jacobians`` the rates' derivatives by the block's own coordinates, shape (rows, d, d)."""
 
     def __init__(self, structure: FlowStructure, field, rows, block_rates=(), block_jacobians=()):
         self.structure = structure
@@ -210,7 +210,8 @@ class FieldFlow:
             if singles:
                 values = self.rows(XT)
                 for i in singles:
-                    XT[i] = x0[i] + np.broadcast_to(values[i], (N,)) @ QT
+                    v = values[i]
+                    XT[i] = x0[i] + (v @ QT if getattr(v, "shape", None) == (N,) else float(v) * QT.sum(axis=0))
             for block in blocks:
                 if not self._block(XT, x0, QT, N, block):
                     return None
@@ -220,43 +221,32 @@ class FieldFlow:
         """Solve Y = x0_B + Q (scale g_B) for the block's coordinates at the nodes, in place in XT:
         Picard sweeps, which converge for any move (the integral operator is of Volterra type: the
         error after k sweeps is like (L |u| T)^k / k!), then Newton's method if they are slow."""
-        rates = self.block_rates[block]
-        if len(block) == 1:  # the common case (a trailer, a wheel), without the loops over a block
-            c = block[0]
-            row, y0 = XT[c], x0[c]  # row: a view into XT
-            value = rates(XT)[0]
-            Y = y0 + (value @ QT if np.ndim(value) else value * QT.sum(axis=0))
-            limit = 1e-15 * (1.0 + np.abs(Y).max())
-            for _ in range(PICARD_SWEEPS):
-                row[:] = Y
-                value = rates(XT)[0]
-                new = y0 + (value @ QT if np.ndim(value) else value * QT.sum(axis=0))
-                size = np.abs(new - Y).max()
-                Y = new
-                if size <= limit:
-                    row[:] = Y
-                    return True
-                if not size < np.inf:
-                    return False
-            return self._newton(XT, x0, QT, N, block, Y[None, :])
-        cols = list(block)
-        y0 = x0[cols][:, None]
-        G = np.empty((len(cols), N))
+        used, rates = self.block_rates[block]
+        args = [XT[i] for i in used]  # rows of XT (views): the levels below are final
+        own = [(used.index(c), a) for a, c in enumerate(block)]
+        y0 = x0[list(block)][:, None]
+        G = np.empty((len(block), N))
 
-        def integral():
-            for a, v in enumerate(rates(XT)):
+        def integral(Y):
+            for p, a in own:
+                args[p] = Y[a]
+            for a, v in enumerate(rates(*args)):
                 G[a] = v  # (broadcasts a constant)
-            return y0 + G @ QT
+            out = G @ QT
+            out += y0
+            return out
 
-        Y = integral()
-        limit = 1e-15 * (1.0 + np.abs(Y).max())
+        Y = integral(np.repeat(y0, N, axis=1))
+        limit = 2e-15 * (1.0 + np.abs(Y).max())
+        change = np.empty_like(Y)
         for _ in range(PICARD_SWEEPS):
-            XT[cols] = Y
-            new = integral()
-            size = np.abs(new - Y).max()
+            new = integral(Y)
+            np.subtract(new, Y, out=change)
+            np.abs(change, out=change)
             Y = new
+            size = change.max()
             if size <= limit:
-                XT[cols] = Y
+                XT[list(block)] = Y
                 return True
             if not size < np.inf:
                 return False
@@ -266,14 +256,14 @@ class FieldFlow:
         """Newton's method on the collocation equations of a block, from Y (d x nodes), in place."""
         cols = list(block)
         d = len(cols)
-        rates, jac = self.block_rates[block], self.block_jacobians[block]
+        (used, rates), jac = self.block_rates[block], self.block_jacobians[block]
         Q = QT.T  # scaled
         y0 = x0[cols][:, None]
         G = np.empty((d, N))
         eye = np.eye(N * d)
         for _ in range(NEWTON_STEPS):
             XT[cols] = Y
-            for a, v in enumerate(rates(XT)):
+            for a, v in enumerate(rates(*[XT[i] for i in used])):
                 G[a] = v
             residual = (Y - y0 - G @ QT).T  # (N, d)
             D = jac(XT.T).reshape(N, d, d)

@@ -17,7 +17,7 @@ from .cache import SymbolicCache
 from .flows import FieldFlow, flow_structure
 from ..spec import RobotSpec, load_spec
 
-__all__ = ["Stratum", "Robot", "load_robot", "build_robot", "compile_vector", "CONTACT_TOL"]
+__all__ = ["Stratum", "Robot", "load_robot", "build_robot", "compile_vector", "compile_rows", "CONTACT_TOL"]
 
 #: a contact touches when its expression is within this of 0
 CONTACT_TOL = 1e-9
@@ -61,6 +61,15 @@ def compile_vector(exprs, symbols, cse: bool = True):
     evaluate.many = many
     evaluate.rows = rows
     return evaluate
+
+
+def compile_rows(exprs, symbols):
+    """A function of one array per symbol (``f(*rows)``) giving a list with one array (or number)
+    per expression: the cheapest call, for the inner loops of :mod:`.flows`. Symbols are renamed
+    ``_a0, _a1, ...`` first, as in :func:`compile_vector`."""
+    dummies = [sympy.Symbol(f"_a{i}") for i in range(len(symbols))]
+    body = [sympy.sympify(e).xreplace(dict(zip(symbols, dummies))) for e in exprs]
+    return sympy.lambdify(dummies, body, modules="numpy", cse=True, dummify=False)
 
 
 @dataclass
@@ -152,7 +161,8 @@ class Robot:
         rates, jacobians = [], []
         for block in structure.blocks:
             rows = sympy.Matrix([g[i] for i in block])
-            rates.append(compile_vector(rows, self.x).rows)
+            used = tuple(i for i in range(self.n) if rows.has(self.x[i]))
+            rates.append((used, compile_rows(list(rows), [self.x[i] for i in used])))
             jacobians.append(compile_vector(rows.jacobian([self.x[i] for i in block]), self.x).many)
         return FieldFlow(structure, fn.many, fn.rows, rates, jacobians)
 

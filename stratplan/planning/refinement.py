@@ -27,6 +27,7 @@ import numpy as np
 
 from ..errors import PlanningError
 from ..replay import replay_moves
+from .aiming import correct_aim
 from .paths import PathPiece, ShiftedPath, StraightPath, arc_length
 
 __all__ = ["PassRecord", "Refinement", "Options", "CONTRACTION", "STRONG", "AIM_RATIO", "MIN_STEP",
@@ -37,9 +38,11 @@ CONTRACTION = 0.5
 #: a pass that contracts this well is iterated plainly from the reached state (the paper's way)
 STRONG = 0.1
 #: the aim is corrected only for passes that land within this many times their step of the target
-AIM_RATIO = 6.0
-#: Newton iterations of one aim correction
-AIM_ITERATIONS = 10
+AIM_RATIO = 3.0
+#: ... or this many, before any Jacobian is known (the first costs a pass per coordinate)
+AIM_FIRST = 3.0
+#: a step's chord is at least this fraction of its arc (closed and winding paths are cut up)
+CHORD = 0.5
 #: an intermediate point is aimed at until the pass lands within this fraction of its step
 LAND = 0.05
 #: the trust radius may not fall below this fraction of the path's length (or 1e-9)
@@ -104,6 +107,7 @@ class Refinement:
         self.moves, self.passes, self.trials = [], [], 0
         self.started = time.perf_counter()
         self.samples = 8 if (options.limits or robot.contacts or options.tube is not None) else 0
+        self._sampling = {}
         self.jacobian = None
         self.correction = None  # (aim - target, step length) of the last corrected pass
         self.stop = None
@@ -129,7 +133,8 @@ class Refinement:
         moves = self.new_moves(step, segment, iteration)
         tr = time.perf_counter()
         try:
-            rep = replay_moves(self.robot, x, moves, self.samples, check_contacts=True)
+            rep = replay_moves(self.robot, x, moves, self.samples, check_contacts=True,
+                               samples_for=self._samples_for if self.samples else None)
         except PlanningError as exc:
             self.seconds["replay"] += time.perf_counter() - tr
             return Attempt(step, x, np.inf, f"replay: {exc.message}", moves)
@@ -146,68 +151,52 @@ class Refinement:
                 failure = f"tube: {dev:.3g} from the path (tube {self.opt.tube.radius:.3g})"
         return Attempt(step, rep.final, error, failure, moves)
 
+    def _samples_for(self, stratum, j) -> int:
+        """Samples a move needs for the checks: none when it moves no limited coordinate and no
+        coordinate of a contact, or moves them in a straight line that the contacts are affine along
+        (the limits are a box: a straight move stays inside when its ends do); else 8."""
+        key = (stratum.name, j)
+        if key not in self._sampling:
+            self._sampling[key] = self._needs_samples(stratum, j)
+        return self._sampling[key]
+
+    def _needs_samples(self, stratum, j) -> int:
+        if self.opt.tube is not None:
+            return self.samples
+        robot = self.robot
+        moving = {i for i, gi in enumerate(stratum.fields[j]) if gi != 0}
+        flow = stratum.flows[j]
+        straight = flow is not None and flow.structure.depth == 0 and not flow.structure.blocks
+        limited = {robot.state.index(k) for k in self.opt.limits}
+        if moving & limited and not straight:
+            return self.samples
+        for expr in robot.contacts.values():
+            used = {i for i in moving if expr.has(robot.x[i])}
+            if used and not (straight and all(expr.diff(robot.x[a], robot.x[b]) == 0 for a in used for b in used)):
+                return self.samples
+        return 0
+
     def _window(self, segment):
         n = self.segments
         return (segment - 1.5) / n, (segment + 0.5) / n
 
     def aim(self, x, gamma, target, want, first: Attempt, segment, iteration, a0=None) -> Attempt | None:
-        """Newton's method on the aim: passes along gamma with its end moved to a (from ``a0``, where
-        ``first`` ended), until the replay ends within ``want`` of the target; None when it does not
-        get there (or stops making progress)."""
-        a, best = np.array(target if a0 is None else a0, float), first
-        F = first.final - target
-        start = float(np.linalg.norm(F))
-        scale = max(float(np.linalg.norm(target - x)), 1e-3)
-        J, fresh = self.jacobian, False
-
+        """Correct the aim of a pass along gamma from x (:func:`.aiming.correct_aim`); the Jacobian
+        and the correction found are kept for the next steps."""
         def run(aim):
             return self.attempt(x, ShiftedPath(gamma, x, aim), target, segment, iteration)
 
-        def finite_differences(at, F_at):
-            h = 1e-6 * scale
-            cols = []
-            for i in range(len(at)):
-                probe = at.copy()
-                probe[i] += h
-                cols.append((run(probe).final - target - F_at) / h)
-            return np.array(cols).T
-
-        for k in range(AIM_ITERATIONS):
-            if k == 3 and np.linalg.norm(F) > 0.5 * start:
-                return None  # not converging: a shorter step is cheaper
-            if J is None:
-                J, fresh = finite_differences(a, F), True
-                if not np.all(np.isfinite(J)):
-                    return None
-            d = np.linalg.lstsq(J, -F, rcond=1e-10)[0]
-            cap = 2.0 * scale + float(np.linalg.norm(F))
-            if np.linalg.norm(d) > cap:
-                d *= cap / np.linalg.norm(d)
-            for lam in (1.0, 0.5, 0.25):
-                trial = run(a + lam * d)
-                F_new = trial.final - target
-                if trial.failure is None and np.linalg.norm(F_new) < (1 - 1e-4 * lam) * np.linalg.norm(F):
-                    break
-                if trial.failure is not None and not trial.failure.startswith("tube"):
-                    return None  # the correction runs into a limit (or a singularity): shorten the step
-            else:
-                if fresh:
-                    return best if best.failure is None and best.error <= want else None
-                J = None  # a stale Jacobian: differences again
-                continue
-            s = lam * d
-            J = J + np.outer((F_new - F) - J @ s, s) / float(s @ s)
-            fresh = False
-            a, F, best = a + s, F_new, trial
-            if best.error <= want:
-                self.jacobian = J
-                self.correction = (a - target, float(np.linalg.norm(target - x)))
-                return best
-        return best if best.failure is None and best.error <= want else None
+        found = correct_aim(run, target, float(np.linalg.norm(target - x)), first, want, a0, self.jacobian)
+        if found is None:
+            return None
+        best, self.jacobian, aim = found
+        self.correction = (aim - target, float(np.linalg.norm(target - x)))
+        return best
 
     # ---- keeping ---------------------------------------------------------------------------------
     def keep(self, att: Attempt, target, segment, iteration, aimed, step_length):
         self.moves.extend(att.moves)
+        self.x = att.final.copy()
         self.passes.append(PassRecord(segment, iteration, np.array(target, float), att.final.copy(), att.error,
                                       len(att.moves), True, "", aimed, step_length))
         if len(self.moves) > self.opt.max_moves:
@@ -222,6 +211,7 @@ class Refinement:
     def run(self, x, segments: int, progress=None):
         """Plan every segment from x; returns the state reached and whether every segment reached tol."""
         self.segments = segments
+        self.x = np.array(x, float)
         converged = True
         try:
             for seg in range(1, segments + 1):
@@ -232,7 +222,7 @@ class Refinement:
                     progress(seg, segments)
         except _Stop as stop:
             self.stop = {"reason": stop.reason, "hint": stop.hint}
-            converged = False
+            return self.x, False
         return x, converged
 
     def _fixed_segment(self, x, seg):
@@ -259,25 +249,32 @@ class Refinement:
         return x, err <= self.opt.tol
 
     def _adaptive_segment(self, x, seg):
+        """Walk segment ``seg`` from x in steps along its arc (the trust region), then refine at its
+        end; returns (state, whether the segment's end was reached within tol)."""
         n = self.segments
         target_end = self.path.point(seg / n)
-        leg = PathPiece(self.path, (seg - 1) / n, seg / n, x)
+        base, t_a, t_b = self.path, (seg - 1) / n, seg / n  # the leg: base on [t_a, t_b], from x
         traversed, refinements, reasons = False, 0, []
         radius = getattr(self, "radius", np.inf)
         while True:
             err_end = float(np.linalg.norm(x - target_end))
+            leg = PathPiece(base, t_a, t_b, x)
             length = arc_length(leg)
             if length <= 1e-15 * (1 + np.abs(target_end).max()):
                 traversed = True
             if traversed and (err_end <= self.opt.tol or refinements >= self.opt.iterations):
                 self.radius = radius
                 return x, err_end <= self.opt.tol
-            f = 1.0 if radius >= length else radius / length
-            target = leg.point(f) if f < 1 else target_end
-            sub = leg if f == 1 else PathPiece(leg, 0.0, f, x)
-            e0 = float(np.linalg.norm(x - target))
+            f = self._fraction(base, t_a, t_b, x, radius, length)
             final = f == 1.0
-            step = f * length
+            t_f = t_b if final else t_a + f * (t_b - t_a)
+            sub = leg if final else PathPiece(base, t_a, t_f, x)
+            step = arc_length(sub)
+            if step > 1.5 * radius:  # off the path by more than the radius: a point on the way back to it
+                lam = radius / step
+                sub, final, step = PathPiece(sub, 0.0, lam, x), False, radius
+            target = sub.point(1.0) if not final else target_end
+            e0 = float(np.linalg.norm(x - target))
             it = refinements + 1
             a0 = self._warm_aim(target, e0)
             att = self.attempt(x, sub if a0 is None else ShiftedPath(sub, x, a0), target, seg, it)
@@ -286,7 +283,8 @@ class Refinement:
             kept, aimed = None, False
             if strong or (good and not final):
                 kept, aimed = att, a0 is not None
-            elif (att.failure is None or att.failure.startswith("tube")) and att.error <= AIM_RATIO * max(e0, step):
+            elif (att.failure is None or att.failure.startswith("tube")) and \
+                    att.error <= (AIM_RATIO if self.jacobian is not None else AIM_FIRST) * max(e0, step):
                 want = self.opt.tol if final else max(LAND * e0, self.opt.tol)
                 corrected = self.aim(x, sub, target, want, att, seg, it, a0)
                 if corrected is not None:
@@ -304,14 +302,44 @@ class Refinement:
                 continue
             self.keep(kept, target, seg, it, aimed, step)
             x = kept.final
-            if f < 1 and not aimed:
+            if not final:
+                self._check_pace(seg, step, len(kept.moves), arc_length(PathPiece(base, t_f, t_b, x)), reasons)
+            if not final and not aimed:
                 radius = 2 * step
             if final:
                 traversed = True
                 refinements += 1
-                leg = StraightPath(x, target_end)
-            else:
-                leg = PathPiece(leg, f, 1.0, x)
+                base, t_a, t_b = StraightPath(x, target_end), 0.0, 1.0
+            elif np.array_equal(target, base.point(t_f)):  # the path's point at t_f was aimed at
+                t_a = t_f
+
+    @staticmethod
+    def _fraction(base, t_a, t_b, x, radius, length) -> float:
+        """The part of the leg to aim at: at most the trust radius along its arc, and no more than
+        keeps the step's chord at least :data:`CHORD` of its arc (a step that loops back to where it
+        began would have nothing to aim at)."""
+        f = 1.0 if radius >= length else radius / length
+        while f > 1e-9:
+            piece = PathPiece(base, t_a, t_a + f * (t_b - t_a), x)
+            chord = float(np.linalg.norm(piece.point(1.0) - x))
+            if chord >= CHORD * arc_length(piece, samples=33):
+                break
+            f /= 2
+        return f
+
+    def _check_pace(self, seg, step, moves, left_on_leg, reasons):
+        """Stop early, and say so, when the steps have become so short that the rest of the path would
+        take more moves than the budget allows (a limit that blocks, a near-singular point)."""
+        self.steps = getattr(self, "steps", 0) + 1
+        if self.steps < 20 or step <= 0:
+            return
+        left = left_on_leg + self.length * (self.segments - seg) / self.segments
+        projected = len(self.moves) + left / step * max(moves, 1)
+        if projected > self.opt.max_moves:
+            why = f"; the steps are cut short by: {reasons[-1]}" if reasons else ""
+            raise _Stop(f"at this pace (steps of {step:.2g} along the path, {moves} moves each) the plan would "
+                        f"need about {projected:.3g} moves, more than the budget of {self.opt.max_moves}{why}",
+                        self._hint(reasons) if reasons else "raise --max-moves, or give a nearer goal")
 
     def _warm_aim(self, target, e0):
         """The aim of the last corrected pass, carried over (scaled by the step): consecutive steps

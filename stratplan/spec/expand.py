@@ -38,6 +38,8 @@ def expand_spec(spec: RobotSpec) -> str:
     if spec.contacts:
         doc["contacts"] = {k: _value(v) for k, v in spec.contacts.items()}
     doc["order"] = spec.order
+    if spec.limits:
+        doc["limits"] = {k: [None if b is None else _value(b) for b in v] for k, v in spec.limits.items()}
     doc["inputs"] = list(spec.inputs)
     strata = []
     if spec.template is not None:
@@ -63,7 +65,7 @@ def expand_spec(spec: RobotSpec) -> str:
                 values = getattr(task, key)
                 if values:
                     entry[key] = {k: _value(v) for k, v in values.items()}
-            for key in ("segments", "order", "iterations", "tol"):
+            for key in ("segments", "fixed_segments", "order", "iterations", "tol", "tube"):
                 if getattr(task, key) is not None:
                     entry[key] = getattr(task, key)
             tasks[name] = entry

@@ -1,0 +1,76 @@
+"""Aim correction: Newton's method on the map from the point a pass aims at to the state its replay
+reaches. The Lafferriere-Sussmann pass is exact for nilpotent systems; for the others it lands off
+its target by an error that is a smooth function of the aim, so solving reached(a) = target for the
+aim a (a pass from the same state, planned toward a moved end point) turns a pass that lands nearby
+into one that lands on the target, quadratically once close.
+
+The Jacobian is found by finite differences (a pass per coordinate), then updated by Broyden's rule
+from every step, and passed on to the next correction, which starts from it.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["correct_aim", "AIM_ITERATIONS", "AIM_PATIENCE", "LINE_SEARCH"]
+
+#: Newton iterations of one aim correction
+AIM_ITERATIONS = 10
+#: a correction gives up when it has not halved the error after this many iterations
+AIM_PATIENCE = 2
+#: the step lengths of its line search
+LINE_SEARCH = (1.0, 0.5, 0.25)
+
+
+def correct_aim(run, target, step: float, first, want: float, a0=None, jacobian=None):
+    """Aims a (from ``a0``, or the target) until ``run(a)`` (a replayed pass: ``.final``, ``.error``
+    to the target, ``.failure``) ends within ``want`` of the target. ``first`` is ``run(a0)``,
+    ``jacobian`` an estimate of d reached / d aim to start from. Returns (that pass, the Jacobian,
+    the aim) or None when it does not get there, stops making progress, or runs into a limit."""
+    a, best = np.array(target if a0 is None else a0, float), first
+    F = first.final - target
+    start = float(np.linalg.norm(F))
+    scale = max(step, 1e-3)
+    J, fresh = jacobian, False
+
+    def finite_differences(at, F_at):
+        h = 1e-6 * scale
+        cols = []
+        for i in range(len(at)):
+            probe = at.copy()
+            probe[i] += h
+            cols.append((run(probe).final - target - F_at) / h)
+        return np.array(cols).T
+
+    def result():
+        return (best, J, a) if best.failure is None and best.error <= want else None
+
+    for k in range(AIM_ITERATIONS):
+        if k == AIM_PATIENCE and np.linalg.norm(F) > 0.5 * start:
+            return None  # not converging: a shorter step is cheaper
+        if J is None:
+            J, fresh = finite_differences(a, F), True
+            if not np.all(np.isfinite(J)):
+                return None
+        d = np.linalg.lstsq(J, -F, rcond=1e-10)[0]
+        cap = 2.0 * scale + float(np.linalg.norm(F))
+        if np.linalg.norm(d) > cap:
+            d *= cap / np.linalg.norm(d)
+        for lam in LINE_SEARCH:
+            trial = run(a + lam * d)
+            F_new = trial.final - target
+            if trial.failure is None and np.linalg.norm(F_new) < (1 - 1e-4 * lam) * np.linalg.norm(F):
+                break
+            if trial.failure is not None and not trial.failure.startswith("tube"):
+                return None  # the correction runs into a limit (or a singularity): shorten the step
+        else:
+            if fresh:
+                return result()
+            J = None  # a stale Jacobian: differences again
+            continue
+        s = lam * d
+        J = J + np.outer((F_new - F) - J @ s, s) / float(s @ s)
+        fresh = False
+        a, F, best = a + s, F_new, trial
+        if best.error <= want:
+            return best, J, a
+    return result()

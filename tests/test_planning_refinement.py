@@ -1,0 +1,226 @@
+"""The iteration around the method (planning.refinement): passes kept only when they help, aim
+correction, adaptive segments, limits, tubes, budgets and an honest end. Every plan is replayed by
+tests/independent_replay.py from the start the test asked for and judged against the goal it asked for."""
+import csv
+import io
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from conftest import assert_replays, replayed_error, requested
+from independent_replay import replay_controls
+from stratplan import load_robot, plan, write_outputs
+from stratplan.model import build_robot
+from stratplan.spec import parse_spec
+
+ROOT = Path(__file__).resolve().parents[1]
+ROBOTS = ROOT / "robots"
+#: the issue's robot, word for word: no limits, nothing but the goal
+TRAILER = """name: car_trailer
+parameters: {L: 1, d: 1}
+state: [x, y, theta, phi, theta1]
+order: 4
+strata:
+  - name: smooth
+    fields:
+      drive: [cos(theta), sin(theta), tan(phi)/L, 0, sin(theta - theta1)/d]
+      steer: [0, 0, 0, 1, 0]
+tasks:
+  sideways: {goal: {y: 0.5}}
+"""
+
+
+def cli(*args):
+    return subprocess.run([sys.executable, "-m", "stratplan.cli.main", *map(str, args)], capture_output=True,
+                          text=True, cwd=ROOT, timeout=600)
+
+
+def dense_replay(out, robot_path, samples=16, **request):
+    """The independent replay of controls.csv, sampled inside every move: (final, states)."""
+    states = []
+    x0, _ = requested(robot_path, **request)
+    final, _ = replay_controls((out / "controls.csv").read_text(), Path(robot_path).read_text(), x0,
+                               samples=samples, dense=states)
+    return final, np.array(states)
+
+
+@pytest.fixture(scope="module")
+def trailer_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("trailer") / "car_trailer.yaml"
+    path.write_text(TRAILER)
+    return path
+
+
+def test_the_trailer_reaches_the_sideways_goal_with_the_defaults(tmp_path, trailer_file):
+    p = cli("plan", trailer_file, "--task", "sideways", "--tol", "1e-9", "--out", tmp_path, "--no-plots")
+    assert p.returncode == 0, p.stdout + p.stderr
+    final, err, summary = replayed_error(tmp_path, trailer_file, task="sideways")
+    assert err < 1e-9 and summary["converged"]
+    assert np.allclose(final, list(summary["final_state"].values()), atol=1e-9)
+    kept, thrown = summary["passes"], summary["rejected_passes"]
+    assert len(thrown) >= 1 and all(r["reason"] for r in thrown)  # the full step was tried and refused
+    assert sum(p["moves"] for p in kept) == summary["moves"]  # no rejected pass left a move behind
+    assert summary["trial_passes"] > len(kept)
+
+
+def test_each_kept_pass_contracts_toward_its_target(tmp_path):
+    """The replay, cut at the ends of the kept passes, must be where each pass says it ended, each at
+    most half as far from its target as the pass before it began (or within tol)."""
+    robot = load_robot(ROBOTS / "unicycle.yaml")
+    result = plan(robot, goal={"y": 6}, tol=1e-9)
+    assert result.converged and result.rejected and len(result.passes) > 3
+    write_outputs(result, tmp_path, plots=False)
+    rows = (tmp_path / "controls.csv").read_text().splitlines()
+    x = requested(ROBOTS / "unicycle.yaml", goal={"y": 6})[0]
+    used = 0
+    for p in result.passes:
+        text = "\n".join([rows[0]] + rows[1 + used:1 + used + p.moves]) + "\n"
+        reached, _ = replay_controls(text, (ROBOTS / "unicycle.yaml").read_text(), x)
+        np.testing.assert_allclose(reached, p.reached, atol=1e-9)
+        before = float(np.linalg.norm(x - p.target))
+        after = float(np.linalg.norm(reached - p.target))
+        assert after <= max(0.5 * before, 1e-9) + 1e-12, (before, after)
+        x, used = reached, used + p.moves
+    assert used == len(result.moves)
+
+
+@pytest.mark.parametrize("goal", [{"y": 2}, {"theta": "pi", "theta1": "pi"}])
+def test_the_library_trailer_stays_inside_its_steering_limit(tmp_path, goal):
+    path = ROBOTS / "car_trailer.yaml"
+    result = plan(load_robot(path), goal=goal, tol=1e-9)
+    assert result.converged
+    write_outputs(result, tmp_path, plots=False)
+    final, states = dense_replay(tmp_path, path, goal=goal)
+    _, want = requested(path, goal=goal)
+    assert np.linalg.norm(final - want) < 1e-9
+    assert np.abs(states[:, 3]).max() <= 1.2 + 1e-9  # phi, at 16 instants inside every move
+
+
+def test_a_limit_that_blocks_ends_honestly(tmp_path):
+    p = cli("plan", "robots/unicycle.yaml", "--goal", "y=1", "--limit", "theta=-0.001:0.001", "--tol", "1e-9",
+            "--out", tmp_path, "--no-plots")
+    assert p.returncode == 1, p.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["converged"] is False and "limit" in summary["stopped"]["reason"]
+    assert "widen it" in summary["stopped"]["hint"] and "limit" in p.stdout
+    final, states = dense_replay(tmp_path, ROBOTS / "unicycle.yaml", goal={"y": 1})
+    np.testing.assert_allclose(final, list(summary["final_state"].values()), atol=1e-9)  # the best plan written
+    assert np.abs(states[:, 2]).max() <= 0.001 + 1e-9
+    assert np.linalg.norm(final - [0, 1, 0]) <= 1.0 + 1e-12  # never worse than standing still
+
+
+def test_inputs_outside_the_limits_or_below_the_ground_are_refused(tmp_path):
+    p = cli("plan", "robots/car_trailer.yaml", "--goal", "phi=1.3", "--out", tmp_path / "a")
+    assert p.returncode == 2 and "outside its limits" in p.stderr and "phi" in p.stderr
+    p = cli("plan", "robots/hexapod.yaml", "--start", "h1=-0.1", "--goal", "x=1", "--out", tmp_path / "b")
+    assert p.returncode == 2 and "contact A" in p.stderr and "below the ground" in p.stderr
+    p = cli("plan", "robots/unicycle.yaml", "--path", "theta=2*sin(pi*t)", "--limit", "theta=-1:1", "--out", tmp_path / "c")
+    assert p.returncode == 2 and "the path leaves the limits" in p.stderr
+    p = cli("plan", "robots/unicycle.yaml", "--goal", "y=1", "--limit", "theta=1:-1", "--out", tmp_path / "d")
+    assert p.returncode == 2 and "must be below" in p.stderr
+    assert not any((tmp_path / k).exists() for k in "abcd")
+
+
+def test_a_closed_path_in_one_segment_is_followed(tmp_path):
+    path = {"x": "cos(2*pi*t) - 1", "y": "0.5*sin(2*pi*t)"}
+    hexapod = ROBOTS / "hexapod.yaml"
+    result = plan(load_robot(hexapod), path=path)
+    assert result.converged and len(result.moves) > 20  # standing still is not following
+    assert assert_replays(result, hexapod, path=path) < 1e-6
+    write_outputs(result, tmp_path, plots=False)
+    _, states = dense_replay(tmp_path, hexapod, samples=8, path=path)
+    assert result.tube == pytest.approx(0.5)  # the default: a quarter of the extent (2)
+    assert states[:, 0].min() < -2 + result.tube  # it went round: x = -2 is the far side of the ellipse
+    assert _deviation(states[:, :2], path) <= result.tube + 1e-9
+
+
+def _deviation(xy, path, count=20001):
+    t = np.linspace(0, 1, count)
+    ref = np.column_stack([np.cos(2 * np.pi * t) - 1, 0.5 * np.sin(2 * np.pi * t)])
+    return max(np.sqrt(((ref - p) ** 2).sum(axis=1)).min() for p in xy)
+
+
+def test_a_tube_adds_segments_until_it_holds(tmp_path):
+    path = {"x": "cos(2*pi*t) - 1", "y": "0.5*sin(2*pi*t)"}
+    hexapod = ROBOTS / "hexapod.yaml"
+    loose = plan(load_robot(hexapod), path=path, segments=8)
+    tight = plan(load_robot(hexapod), path=path, segments=8, tube=0.15)
+    assert loose.max_path_deviation() > 0.15 and tight.converged
+    assert len(tight.passes) > len(loose.passes)
+    write_outputs(tight, tmp_path, plots=False)
+    final, states = dense_replay(tmp_path, hexapod, samples=8, path=path)
+    assert _deviation(states[:, :2], path) <= 0.15 + 1e-3  # independently measured, finer than the planner samples
+    assert tight.max_path_deviation() <= 0.15 + 1e-9
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["tube"] == 0.15 and summary["max_path_deviation"] <= 0.15 + 1e-9
+
+
+@pytest.mark.parametrize("robot, goal, option, value, reason", [
+    ("unicycle", {"y": 50}, "--max-moves", "40", "moves"),
+    ("car_trailer", {"theta": "pi", "theta1": "pi"}, "--time-limit", "0.3", "time limit")])
+def test_budgets_end_with_the_best_plan(tmp_path, robot, goal, option, value, reason):
+    path = ROBOTS / f"{robot}.yaml"
+    p = cli("plan", path, "--goal", ",".join(f"{k}={v}" for k, v in goal.items()), option, value, "--out", tmp_path,
+            "--no-plots")
+    assert p.returncode == 1 and reason in p.stdout
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    final, err, _ = replayed_error(tmp_path, path, goal=goal)
+    np.testing.assert_allclose(final, list(summary["final_state"].values()), atol=1e-9)
+    start_err = float(np.linalg.norm(np.subtract(*requested(path, goal=goal))))
+    assert err == pytest.approx(summary["error"], abs=1e-9) and err < start_err  # some progress, and it is kept
+    assert reason in summary["stopped"]["reason"] and summary["stopped"]["hint"]
+
+
+def test_fixed_segments_keep_the_papers_scheme():
+    """ERRATA: four segments, one pass each, 1.4e-3; the default planner goes further."""
+    hexapod = ROBOTS / "hexapod.yaml"
+    robot = load_robot(hexapod)
+    fixed = plan(robot, goal={"x": 1, "y": 1}, segments=4, iterations=1, fixed_segments=True)
+    assert [p.segment for p in fixed.passes] == [1, 2, 3, 4] and not fixed.rejected
+    assert assert_replays(fixed, hexapod, goal={"x": 1, "y": 1}) == pytest.approx(1.4e-3, rel=0.05)
+    adaptive = plan(robot, goal={"x": 1, "y": 1}, segments=4, tol=1e-9)
+    assert adaptive.converged and assert_replays(adaptive, hexapod, goal={"x": 1, "y": 1}) < 1e-9
+
+
+def test_far_goals_converge():
+    for name, goal in [("unicycle", {"y": 50}), ("hexapod", {"x": 50}), ("car", {"y": 2})]:
+        path = ROBOTS / f"{name}.yaml"
+        result = plan(load_robot(path), goal=goal, tol=1e-9)
+        assert result.converged and assert_replays(result, path, goal=goal) < 1e-9, name
+
+
+BOX = st.fixed_dictionaries({"x": st.floats(-1.5, 1.5), "y": st.floats(-1.5, 1.5), "theta": st.floats(-3, 3)})
+
+
+@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(goal=BOX, robot=st.sampled_from(["car", "car_trailer"]), trailer=st.floats(-1, 1))
+def test_random_goals_converge_or_end_honestly(tmp_path_factory, goal, robot, trailer):
+    path = ROBOTS / f"{robot}.yaml"
+    if robot == "car_trailer":
+        goal = {**goal, "theta1": goal["theta"] + trailer}
+    out = tmp_path_factory.mktemp("goal")
+    p = cli("plan", path, "--goal", ",".join(f"{k}={v!r}" for k, v in goal.items()), "--tol", "1e-9",
+            "--out", out, "--no-plots", "--quiet")
+    assert p.returncode in (0, 1), p.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    final, err, _ = replayed_error(out, path, goal=goal)
+    np.testing.assert_allclose(final, list(summary["final_state"].values()), atol=1e-8)
+    if p.returncode == 0:
+        assert err < 1e-9
+    else:
+        assert summary["stopped"]["reason"] and "not converged" in p.stderr
+
+
+def test_rank_loss_along_the_way_is_a_rejection_not_a_crash():
+    """A field that loses rank on a line the straight path does not cross, but a long step's moves do:
+    the planner shortens the step instead of failing."""
+    text = ("name: ridge\nstate: [x, y, z]\nstrata:\n  - name: s\n    fields:\n"
+            "      a: [1, 0, 0]\n      b: [0, 1, 'x**2']\n")
+    robot = build_robot(parse_spec(text, "ridge.yaml"))
+    result = plan(robot, start={"x": 0.3}, goal={"x": 0.3, "z": 0.5}, tol=1e-9)
+    assert result.converged and result.error < 1e-9
