@@ -4,24 +4,27 @@ and the measures (final error, effort, moves).
 Controls are *pieces*: (stratum, duration, u_start, u_end) with the input vector over that stratum's
 inputs varying linearly from u_start to u_end (constant when equal: stratplan's moves and CasADi's
 grid intervals; linear: python-control's interpolated inputs). :func:`replay` integrates them with
-DOP853 at rtol 1e-12, atol 1e-13 on x' = G_S(x) u(t), with the stratum's fields compiled from the
-robot file, and reports how far the contacts of each piece's stratum are from the ground when it
-begins. It shares no code with the planner.
+the test suite's independent replay (``tests/independent_replay.py``: the robot file's fields read
+with its own evaluator, DOP853 at rtol 1e-13, atol 1e-14) and reports how far the contacts of each
+piece's stratum are from the ground when it begins. It shares no code with the planner: the
+planner's model gives only the names of each stratum's inputs.
 """
 from __future__ import annotations
 
 import statistics
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ROOT / "robots"
+sys.path.insert(0, str(ROOT / "tests"))
 
-RTOL, ATOL = 1e-12, 1e-13
+from independent_replay import replay_pieces  # noqa: E402
+
 
 
 @dataclass(frozen=True)
@@ -29,16 +32,23 @@ class Task:
     name: str
     robot: str  # file under robots/
     task: str  # task of that file
-    smooth: bool  # one stratum: python-control takes part too
+    smooth: bool  # one stratum: python-control takes part too, and the peers get a fixed horizon
     quick: bool = True  # part of --quick
-    bounds: tuple = ()  # ((state, low, high), ...): limits the peers get (stratplan has none)
+    bounds: tuple = ()  # ((state, low, high), ...): limits the peers get (stratplan: those of the robot file)
+    speedup: float = 5.0  # the target: stratplan this many times faster than each peer row
+    horizon: float = 10.0  # smooth tasks: the peers' time horizon (stratified: stratplan's schedule)
 
+
+#: a steering limit: IPOPT wanders into tan(phi) -> infinity and fails without one, as a user would find
+STEERING = (("phi", -1.2, 1.2),)
 
 TASKS = [
     Task("unicycle-parallel-park", "unicycle.yaml", "parallel_park", True),
-    # without a steering limit IPOPT wanders into tan(phi) -> infinity and fails, as a user would find
-    Task("car-sideways", "car.yaml", "sideways", True, bounds=(("phi", -1.2, 1.2),)),
+    Task("car-sideways", "car.yaml", "sideways", True, bounds=STEERING),
     Task("chained5-reach", "chained5.yaml", "reach", True),
+    Task("trailer-sideways", "car_trailer.yaml", "sideways", True, bounds=STEERING, speedup=10.0),
+    Task("trailer-far-sideways", "car_trailer.yaml", "far_sideways", True, bounds=STEERING, speedup=10.0),
+    Task("trailer-turn-round", "car_trailer.yaml", "turn_round", True, bounds=STEERING, speedup=10.0),
     Task("hexapod-straight", "hexapod.yaml", "straight", False),
     Task("hexapod-ellipse", "hexapod.yaml", "ellipse", False),
     Task("quadruped-forward", "quadruped.yaml", "forward", False),
@@ -66,24 +76,14 @@ def pieces_from_moves(robot, moves):
 
 
 def replay(robot, x0, pieces):
-    """(final state, largest contact value at the start of a piece on its stratum)."""
-    x = np.array(x0, dtype=float)
-    worst_contact = 0.0
+    """(final state, largest contact value at the start of a piece on its stratum), by the
+    independent replay of the robot file."""
+    named = []
     for p in pieces:
-        s = robot.stratum(p.stratum)
-        if s.contacts:
-            values = robot.contact_values(x)
-            worst_contact = max(worst_contact, max(abs(values[c]) for c in s.contacts))
-        if p.duration <= 0:
-            continue
-        du = (p.u1 - p.u0) / p.duration
-
-        def rhs(t, y, s=s, p=p, du=du):
-            return s.field_matrix(y) @ (p.u0 + du * t)
-
-        sol = solve_ivp(rhs, (0.0, p.duration), x, method="DOP853", rtol=RTOL, atol=ATOL)
-        x = sol.y[:, -1] if sol.success else np.full_like(x, np.nan)
-    return x, worst_contact
+        inputs = robot.stratum(p.stratum).inputs
+        named.append((p.stratum, p.duration, dict(zip(inputs, map(float, p.u0))), dict(zip(inputs, map(float, p.u1)))))
+    params = {k: float(v) for k, v in robot.parameters.items()}
+    return replay_pieces(Path(robot.source).read_text(), x0, named, params)
 
 
 def effort(pieces) -> float:
@@ -125,7 +125,8 @@ def measure_plan(robot, repeats: int, **kw):
     final, contact = replay(robot, result.problem.start, pieces)
     measures = {"plan_seconds": seconds, "prep_seconds": max(0.0, first - seconds),
                 "final_error": float(np.linalg.norm(final - result.problem.goal)), "moves": len(pieces),
-                "passes": result.iterations}
+                "passes": result.iterations, "converged": bool(result.converged),
+                "trial_passes": getattr(result, "trials", 0)}
     return measures, result, pieces, contact
 
 

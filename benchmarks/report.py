@@ -106,11 +106,21 @@ def write(results, path: Path):
     L.append("## Verdict\n")
     missed = ", ".join("{} vs {} ({})".format(v["task"], v["peer"], v["grid"]) for v in verdicts if not v["met"])
     L.append(f"- Against every peer row (each task, each grid): stratplan at least {tg['speedup']:g} times faster "
+             "(10 times on the trailer tasks) "
              f"and with a replayed final error no larger: **{len(met_all)} of {len(verdicts)} rows met**"
              + (f"; not met: {missed}" if missed else "") + ".")
     if failed:
         listing = "; ".join("{} {}: {}".format(r["task"], r["method"], r.get("status")) for r in failed)
         L.append(f"- Peer runs that failed or are missing (counted as met when stratplan reached its goal): {listing}.")
+    far = results.get("far_goals", [])
+    if far:
+        from scaling import FAR_GOAL_SECONDS, FAR_GOAL_TOL
+
+        ok = [r for r in far if r["converged"] and r["final_error"] <= FAR_GOAL_TOL and r["plan_seconds"] < FAR_GOAL_SECONDS]
+        slow = ", ".join(f"{r['case']} ({r['plan_seconds']:.2f} s)" for r in far if r not in ok)
+        L.append(f"- Far goals with nothing but the goal (the table below): **{len(ok)} of {len(far)}** reached "
+                 f"{FAR_GOAL_TOL:g}, replayed independently, in under {FAR_GOAL_SECONDS:g} s of planning"
+                 + (f"; not: {slow}" if slow else "") + ".")
     L.append(f"- Hexapod ellipse in 40 segments planned in **{fine['plan_seconds']:.3f} s** once loaded "
              f"(target {tg['ellipse_fine_seconds']} s), final error {_e(fine['final_error'])}, {fine['moves']} moves.")
     seg = results["studies"]["segments"]
@@ -125,6 +135,19 @@ def write(results, path: Path):
              "preparation: polynomial (fitted slopes of log time against log size).")
     L.append("- The symbolic preparation is cached on disk: the column *prep cached* is what a second run of the "
              "CLI pays (compiling the numeric functions, not cached), against *prep* for the first run.\n")
+
+    if far:
+        L.append("## Far goals with the defaults\n")
+        L.append("Only the goal is given (the trailer is the file a new user writes, with no limits); "
+                 "*plan s* is the median of three plans once the robot is loaded and prepared, *error* the "
+                 "independent replay's distance to the goal, *trial passes* every pass planned and replayed, "
+                 "kept or thrown away.\n")
+        L.append("| case | robot | plan s | error | converged | moves | kept passes | trial passes |")
+        L.append("|---|---|---:|---:|---|---:|---:|---:|")
+        for r in far:
+            L.append(f"| {r['case']} | {r['robot']} | {_s(r['plan_seconds'])} | {_e(r['final_error'])} | "
+                     f"{'yes' if r['converged'] else 'no'} | {r['moves']} | {r['passes']} | {r['trial_passes']} |")
+        L.append("")
 
     # ---- comparison --------------------------------------------------------------------------------
     L.append("## Shared tasks\n")

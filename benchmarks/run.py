@@ -40,10 +40,12 @@ REPLAY_FLOOR = 1e-12
 ELLIPSE_FINE_TARGET = 0.5
 
 SETTINGS = {
-    True: {"repeats": 9, "peer_repeats": 5, "casadi_grids": [1, 2], "control_grids": [10],
+    # casadi_grids: RK4 intervals per unit of time (smooth tasks: over their fixed horizon)
+    True: {"repeats": 9, "peer_repeats": 5, "casadi_grids": [1, 2], "smooth_grids": [4, 8], "control_grids": [10],
            "segments": [5, 10, 20, 40, 80], "orders": [2, 3, 4, 5], "inputs": [2, 3, 4, 5, 6],
            "groups": [2, 3, 4, 6, 8, 12, 16, 20]},
-    False: {"repeats": 15, "peer_repeats": 5, "casadi_grids": [1, 2, 4], "control_grids": [10, 20],
+    False: {"repeats": 15, "peer_repeats": 5, "casadi_grids": [1, 2, 4], "smooth_grids": [4, 8, 16],
+            "control_grids": [10, 20],
             "segments": [5, 10, 20, 40, 80, 160], "orders": [2, 3, 4, 5], "inputs": [2, 3, 4, 5, 6, 7, 8],
             "groups": [2, 3, 4, 5, 6, 8, 10, 12, 14, 16, 18, 20]},
 }
@@ -104,9 +106,10 @@ def comparison(settings, quick):
         sp, robot, result = stratplan_row(task, settings["repeats"])
         rows.append(sp)
         start, goal = result.problem.start, result.problem.goal
-        schedule = peers.mode_schedule(result)
+        # smooth tasks: one phase over a fixed horizon; stratified ones: stratplan's mode schedule
+        schedule = [(1, robot.strata[0].name, task.horizon)] if task.smooth else peers.mode_schedule(result)
         if peers.available("casadi"):
-            for r in settings["casadi_grids"]:
+            for r in settings["smooth_grids" if task.smooth else "casadi_grids"]:
                 log(f"{task.name}: casadi, {r} interval(s) per unit time")
                 phases = len(schedule)
                 grid = f"RK4, {r}/unit time, {phases} phase(s)"
@@ -121,7 +124,7 @@ def comparison(settings, quick):
                 for n in settings["control_grids"]:
                     log(f"{task.name}: python-control, {n} intervals")
                     rows.append(peer_row(task, "python-control", f"collocation, {n} intervals",
-                                         lambda n=n: peers.PythonControlPeer(robot, result.problem, sp["duration"], n,
+                                         lambda n=n: peers.PythonControlPeer(robot, result.problem, task.horizon, n,
                                                                             task.bounds),
                                          settings["peer_repeats"], robot, start, goal))
             else:
@@ -132,6 +135,7 @@ def comparison(settings, quick):
 def verdicts(rows):
     """Per peer row: stratplan's speed-up and whether the targets hold against it."""
     sp = {r["task"]: r for r in rows if r["method"] == "stratplan"}
+    target = {t.name: t.speedup for t in common.TASKS}
     out = []
     for r in rows:
         if r["method"] == "stratplan" or "plan_seconds" not in r:
@@ -147,7 +151,8 @@ def verdicts(rows):
         below = not (np.isfinite(peer_err) and peer_err < 1e-9) or s["final_error"] < 1e-9
         out.append({"task": r["task"], "peer": r["method"], "grid": r.get("grid", ""), "speedup": speedup,
                     "stratplan_error": s["final_error"], "peer_error": peer_err,
-                    "met": bool(speedup >= SPEEDUP_TARGET and as_exact and below)})
+                    "target": target.get(r["task"], SPEEDUP_TARGET),
+                    "met": bool(speedup >= target.get(r["task"], SPEEDUP_TARGET) and as_exact and below)})
     return out
 
 
@@ -188,6 +193,9 @@ def main(argv=None):
     log("targets: hexapod ellipse in 40 segments")
     fine = scaling._measure(load_robot(common.ROBOTS / "hexapod.yaml", cache=False), settings["repeats"],
                             task="ellipse_fine")
+    log("far goals with the defaults")
+    with tempfile.TemporaryDirectory() as folder:
+        far = scaling.far_goals_study(3, folder)
     log("scaling: segments")
     studies = {"segments": scaling.segments_study(settings["segments"], settings["repeats"])}
     log("scaling: order")
@@ -196,14 +204,16 @@ def main(argv=None):
     studies["inputs"] = scaling.inputs_study(settings["inputs"], settings["repeats"])
     log("scaling: leg groups")
     studies["groups"] = scaling.legs_study(settings["groups"], settings["repeats"])
-    results = {"rows": rows, "verdicts": verdicts(rows), "ellipse_fine": fine, "studies": studies,
+    results = {"rows": rows, "verdicts": verdicts(rows), "ellipse_fine": fine, "studies": studies, "far_goals": far,
                "machine": machine(), "quick": args.quick, "seconds": time.perf_counter() - started,
                "targets": {"speedup": SPEEDUP_TARGET, "ellipse_fine_seconds": ELLIPSE_FINE_TARGET, "tol": TOL,
                            "replay_floor": REPLAY_FLOOR}}
     report.write(results, Path(args.report))
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=2, default=float) + "\n")
-    met = all(v["met"] for v in results["verdicts"]) and fine["plan_seconds"] < ELLIPSE_FINE_TARGET
+    met = all(v["met"] for v in results["verdicts"]) and fine["plan_seconds"] < ELLIPSE_FINE_TARGET and all(
+        r["converged"] and r["final_error"] <= scaling.FAR_GOAL_TOL and r["plan_seconds"] < scaling.FAR_GOAL_SECONDS
+        for r in far)
     log(f"done in {results['seconds']:.0f} s; targets {'met' if met else 'NOT all met'}; report: {args.report}")
     return 0
 

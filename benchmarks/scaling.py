@@ -6,13 +6,12 @@ reported separately) and replays every plan with :func:`common.replay`.
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 
 from common import ROBOTS, measure_plan
 from stratplan import load_robot
-from stratplan.model import build_robot
-from stratplan.spec import parse_spec
 
 
 def _measure(robot, repeats, **kw):
@@ -30,7 +29,7 @@ def order_study(orders, repeats):
     robot = load_robot(ROBOTS / "hexapod.yaml", cache=False)
     rows = []
     for k in orders:
-        one = _measure(robot, repeats, task="straight", segments=1, order=k, iterations=1)
+        one = _measure(robot, repeats, task="straight", segments=1, order=k, iterations=1, fixed_segments=True)
         full = _measure(robot, repeats, task="straight", segments=1, order=k, tol=1e-10)
         rows.append({"order": k, **one, "iterated_seconds": full["plan_seconds"],
                      "iterated_error": full["final_error"], "iterated_moves": full["moves"]})
@@ -54,14 +53,20 @@ def free_step2_text(m: int) -> str:
 
 
 def _generated_study(key, sizes, text_of, repeats, **kw):
-    """Rows {key: size, states, ...} for robots generated from their text (load counted as prep)."""
+    """Rows {key: size, states, ...} for robots generated from their text (written to a file, which the
+    independent replay reads; the load counted as prep)."""
+    import tempfile
+
     rows = []
-    for size in sizes:
-        t = time.perf_counter()
-        robot = build_robot(parse_spec(text_of(size), f"generated_{key}{size}.yaml"))
-        load = time.perf_counter() - t
-        r = _measure(robot, repeats, **kw)
-        rows.append({key: size, "states": robot.n, **r, "prep_seconds": r["prep_seconds"] + load})
+    with tempfile.TemporaryDirectory() as folder:
+        for size in sizes:
+            path = Path(folder) / f"generated_{key}{size}.yaml"
+            path.write_text(text_of(size))
+            t = time.perf_counter()
+            robot = load_robot(path, cache=False)
+            load = time.perf_counter() - t
+            r = _measure(robot, repeats, **kw)
+            rows.append({key: size, "states": robot.n, **r, "prep_seconds": r["prep_seconds"] + load})
     return rows
 
 
@@ -85,6 +90,46 @@ def walker_text(groups: int) -> str:
 
 def legs_study(counts, repeats):
     return _generated_study("groups", counts, walker_text, repeats, task="forward", tol=1e-10)
+
+
+#: the car with a trailer as a new user writes it: no limits, nothing but the goal (issue 12)
+PLAIN_TRAILER = """name: car_trailer
+parameters: {L: 1, d: 1}
+state: [x, y, theta, phi, theta1]
+order: 4
+strata:
+  - name: smooth
+    fields:
+      drive: [cos(theta), sin(theta), tan(phi)/L, 0, sin(theta - theta1)/d]
+      steer: [0, 0, 0, 1, 0]
+"""
+#: (name, robot file or text, goal): reached with nothing but the goal, to tol 1e-9, in under 1 s
+FAR_GOALS = [
+    ("trailer sideways (y = 0.5)", PLAIN_TRAILER, {"y": 0.5}),
+    ("trailer at y = 2", PLAIN_TRAILER, {"y": 2}),
+    ("trailer turning round", PLAIN_TRAILER, {"theta": "pi", "theta1": "pi"}),
+    ("car at y = 2", "car.yaml", {"y": 2}),
+    ("unicycle at y = 50", "unicycle.yaml", {"y": 50}),
+    ("hexapod at x = 50", "hexapod.yaml", {"x": 50}),
+]
+FAR_GOAL_TOL = 1e-9
+FAR_GOAL_SECONDS = 1.0
+
+
+def far_goals_study(repeats, folder):
+    """Each of :data:`FAR_GOALS` with the defaults (only the goal given): planning time (median, the
+    robot loaded and prepared), the replayed error and whether it converged."""
+    rows = []
+    for name, source, goal in FAR_GOALS:
+        if source.endswith(".yaml"):
+            path = ROBOTS / source
+        else:
+            path = Path(folder) / "car_trailer.yaml"
+            path.write_text(source)
+        robot = load_robot(path, cache=False)
+        r = _measure(robot, repeats, goal=goal, tol=FAR_GOAL_TOL)
+        rows.append({"case": name, "robot": path.name, "goal": goal, **r})
+    return rows
 
 
 def growth_exponent(xs, ys) -> float:

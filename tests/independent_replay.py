@@ -22,6 +22,35 @@ _FUNCS = {"sin": math.sin, "cos": math.cos, "tan": math.tan, "asin": math.asin, 
           "sign": lambda v: float(np.sign(v))}
 
 
+def _compile(node):
+    """A closure env -> value for a whitelisted expression tree (built here, nothing executed): the
+    same arithmetic as :func:`_evaluate`, without walking the tree at every call."""
+    if isinstance(node, ast.Expression):
+        return _compile(node.body)
+    if isinstance(node, ast.Constant):
+        value = float(node.value)
+        return lambda env: value
+    if isinstance(node, ast.Name):
+        name = node.id
+        if name in ("pi", "E"):
+            value = math.pi if name == "pi" else math.e
+            return lambda env: value
+        return lambda env: env[name]
+    if isinstance(node, ast.UnaryOp):
+        inner = _compile(node.operand)
+        return (lambda env: -inner(env)) if isinstance(node.op, ast.USub) else inner
+    if isinstance(node, ast.BinOp):
+        a, b = _compile(node.left), _compile(node.right)
+        op = {ast.Add: lambda x, y: x + y, ast.Sub: lambda x, y: x - y, ast.Mult: lambda x, y: x * y,
+              ast.Div: lambda x, y: x / y, ast.Pow: lambda x, y: x ** y}[type(node.op)]
+        return lambda env: op(a(env), b(env))
+    if isinstance(node, ast.Call):
+        fn = _FUNCS[node.func.id]
+        args = [_compile(a) for a in node.args]
+        return lambda env: fn(*[g(env) for g in args])
+    raise ValueError(node)
+
+
 def _evaluate(node, env):
     if isinstance(node, ast.Expression):
         return _evaluate(node.body, env)
@@ -128,12 +157,12 @@ def true_fields(robot_text: str, params: dict | None = None):
         for name, comps in st["fields"].items():
             if isinstance(comps, dict):
                 comps = [comps.get(s, 0) for s in state]
-            trees = [ast.parse(str(c), mode="eval") for c in comps]
+            rates = [_compile(ast.parse(str(c), mode="eval")) for c in comps]
 
-            def f(x, trees=trees):
+            def f(x, rates=rates):
                 env = dict(values)
                 env.update(zip(state, x))
-                return np.array([_evaluate(t, env) for t in trees])
+                return np.array([g(env) for g in rates])
 
             fields[name] = f
         out[st["name"]] = fields
@@ -192,3 +221,32 @@ def requested_problem(robot_text: str, params=None, task=None, start=None, goal=
         x1[state.index(k)] = _number(v, values)
     assert goal_v or path_v, "the test must say what it asked for"
     return state, x0, x1
+
+
+def replay_pieces(robot_text: str, x0, pieces, params=None):
+    """Controls of other planners: pieces (stratum, duration, u0, u1), the inputs {name: value}
+    varying linearly from u0 to u1 over the piece. Returns (final state, the largest |contact| of a
+    piece's stratum when it begins)."""
+    _, fields = true_fields(robot_text, params)
+    owned = stratum_contacts(robot_text)
+    x = np.array(x0, dtype=float)
+    worst = 0.0
+    for stratum, duration, u0, u1 in pieces:
+        if owned[stratum]:
+            values = contact_values(robot_text, x, params)
+            worst = max(worst, max(abs(values[c]) for c in owned[stratum]))
+        if duration <= 0:
+            continue
+        f = fields[stratum]
+        names = [k for k in set(u0) | set(u1) if u0.get(k, 0.0) or u1.get(k, 0.0)]
+
+        def rhs(t, y, f=f, names=names, u0=u0, u1=u1, T=duration):
+            out = np.zeros_like(y)
+            for k in names:
+                a = u0.get(k, 0.0)
+                out += (a + (u1.get(k, 0.0) - a) * t / T) * f[k](y)
+            return out
+
+        sol = solve_ivp(rhs, (0.0, duration), x, method="DOP853", rtol=1e-13, atol=1e-14)
+        x = sol.y[:, -1] if sol.success else np.full_like(x, np.nan)
+    return x, worst

@@ -1,7 +1,9 @@
 """The disk cache of the symbolic preparation: keyed by the file's text and parameters, skipped
 when broken or unsafe, and never changing a result."""
+import json
 import os
 import subprocess
+import time
 import sys
 from pathlib import Path
 
@@ -19,7 +21,7 @@ def test_second_load_skips_the_symbolic_work_and_plans_the_same(tmp_path):
     first = load_robot(QUADRUPED, cache=tmp_path)
     a = plan(first, "forward")
     assert first.cache.misses > 0 and first.save_cache()
-    files = list(tmp_path.glob("quadruped-*.pickle"))
+    files = list(tmp_path.glob("quadruped-*.json"))
     assert len(files) == 1
     again = load_robot(QUADRUPED, cache=tmp_path)
     assert again.cache.loaded
@@ -59,7 +61,7 @@ def test_a_broken_or_foreign_cache_file_is_ignored(tmp_path):
     assert result.converged and assert_replays(result, QUADRUPED, task="forward") < 1e-6
     assert broken.save_cache() and load_robot(QUADRUPED, cache=tmp_path).cache.loaded  # rewritten
     if hasattr(os, "getuid"):
-        path.chmod(0o666)  # others could have written it: it must not be unpickled
+        path.chmod(0o666)  # others could have written it: not used
         assert not load_robot(QUADRUPED, cache=tmp_path).cache.loaded
 
 
@@ -89,3 +91,96 @@ def test_the_cli_writes_the_cache_once(tmp_path):
         outs.append((files[0].stat().st_mtime_ns, (tmp_path / f"o{k}" / "controls.csv").read_text()))
     assert outs[0] == outs[1]  # not rewritten, and the same controls
     assert oct((tmp_path / "cache").stat().st_mode & 0o777) == oct(0o700)
+
+
+def _saved(folder):
+    r = load_robot(QUADRUPED, cache=folder)
+    plan(r, "forward")
+    assert r.save_cache()
+    return r.cache.path
+
+
+def test_the_file_is_data_and_a_planted_expression_cannot_run_code(tmp_path):
+    """The format has no code in it: an entry naming a Python callable is not a node kind, and the
+    file is then ignored (recomputed); nothing runs."""
+    path = _saved(tmp_path)
+    data = json.loads(path.read_text())
+    assert data["format"] == 2 and all(isinstance(e, list) and len(e) == 3 for e in data["entries"])
+    sentinel = tmp_path / "ran"
+    kind, key, _ = data["entries"][0]
+    data["entries"][0] = [kind, key, {"X": ["__import__", ["S", "os"]]}]
+    data["entries"].append(["hall", {"T": ["x"]}, {"X": ["system", ["I", "1"]]}])
+    path.write_text(json.dumps(data).replace("\"S\", \"os\"", f"\"S\", \"{sentinel}\""))
+    again = load_robot(QUADRUPED, cache=tmp_path)
+    assert not again.cache.loaded and not sentinel.exists()
+    assert assert_replays(plan(again, "forward"), QUADRUPED, task="forward") < 1e-6
+
+
+def test_links_fifos_foreign_files_and_open_folders_are_not_read(tmp_path):
+    path = _saved(tmp_path / "c")
+    good = path.read_bytes()
+    # a symbolic link at the cache's name (even to a good copy) is not followed
+    copy = tmp_path / "copy.json"
+    copy.write_bytes(good)
+    path.unlink()
+    path.symlink_to(copy)
+    assert not load_robot(QUADRUPED, cache=tmp_path / "c").cache.loaded
+    # a FIFO there would block open(): it is opened without blocking and refused
+    path.unlink()
+    os.mkfifo(path)
+    started = time.perf_counter()
+    assert not load_robot(QUADRUPED, cache=tmp_path / "c").cache.loaded
+    assert time.perf_counter() - started < 30
+    path.unlink()
+    path.write_bytes(good)
+    path.chmod(0o600)
+    assert load_robot(QUADRUPED, cache=tmp_path / "c").cache.loaded
+    if hasattr(os, "getuid") and os.getuid() == 0:  # someone else's file (root can make one)
+        os.chown(path, 12345, 12345)
+        assert not load_robot(QUADRUPED, cache=tmp_path / "c").cache.loaded
+        os.chown(path, 0, 0)
+    # a folder others can write is not used at all, for reading or writing
+    (tmp_path / "c").chmod(0o777)
+    r = load_robot(QUADRUPED, cache=tmp_path / "c")
+    assert not r.cache.loaded and r.cache.refused and "writable by others" in r.cache.refused
+    plan(r, "forward")
+    assert not r.save_cache() and path.read_bytes() == good
+
+
+def test_a_file_swapped_while_it_is_read_is_read_once(tmp_path):
+    """The race of stat-then-open: the loader checks the file it opened (fstat of its descriptor).
+    A thread swaps the cache file with a link to someone else's copy as fast as it can; every load
+    either reads the good file or ignores it, and none follows the link."""
+    import threading
+
+    path = _saved(tmp_path / "c")
+    good = path.read_bytes()
+    evil = tmp_path / "evil.json"
+    planted = json.loads(good)
+    planted["entries"].append(["planted", "by someone else", True])  # valid, and recognisable
+    evil.write_text(json.dumps(planted))
+    evil.chmod(0o600)
+    link = tmp_path / "c" / "link.json"
+    stop = threading.Event()
+
+    def swap():
+        while not stop.is_set():
+            try:
+                link.unlink(missing_ok=True)
+                link.symlink_to(evil)
+                os.replace(link, path)  # the cache's name is now a link
+                tmp = path.with_suffix(".tmp")
+                tmp.write_bytes(good)
+                os.replace(tmp, path)  # and a regular file again
+            except OSError:
+                pass
+
+    t = threading.Thread(target=swap, daemon=True)
+    t.start()
+    try:
+        caches = [load_robot(QUADRUPED, cache=tmp_path / "c").cache for _ in range(40)]
+    finally:
+        stop.set()
+        t.join()
+    assert not any(("planted", "by someone else") in c.entries for c in caches)  # the link was never followed
+    assert any(c.loaded for c in caches)

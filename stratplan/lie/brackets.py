@@ -11,13 +11,28 @@ import sympy
 
 from .algebra import format_element, free_nilpotent_algebra, hall_basis
 
-__all__ = ["lie_bracket", "simplify_field", "display_field", "is_zero_field", "bracket_is_zero", "HallFields"]
+__all__ = ["lie_bracket", "derivative", "jacobian", "simplify_field", "display_field", "is_zero_field", "bracket_is_zero", "HallFields"]
 
 _SIMPLIFY_OPS = 150
 #: a bracket component with more terms than this is refused (symbolic blow-up)
 MAX_BRACKET_TERMS = 4000
 #: seconds one robot's brackets may take before the work is refused
 BRACKET_BUDGET_SECONDS = 300.0
+
+
+def derivative(e, x):
+    """d e / d x, away from the kinks: the delta functions that differentiating ``sign`` (and
+    ``Abs`` twice) produces are dropped. The fields are then right everywhere but on a set of measure
+    zero, where the robot file's own field is not differentiable anyway."""
+    d = sympy.diff(e, x)
+    if d.has(sympy.DiracDelta):
+        d = d.replace(sympy.DiracDelta, lambda *args: sympy.Integer(0))
+    return d
+
+
+def jacobian(rows, xs):
+    """The matrix of :func:`derivative` of each expression in ``rows`` by each symbol in ``xs``."""
+    return sympy.Matrix([[derivative(e, x) for x in xs] for e in rows])
 
 
 def lie_bracket(f, g, x):
@@ -29,8 +44,8 @@ def lie_bracket(f, g, x):
     gs = [(x[j], g[j]) for j in range(len(x)) if g[j] != 0]
     out = []
     for gi, fi in zip(g, f):
-        a = sum((gi.diff(xj) * fj for xj, fj in fs if gi.has(xj)), sympy.Integer(0)) if gi != 0 else 0
-        b = sum((fi.diff(xj) * gj for xj, gj in gs if fi.has(xj)), sympy.Integer(0)) if fi != 0 else 0
+        a = sum((derivative(gi, xj) * fj for xj, fj in fs if gi.has(xj)), sympy.Integer(0)) if gi != 0 else 0
+        b = sum((derivative(fi, xj) * gj for xj, gj in gs if fi.has(xj)), sympy.Integer(0)) if fi != 0 else 0
         out.append(sympy.expand(a - b))
     return sympy.Matrix(out)
 

@@ -1,24 +1,28 @@
-"""The on-disk cache of a robot's symbolic preparation.
+"""The on-disk cache of a robot's symbolic preparation, in a data-only format.
 
 Lie brackets, their zero tests, the contact check of each stratum, the relations among bracket fields
 and the merge of equal extended fields are pure functions of sympy expressions. A
-:class:`SymbolicCache` memoises them by their arguments, and is stored per robot file in one pickle,
-named by a digest of the file's text, the parameter values, stratplan's own source code and the
+:class:`SymbolicCache` memoises them by their arguments, and is stored per robot file in one JSON
+file, named by a digest of the file's text, the parameter values, stratplan's own source code and the
 versions of sympy, numpy and Python (the "options" that change the expressions; an order or a task
-only adds entries). A second
-run on the same file then skips the symbolic work; compiling the numeric functions is lazy and not
-cached.
+only adds entries). A second run on the same file then skips the symbolic work.
+
+The file holds data only, so reading it cannot run code however it was written: numbers, strings,
+lists, and expressions as trees of a fixed set of node kinds (integers, rationals, the robot's state
+symbols, pi, E, sums, products, powers and the whitelisted functions), rebuilt with sympy's
+constructors; entries that do not fit (floats, other functions) are simply not stored. Every stored
+expression is read back and compared before it is written. A file is opened once, without following
+links and without blocking, and used only when it is a regular file of this user's that others cannot
+write, in a folder others cannot write; anything else is ignored (and recomputed), never an error.
 
 Location: ``$STRATPLAN_CACHE`` if set (``off`` or ``0`` disables the cache), else
-``$XDG_CACHE_HOME/stratplan`` or ``~/.cache/stratplan``. The folder is created private (0700); a
-cache file is only read when it is owned by the user and not writable by others, since unpickling
-a file runs code. Unreadable or stale files are ignored and rewritten, never an error.
+``$XDG_CACHE_HOME/stratplan`` or ``~/.cache/stratplan``, created private (0700).
 """
 from __future__ import annotations
 
 import hashlib
+import json
 import os
-import pickle
 import stat
 import sys
 import tempfile
@@ -28,10 +32,15 @@ from pathlib import Path
 import numpy as np
 import sympy
 
-__all__ = ["SymbolicCache", "cache_directory", "CACHE_FORMAT"]
+__all__ = ["SymbolicCache", "cache_directory", "CACHE_FORMAT", "encode", "decode", "NotStorable"]
 
-#: bumped whenever the meaning of an entry changes
-CACHE_FORMAT = 1
+#: bumped whenever the meaning of an entry or the file format changes
+CACHE_FORMAT = 2
+#: a cache file larger than this is ignored
+MAX_CACHE_BYTES = 64_000_000
+_FUNCTIONS = {f.__name__: f for f in (sympy.sin, sympy.cos, sympy.tan, sympy.asin, sympy.acos, sympy.atan,
+                                      sympy.atan2, sympy.sinh, sympy.cosh, sympy.tanh, sympy.exp, sympy.log,
+                                      sympy.Abs, sympy.sign)}
 
 
 def cache_directory() -> Path | None:
@@ -66,33 +75,163 @@ def _package_version() -> str:
         return "unknown"
 
 
+# ---- the data-only encoding ---------------------------------------------------------------------
+class NotStorable(Exception):
+    """A value the data-only format does not hold (it is then computed again next time)."""
+
+
+def _expr(e):
+    if e.is_Integer:
+        return ["I", str(int(e))]
+    if e.is_Rational:
+        return ["Q", str(int(e.p)), str(int(e.q))]
+    if e.is_Symbol:
+        return ["S", e.name]
+    if e is sympy.pi:
+        return ["pi"]
+    if e is sympy.E:
+        return ["E"]
+    if e.is_Add:
+        return ["+"] + [_expr(a) for a in e.args]
+    if e.is_Mul:
+        return ["*"] + [_expr(a) for a in e.args]
+    if e.is_Pow:
+        return ["^", _expr(e.base), _expr(e.exp)]
+    name = type(e).__name__
+    if name in _FUNCTIONS and getattr(e, "func", None) is _FUNCTIONS[name]:
+        return [name] + [_expr(a) for a in e.args]
+    raise NotStorable(name)
+
+
+def _unexpr(t, symbols):
+    head, args = t[0], t[1:]
+    if head == "I":
+        return sympy.Integer(int(args[0]))
+    if head == "Q":
+        return sympy.Rational(int(args[0]), int(args[1]))
+    if head == "S":
+        return symbols[args[0]]
+    if head == "pi":
+        return sympy.pi
+    if head == "E":
+        return sympy.E
+    parts = [_unexpr(a, symbols) for a in args]
+    if head == "+":
+        return sympy.Add(*parts)
+    if head == "*":
+        return sympy.Mul(*parts)
+    if head == "^":
+        return sympy.Pow(*parts)
+    return _FUNCTIONS[head](*parts)  # a KeyError for any other name: the file is then ignored
+
+
+def encode(value):
+    """JSON-ready data for a cache value or key: None, bools, ints, finite floats, strings, lists,
+    tuples, dicts, numpy arrays, sympy matrices and expressions; NotStorable for anything else."""
+    if value is None or isinstance(value, (bool, str)):
+        return value
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        if not np.isfinite(value):
+            raise NotStorable("non-finite number")
+        return float(value)
+    if isinstance(value, tuple):
+        return {"T": [encode(v) for v in value]}
+    if isinstance(value, list):
+        return [encode(v) for v in value]
+    if isinstance(value, dict):
+        return {"D": [[encode(k), encode(v)] for k, v in value.items()]}
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind not in "fib" or not np.all(np.isfinite(value)):
+            raise NotStorable("array")
+        return {"A": [list(value.shape), str(value.dtype), value.ravel().tolist()]}
+    if isinstance(value, sympy.MatrixBase):
+        return {"M": [value.rows, value.cols, [_expr(e) for e in value]]}
+    if isinstance(value, sympy.Basic):
+        return {"X": _expr(value)}
+    raise NotStorable(type(value).__name__)
+
+
+def decode(data, symbols):
+    """The value :func:`encode` made, rebuilt; symbols: name -> sympy Symbol (the robot's state)."""
+    if isinstance(data, list):
+        return [decode(v, symbols) for v in data]
+    if not isinstance(data, dict):
+        return data
+    (tag, body), = data.items()
+    if tag == "T":
+        return tuple(decode(v, symbols) for v in body)
+    if tag == "D":
+        return {decode(k, symbols): decode(v, symbols) for k, v in body}
+    if tag == "A":
+        shape, dtype, flat = body
+        if np.dtype(dtype).kind not in "fib":
+            raise ValueError(dtype)
+        return np.array(flat, dtype=np.dtype(dtype)).reshape(shape)
+    if tag == "M":
+        rows, cols, flat = body
+        return sympy.Matrix(rows, cols, [_unexpr(t, symbols) for t in flat])
+    if tag == "X":
+        return _unexpr(body, symbols)
+    raise ValueError(tag)
+
+
+def _same(a, b) -> bool:
+    """Whether a value read back equals the one stored (types included)."""
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.shape == b.shape and \
+            a.dtype == b.dtype and np.array_equal(a, b)
+    if isinstance(a, (tuple, list)):
+        return type(a) is type(b) and len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, sympy.MatrixBase):
+        return isinstance(b, sympy.MatrixBase) and a.shape == b.shape and all(x == y for x, y in zip(a, b))
+    if isinstance(a, sympy.Basic):
+        return a == b
+    return type(a) is type(b) and a == b
+
+
+def _private(info) -> bool:
+    """Owned by this user and not writable by others."""
+    if not hasattr(os, "getuid"):
+        return True
+    return info.st_uid == os.getuid() and not info.st_mode & (stat.S_IWGRP | stat.S_IWOTH)
+
+
 class SymbolicCache:
     """Memo of symbolic results, ``get(kind, key, compute)``, optionally backed by a file."""
 
-    def __init__(self, path: Path | None = None):
+    def __init__(self, path: Path | None = None, symbols: dict | None = None):
         self.path = path
+        self.symbols = dict(symbols or {})
         self.entries: dict = {}
         #: in-memory memo keyed by expressions (brackets of equal fields across strata); not saved
         self.scratch: dict = {}
         self.hits = 0
         self.misses = 0
         self.loaded = False
+        #: why the disk cache is not used (an unsafe folder), or None
+        self.refused = None
         if path is not None:
             self._load()
 
     @classmethod
     def for_robot(cls, text_digest: str, name: str, parameters: dict, directory: Path | None = None,
-                  enabled: bool = True) -> "SymbolicCache":
+                  enabled: bool = True, symbols: dict | None = None) -> "SymbolicCache":
         """The cache of one robot file (by the digest of its text) with these parameter values."""
         directory = cache_directory() if directory is None and enabled else directory
         if not enabled or directory is None:
-            return cls(None)
+            return cls(None, symbols)
         h = hashlib.sha256()
         for part in (CACHE_FORMAT, _package_version(), _code_digest(), sympy.__version__, np.__version__,
                      sys.version_info[:2], text_digest, sorted((k, str(v)) for k, v in parameters.items())):
             h.update(repr(part).encode())
         safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in name)[:40] or "robot"
-        return cls(Path(directory) / f"{safe}-{h.hexdigest()[:20]}.pickle")
+        return cls(Path(directory) / f"{safe}-{h.hexdigest()[:20]}.json", symbols)
 
     def get(self, kind: str, key, compute):
         k = (kind, key)
@@ -106,38 +245,98 @@ class SymbolicCache:
         return value
 
     # ---- disk ---------------------------------------------------------------------------------
-    def _load(self):
+    @staticmethod
+    def _folder_problem(folder: Path) -> str | None:
         try:
-            st = self.path.stat()
+            info = os.stat(folder)
+        except FileNotFoundError:
+            return None  # created private when first saved
+        except OSError as exc:
+            return f"the cache folder {folder} cannot be read ({exc.strerror})"
+        if not stat.S_ISDIR(info.st_mode):
+            return f"the cache location {folder} is not a folder"
+        if not _private(info):
+            return f"the cache folder {folder} is writable by others or not yours; it is not used"
+        return None
+
+    def _read(self) -> bytes | None:
+        """The file's bytes, opened once (no links followed, no blocking), checked by fstat on the
+        open descriptor: a regular file of this user's that others cannot write; else None."""
+        flags = os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
+        try:
+            fd = os.open(self.path, flags)
         except OSError:
-            return
-        if hasattr(os, "getuid") and (st.st_uid != os.getuid() or st.st_mode & (stat.S_IWGRP | stat.S_IWOTH)):
-            return  # not ours, or others may have written it: do not unpickle
+            return None  # missing, a link, or not readable
         try:
-            with open(self.path, "rb") as f:
-                data = pickle.load(f)
-            if isinstance(data, dict) and data.get("format") == CACHE_FORMAT:
-                self.entries.update(data["entries"])
-                self.loaded = True
+            info = os.fstat(fd)  # the file that was opened, whatever the path points at now
+            if not stat.S_ISREG(info.st_mode) or not _private(info) or info.st_size > MAX_CACHE_BYTES:
+                return None
+            chunks, total = [], 0
+            while True:
+                chunk = os.read(fd, 1 << 20)
+                if not chunk:
+                    break
+                total += len(chunk)
+                if total > MAX_CACHE_BYTES:
+                    return None
+                chunks.append(chunk)
+            return b"".join(chunks)
+        except OSError:
+            return None
+        finally:
+            os.close(fd)
+
+    def _load(self):
+        self.refused = self._folder_problem(self.path.parent)
+        if self.refused is not None:
+            return
+        raw = self._read()
+        if raw is None:
+            return
+        try:
+            data = json.loads(raw.decode("utf-8"))
+            if not isinstance(data, dict) or data.get("format") != CACHE_FORMAT:
+                return
+            entries = {}
+            for kind, key, value in data["entries"]:
+                entries[(kind, decode(key, {}))] = decode(value, self.symbols)
         except Exception:  # a stale or broken cache is recomputed, never an error
-            self.entries.clear()
+            return
+        self.entries.update(entries)
+        self.loaded = True
+
+    def _encoded(self):
+        """[kind, key, value] for every entry the data-only format holds exactly."""
+        out = []
+        for (kind, key), value in self.entries.items():
+            try:
+                k, v = encode(key), encode(value)
+                if not _same(decode(v, self.symbols), value):
+                    continue
+            except (NotStorable, KeyError, ValueError, TypeError, RecursionError):
+                continue
+            out.append([kind, k, v])
+        return out
 
     def save(self) -> bool:
         """Write the entries if anything was computed since loading; False if that was not possible."""
-        if self.path is None or self.misses == 0:
+        if self.path is None or self.misses == 0 or self.refused is not None:
             return False
         try:
             self.path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=".tmp-", suffix=".pickle")
+            if self._folder_problem(self.path.parent) is not None:
+                return False
+            text = json.dumps({"format": CACHE_FORMAT, "entries": self._encoded()}, separators=(",", ":"),
+                              allow_nan=False)
+            fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=".tmp-", suffix=".json")
             try:
-                with os.fdopen(fd, "wb") as f:
-                    pickle.dump({"format": CACHE_FORMAT, "entries": self.entries}, f,
-                                protocol=pickle.HIGHEST_PROTOCOL)
+                with os.fdopen(fd, "w", encoding="utf-8") as f:
+                    f.write(text)
                 os.replace(tmp, self.path)
             except BaseException:
                 Path(tmp).unlink(missing_ok=True)
                 raise
-        except (OSError, pickle.PicklingError, RecursionError, TypeError, AttributeError):
+        except (OSError, ValueError, RecursionError, TypeError):
             return False
         self.misses = 0
         return True

@@ -12,7 +12,8 @@ import numpy as np
 import sympy
 
 from ..errors import SpecError, UsageError
-from ..spec.expressions import to_number
+from ..lie.brackets import jacobian
+from ..spec.expressions import excerpt, number_problem, to_number
 from .cache import SymbolicCache
 from .flows import FieldFlow, flow_structure
 from ..spec import RobotSpec, load_spec
@@ -119,6 +120,8 @@ class Robot:
         subs = {spec.parameter_symbols[k]: v for k, v in self.parameters.items()}
         self.subs = subs
         self.contacts = {c: e.subs(subs) for c, e in spec.contacts.items()}
+        for c, e in self.contacts.items():
+            self._check_defined(e, f"contact {c!r}")
         self.inputs = spec.inputs
         self.order = spec.order
         self.tasks = spec.tasks
@@ -143,6 +146,10 @@ class Robot:
                             "stance or air field, or disallow it", self.source, *st.mark)
         subs = self.subs
         fields = [sympy.Matrix([c.xreplace(subs) for c in comps]) for comps in st.fields.values()]
+        for (name, comps), g in zip(st.fields.items(), fields):
+            for coordinate, original, component in zip(self.state, comps, g):
+                self._check_defined(component, f"field {name!r} of stratum {st.name!r}, component {coordinate}",
+                                    st.mark, original)
         stratum = Stratum(st.name, index, tuple(st.contacts), tuple(st.fields), fields,
                           st.order if st.order is not None else self.spec.order)
         stratum._matrix_fn = compile_vector(sympy.Matrix.hstack(*fields), self.x)
@@ -163,7 +170,7 @@ class Robot:
             rows = sympy.Matrix([g[i] for i in block])
             used = tuple(i for i in range(self.n) if rows.has(self.x[i]))
             rates.append((used, compile_rows(list(rows), [self.x[i] for i in used])))
-            jacobians.append(compile_vector(rows.jacobian([self.x[i] for i in block]), self.x).many)
+            jacobians.append(compile_vector(jacobian(list(rows), [self.x[i] for i in block]), self.x).many)
         return FieldFlow(structure, fn.many, fn.rows, rates, jacobians)
 
     def _template_stratum(self, down):
@@ -220,6 +227,19 @@ class Robot:
         return sorted(found, key=lambda s: (-len(s.contacts), s.index))
 
     # ---- contacts ------------------------------------------------------------------------------
+
+    def _check_defined(self, expr, what, mark=(None, None), original=None):
+        """With the parameters substituted, an expression must stay defined and real, its numbers at
+        most 1e300 in size (``1/l`` with ``l: 0`` is not)."""
+        problem = number_problem(expr) if expr.is_number else None
+        if problem is None and expr.has(sympy.zoo, sympy.nan, sympy.oo, -sympy.oo, sympy.I):
+            problem = "is undefined or not real"
+        if problem is None:
+            problem = next((number_problem(a) for a in expr.atoms(sympy.Number) if number_problem(a)), None)
+        if problem is not None:
+            values = ", ".join(f"{k} = {float(v):g}" for k, v in self.parameters.items()) or "no parameters"
+            raise SpecError(f"{what}: {excerpt(str(original if original is not None else expr))} {problem} with "
+                            f"{values}; change the parameters or the expression", self.source, *mark)
 
     # ---- limits -----------------------------------------------------------------------------
     def _bound(self, name, expr, open_side):
@@ -310,7 +330,7 @@ class Robot:
     def _fields_keep_contacts(self, s):
         rng = np.random.default_rng(12345)
         cs = [self.contacts[c] for c in s.contacts]
-        jac = sympy.Matrix(cs).jacobian(self.x)
+        jac = jacobian(cs, self.x)
         c_fn = compile_vector(cs, self.x)
         jac_fn = compile_vector(jac, self.x)
         derivs = compile_vector(jac * sympy.Matrix.hstack(*s.fields), self.x)
@@ -357,7 +377,8 @@ def build_robot(spec: RobotSpec, params: dict | None = None, cache: bool | str |
             raise UsageError(f"unknown parameter {k!r} for {spec.name} (parameters: {known})")
         values[k] = v if isinstance(v, sympy.Basic) else to_number(v, f"parameter {k!r}")
     memo = SymbolicCache.for_robot(spec.digest, spec.name, values,
-                                   None if cache is True else Path(cache) if cache else None, bool(cache))
+                                   None if cache is True else Path(cache) if cache else None, bool(cache),
+                                   dict(zip(spec.state, spec.state_symbols)))
     return Robot(spec, values, memo)
 
 

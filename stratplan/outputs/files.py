@@ -15,8 +15,10 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UsageError
+from .folder import check_output_folder, replace_folder
 
-__all__ = ["controls_csv", "trajectory_csv", "summary", "write_outputs", "atomic_write", "default_out_dir"]
+__all__ = ["controls_csv", "trajectory_csv", "summary", "write_outputs", "atomic_write", "default_out_dir",
+           "check_output_folder"]
 
 
 def _num(v) -> str:
@@ -104,10 +106,14 @@ def _finite(v):
 
 
 def atomic_write(path: Path, data: bytes):
-    """Write bytes to ``path`` through a temporary file in the same folder and a rename."""
+    """Write bytes to ``path`` through a temporary file in the same folder and a rename (the file
+    gets the user's umask)."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        mask = os.umask(0)
+        os.umask(mask)
+        os.fchmod(fd, 0o666 & ~mask)
         with os.fdopen(fd, "wb") as f:
             f.write(data)
         os.replace(tmp, path)
@@ -123,11 +129,12 @@ def default_out_dir(result, root="outputs") -> Path:
     return Path(root) / result.robot.name / result.problem.task
 
 
-def write_outputs(result, out_dir=None, plots: bool = True, animate: bool = False) -> dict:
-    """Render and write every output of a plan into ``out_dir``; returns {file name: path}.
+def write_outputs(result, out_dir=None, plots: bool = True, animate: bool = False, extra: dict | None = None) -> dict:
+    """Render and write every output of a plan into ``out_dir``, replacing what a previous run left
+    there as one whole (:mod:`.folder`); returns {file name: path}.
 
     Plots: path.png, states.png, convergence.png, and gait.png for stratified robots; with
-    ``animate`` also animation.gif."""
+    ``animate`` also animation.gif; ``extra``: more {name: bytes} to write with them."""
     out = Path(out_dir) if out_dir is not None else default_out_dir(result)
     files = {
         "controls.csv": controls_csv(result).encode(),
@@ -147,20 +154,8 @@ def write_outputs(result, out_dir=None, plots: bool = True, animate: bool = Fals
 
         files["animation.gif"] = animation_gif(result, drawing_functions(result.robot))
     files["summary.json"] = (json.dumps(summary(result), indent=2) + "\n").encode()
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UsageError(f"cannot create the output folder {out}: {exc.strerror}; choose another --out") from None
-    if not os.access(out, os.W_OK):
-        raise UsageError(f"the output folder {out} is not writable; choose another --out")
-    written = {}
-    for name, data in files.items():
-        try:
-            atomic_write(out / name, data)
-        except OSError as exc:
-            raise UsageError(f"cannot write {out / name}: {exc.strerror}; choose another --out") from None
-        written[name] = out / name
-    return written
+    files.update(extra or {})
+    return replace_folder(out, files)
 
 
 def drawing_functions(robot):

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import sympy
 
+from ..lie.brackets import derivative
 from ..model.robot import compile_vector
 
 __all__ = ["StraightPath", "ExpressionPath", "PathPiece", "ShiftedPath", "arc_length", "Tube"]
@@ -38,7 +39,7 @@ class ExpressionPath:
     def __init__(self, exprs, t_symbol):
         exprs = sympy.Matrix(exprs)
         self._pos = compile_vector(exprs, [t_symbol])
-        self._vel = compile_vector(exprs.diff(t_symbol), [t_symbol])
+        self._vel = compile_vector([derivative(e, t_symbol) for e in exprs], [t_symbol])
 
     def point(self, t):
         return self._pos([float(t)]).ravel()

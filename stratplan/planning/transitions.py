@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import sympy
 
-from ..lie.brackets import bracket_is_zero
+from ..lie.brackets import bracket_is_zero, jacobian
 from ..errors import PlanningError
 from ..model.robot import compile_vector
 
@@ -32,7 +32,7 @@ def lift_input(robot, stratum, contact):
     cache = _cache(robot)
     if key not in cache:
         c = robot.contacts[contact]
-        grad = sympy.Matrix([c]).jacobian(robot.x)
+        grad = jacobian([c], robot.x)
         best = None
         for j, g in enumerate(stratum.fields):
             rate = sympy.expand((grad * g)[0])

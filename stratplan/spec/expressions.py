@@ -18,8 +18,8 @@ import sympy
 
 from ..errors import SpecError
 
-__all__ = ["FUNCTIONS", "CONSTANTS", "parse_expression", "validate_name", "to_number",
-           "MAX_EXPRESSION_LENGTH"]
+__all__ = ["FUNCTIONS", "CONSTANTS", "parse_expression", "validate_name", "to_number", "number_problem",
+           "excerpt", "MAX_EXPRESSION_LENGTH"]
 
 FUNCTIONS = {
     "sin": (sympy.sin, 1), "cos": (sympy.cos, 1), "tan": (sympy.tan, 1),
@@ -41,26 +41,66 @@ _NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
 _BUILTINS = {n for n in dir(builtins) if not n.startswith("_")} | {"numpy", "math", "sympy", "mpmath"}
 
 
+#: the largest size of a number in a robot file (floats overflow a little above 1e308)
+LARGEST_LOG10 = 300.0
+
+
+def _log10_size(value) -> float:
+    """log10 of |value| for a sympy number, without computing it as a float (it may be huge)."""
+    v = abs(value.evalf(30))
+    if v == 0:
+        return -math.inf
+    return float(sympy.log(v, 10).evalf(15))
+
+
+def number_problem(value) -> str | None:
+    """Why a sympy value that is a number cannot be used: not real, infinite or undefined, or larger
+    than 1e300 in size; None when it can (and for expressions that are not numbers)."""
+    if not getattr(value, "is_number", False):
+        return None
+    if value.has(sympy.zoo, sympy.nan, sympy.oo, -sympy.oo):
+        return "is undefined (a division by zero, a pole, or an infinity)"
+    try:
+        c = complex(value.evalf(30))
+    except (OverflowError, TypeError, ValueError):
+        return f"is larger than 1e{LARGEST_LOG10:.0f}"
+    if not (math.isfinite(c.real) and math.isfinite(c.imag)):
+        return f"is larger than 1e{LARGEST_LOG10:.0f} or undefined"
+    if abs(c.imag) > 1e-12 * max(1.0, abs(c.real)):
+        return "is not a real number"
+    if abs(c.real) > 10 ** LARGEST_LOG10:
+        return f"is larger than 1e{LARGEST_LOG10:.0f}"
+    return None
+
+
+def excerpt(text, limit: int = 60) -> str:
+    """A short excerpt of a (possibly long) text for a message."""
+    text = str(text)
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
 def validate_name(name, what: str = "name") -> str:
     """Check that ``name`` may become a symbol; return it or raise :class:`SpecError`."""
     if not isinstance(name, str) or not _NAME.match(name):
-        raise SpecError(f"invalid {what} {name!r}: use a letter followed by letters, digits or '_'")
+        raise SpecError(f"invalid {what} {excerpt(repr(name))}: use a letter followed by letters, digits or '_'")
     if keyword.iskeyword(name) or keyword.issoftkeyword(name):
         raise SpecError(f"invalid {what} {name!r}: it is a Python keyword; choose another name")
     if name in RESERVED or name in _BUILTINS:
         raise SpecError(f"invalid {what} {name!r}: it is the name of a function or constant; choose another name")
     if name.startswith("_") or len(name) > 64:
-        raise SpecError(f"invalid {what} {name!r}: at most 64 characters")
+        raise SpecError(f"invalid {what} {excerpt(repr(name))}: at most 64 characters")
     return name
 
 
 def to_number(value, what: str = "value") -> sympy.Rational | sympy.Float:
     """An exact sympy number from a YAML/CLI int or float (bool is refused)."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise SpecError(f"{what} must be a number, got {type(value).__name__} {value!r}")
+        raise SpecError(f"{what} must be a number, got {type(value).__name__} {excerpt(repr(value))}")
     if isinstance(value, float) and not math.isfinite(value):
         raise SpecError(f"{what} must be finite, got {value!r}")
     if isinstance(value, int):
+        if abs(value) > 10 ** 300:
+            raise SpecError(f"{what} is larger than 1e300")
         return sympy.Integer(value)
     f = Fraction(repr(value))  # the decimal the user wrote, exactly
     return sympy.Rational(f.numerator, f.denominator)
@@ -75,7 +115,14 @@ class _Builder:
     def fail(self, node, message):
         col = getattr(node, "col_offset", None)
         at = f" at character {col + 1}" if col is not None else ""
-        raise SpecError(f"{message}{at} of expression {self.text!r}")
+        raise SpecError(f"{message}{at} of expression {excerpt(self.text)!r}")
+
+    def checked(self, node, value):
+        """A number computed from numbers must be real, finite and at most 1e300 in size."""
+        problem = number_problem(value)
+        if problem is not None:
+            self.fail(node, f"the value {excerpt(str(value))} {problem}")
+        return value
 
     def build(self, node, depth=0, pow_nesting=0):
         self.nodes += 1
@@ -91,7 +138,7 @@ class _Builder:
                 self.fail(node, f"only numbers are allowed as constants, not {type(v).__name__}")
             if isinstance(v, int) and abs(v) > 10**15:
                 self.fail(node, "integer constant is too large")
-            return to_number(v, "constant")
+            return self.checked(node, to_number(v, "constant"))
         if isinstance(node, ast.Name):
             if node.id in self.symbols:
                 return self.symbols[node.id]
@@ -114,19 +161,16 @@ class _Builder:
                 self.fail(node, f"powers nested more than {MAX_POWER_NESTING} deep")
             left = self.build(node.left, depth + 1, nest)
             right = self.build(node.right, depth + 1, nest)
-            if op == "+":
-                return left + right
-            if op == "-":
-                return left - right
-            if op == "*":
-                return left * right
-            if op == "/":
-                if right == 0:
-                    self.fail(node, "division by zero")
-                return left / right
-            if right.is_number and abs(float(right)) > MAX_EXPONENT:
-                self.fail(node, f"exponent {right} is too large (at most {MAX_EXPONENT})")
-            return left**right
+            if op == "/" and right == 0:
+                self.fail(node, "division by zero")
+            if op == "**" and right.is_number:
+                if number_problem(right) is not None or abs(float(right)) > MAX_EXPONENT:
+                    self.fail(node, f"exponent {excerpt(str(right))} must be a real number of at most {MAX_EXPONENT}")
+                if left.is_number and _log10_size(left) * float(right) > LARGEST_LOG10:
+                    self.fail(node, f"this power is larger than 1e{LARGEST_LOG10:.0f}")
+            value = {"+": sympy.Add, "-": lambda a, b: a - b, "*": sympy.Mul, "/": lambda a, b: a / b,
+                     "**": sympy.Pow}[op](left, right)
+            return self.checked(node, value)
         if isinstance(node, ast.Call):
             if not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS:
                 name = node.func.id if isinstance(node.func, ast.Name) else "this"
@@ -137,7 +181,7 @@ class _Builder:
             if len(node.args) != arity or any(isinstance(a, ast.Starred) for a in node.args):
                 self.fail(node, f"{node.func.id} takes {arity} argument(s)")
             args = [self.build(a, depth + 1, pow_nesting) for a in node.args]
-            return func(*args)
+            return self.checked(node, func(*args))
         self.fail(node, f"{type(node).__name__} is not allowed in an expression")
 
 
@@ -147,7 +191,7 @@ def parse_expression(value, symbols: dict) -> sympy.Expr:
     Raises :class:`SpecError` (without location; callers add the file position).
     """
     if isinstance(value, bool):
-        raise SpecError(f"expected a number or an expression, got {value!r}")
+        raise SpecError(f"expected a number or an expression, got {excerpt(repr(value))}")
     if isinstance(value, (int, float)):
         return to_number(value, "constant")
     if not isinstance(value, str):
@@ -161,10 +205,12 @@ def parse_expression(value, symbols: dict) -> sympy.Expr:
         tree = ast.parse(text, mode="eval")
     except SyntaxError as exc:
         col = f" at character {exc.offset}" if exc.offset else ""
-        raise SpecError(f"syntax error{col} in expression {text!r}") from None
+        raise SpecError(f"syntax error{col} in expression {excerpt(text)!r}") from None
     except (ValueError, MemoryError, RecursionError):
-        raise SpecError(f"cannot parse expression {text!r}") from None
+        raise SpecError(f"cannot parse expression {excerpt(text)!r}") from None
     result = _Builder(symbols, text).build(tree)
     if result.has(sympy.zoo, sympy.nan, sympy.oo, -sympy.oo):
-        raise SpecError(f"expression {text!r} is undefined (division by zero or infinity)")
+        raise SpecError(f"expression {excerpt(text)!r} is undefined (division by zero or infinity)")
+    if result.has(sympy.I):
+        raise SpecError(f"expression {excerpt(text)!r} is not real (it takes a root or a power of a negative number)")
     return result

@@ -39,6 +39,33 @@ def _mark(node):
     return (m.line + 1, m.column + 1)
 
 
+MERGE_TAG = "tag:yaml.org,2002:merge"
+#: the tags plain YAML resolves to; any other (``!!python/name:...``, ``!custom``) is refused
+PLAIN_TAGS = {f"tag:yaml.org,2002:{t}" for t in ("str", "int", "float", "bool", "null", "map", "seq",
+                                                   "merge", "timestamp")}
+
+
+class _TooLarge(Exception):
+    def __init__(self, node_mark):
+        super().__init__("too many nodes")
+        self.mark = node_mark
+
+
+class _CountingLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, counting nodes as they are composed: a huge document is refused after
+    :data:`MAX_NODES` of them, not after the whole parse."""
+
+    def __init__(self, stream):
+        super().__init__(stream)
+        self.nodes = 0
+
+    def compose_node(self, parent, index):
+        self.nodes += 1
+        if self.nodes > MAX_NODES:
+            raise _TooLarge(self.peek_event().start_mark)
+        return super().compose_node(parent, index)
+
+
 class _Converter:
     def __init__(self, source):
         self.source = source
@@ -49,6 +76,45 @@ class _Converter:
         line, col = _mark(node)
         return SpecError(message, self.source, line, col)
 
+    def scalar(self, node):
+        if node.tag not in PLAIN_TAGS:
+            raise self.error(node, f"YAML tags such as {node.tag.replace('tag:yaml.org,2002:', '!!')[:40]!r} are "
+                             "not allowed in a robot file; remove the tag")
+        try:
+            return self.constructor.construct_object(node)
+        except yaml.YAMLError as exc:
+            raise self.error(node, f"cannot read this value: {str(getattr(exc, 'problem', exc))[:80]}") from None
+
+    def pairs(self, node, depth):
+        """The (key node, value node) pairs of a mapping with YAML merge keys (``<<: *base``)
+        expanded: keys given in the mapping win over merged ones, earlier merged mappings over later."""
+        own = [(k, v) for k, v in node.value if k.tag != MERGE_TAG]
+        merged = []
+        for k, v in node.value:
+            if k.tag != MERGE_TAG:
+                continue
+            sources = v.value if isinstance(v, yaml.SequenceNode) else [v]
+            for src in sources:
+                if not isinstance(src, yaml.MappingNode):
+                    raise self.error(src, "a merge key (<<) takes a mapping or a list of mappings")
+                if depth > 100:
+                    raise self.error(src, "the document is nested more than 100 levels deep")
+                self.count += 1 + len(src.value)  # merges through aliases count like their copies
+                if self.count > MAX_NODES:
+                    raise self.error(src, f"the document expands to more than {MAX_NODES} values "
+                                     "(merge keys through aliases?); simplify it")
+                merged.extend(self.pairs(src, depth + 1))
+        taken, out = set(), []
+        for k, v in own:
+            out.append((k, v))
+            if isinstance(k, yaml.ScalarNode):
+                taken.add(k.value)
+        for k, v in merged:
+            if isinstance(k, yaml.ScalarNode) and k.value not in taken:
+                taken.add(k.value)
+                out.append((k, v))
+        return out
+
     def convert(self, node, depth=0):
         self.count += 1
         if self.count > MAX_NODES:
@@ -56,19 +122,22 @@ class _Converter:
                              "(an alias bomb?); remove the repeated aliases")
         if depth > 100:
             raise self.error(node, "the document is nested more than 100 levels deep")
+        if node.tag not in PLAIN_TAGS:
+            raise self.error(node, f"YAML tags such as {node.tag.replace('tag:yaml.org,2002:', '!!')[:40]!r} are "
+                             "not allowed in a robot file; remove the tag")
         if isinstance(node, yaml.MappingNode):
             out = LocatedMap()
             out.mark = _mark(node)
-            for key_node, value_node in node.value:
+            for key_node, value_node in self.pairs(node, depth):
                 if not isinstance(key_node, yaml.ScalarNode):
                     raise self.error(key_node, "mapping keys must be plain names")
-                key = self.constructor.construct_object(key_node)
+                key = self.scalar(key_node)
                 if isinstance(key, (list, dict)) or key is None:
                     raise self.error(key_node, "mapping keys must be plain names")
                 key = str(key) if not isinstance(key, str) else key
                 if key in out:
                     first = out.key_marks[key]
-                    raise self.error(key_node, f"duplicate key {key!r} (first defined at line {first[0]}); "
+                    raise self.error(key_node, f"duplicate key {key[:60]!r} (first defined at line {first[0]}); "
                                      "keep one of them")
                 out.key_marks[key] = _mark(key_node)
                 out.value_marks[key] = _mark(value_node)
@@ -81,10 +150,7 @@ class _Converter:
                 out.marks.append(_mark(item))
                 out.append(self.convert(item, depth + 1))
             return out
-        try:
-            return self.constructor.construct_object(node)
-        except yaml.YAMLError as exc:
-            raise self.error(node, f"cannot read this value: {getattr(exc, 'problem', exc)}") from None
+        return self.scalar(node)
 
 
 def load_located(text: str, source: str):
@@ -92,10 +158,19 @@ def load_located(text: str, source: str):
     if len(text.encode("utf-8", "replace")) > MAX_FILE_BYTES:
         raise SpecError(f"file is larger than {MAX_FILE_BYTES // 1_000_000} MB", source)
     try:
-        nodes = list(yaml.compose_all(text, Loader=yaml.SafeLoader))
+        loader = _CountingLoader(text)
+        try:
+            nodes = []
+            while loader.check_node():
+                nodes.append(loader.get_node())
+        finally:
+            loader.dispose()
+    except _TooLarge as exc:
+        raise SpecError(f"the document has more than {MAX_NODES} values; a robot file is far smaller", source,
+                        exc.mark.line + 1, exc.mark.column + 1) from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        problem = (getattr(exc, "problem", None) or str(exc).splitlines()[0])[:120]
         line, col = (mark.line + 1, mark.column + 1) if mark else (None, None)
         raise SpecError(f"YAML syntax error: {problem}; fix the syntax at this position", source,
                         line, col) from None

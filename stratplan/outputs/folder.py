@@ -1,0 +1,129 @@
+"""An output folder holds exactly one whole run.
+
+The files of a run are written into a new folder beside the target, which is then swapped with the
+target in one rename (``renameat2(RENAME_EXCHANGE)`` on Linux; elsewhere two renames, between which
+the target is briefly absent but never mixed) and the old run is removed. A write that fails midway
+(a full disk) or a process killed mid-write leaves the previous run as it was; the half-written
+folder (``.NAME.stratplan-*``) is removed by the next run. Files get the user's umask. A folder that
+holds files stratplan did not write is refused, so a run never deletes anything else.
+"""
+from __future__ import annotations
+
+import ctypes
+import errno
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+from ..errors import UsageError
+
+__all__ = ["RUN_FILES", "check_output_folder", "replace_folder"]
+
+#: the names a run (or a batch job) writes; a folder with anything else is not ours to replace
+RUN_FILES = frozenset({"controls.csv", "trajectory.csv", "summary.json", "path.png", "states.png", "gait.png",
+                       "convergence.png", "animation.gif", "inputs.csv", "job.json"})
+_STAGING = ".stratplan-"
+
+
+def _staging_prefix(out: Path) -> str:
+    return f".{out.name}{_STAGING}"
+
+
+def check_output_folder(out) -> Path:
+    """``out`` as a Path, or a one-line error when it cannot take a run: not a folder, or holding
+    files stratplan did not write."""
+    out = Path(out)
+    if out.exists() or out.is_symlink():
+        if out.is_symlink() or not out.is_dir():
+            raise UsageError(f"the output folder {out} is not a folder; choose another --out")
+        try:
+            names = sorted(p.name for p in out.iterdir())
+        except OSError as exc:
+            raise UsageError(f"cannot read the output folder {out}: {exc.strerror}; choose another --out") from None
+        foreign = [n for n in names if n not in RUN_FILES]
+        if foreign:
+            more = f" and {len(foreign) - 1} more" if len(foreign) > 1 else ""
+            raise UsageError(f"the output folder {out} holds files stratplan did not write ({foreign[0][:60]}"
+                             f"{more}); give a new or empty folder with --out")
+    return out
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths atomically (Linux renameat2); False where that is not available."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    renameat2.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    at_fdcwd, exchange = -100, 2
+    if renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), exchange) == 0:
+        return True
+    code = ctypes.get_errno()
+    if code in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP if hasattr(errno, "ENOTSUP") else errno.EINVAL):
+        return False
+    raise OSError(code, os.strerror(code), str(b))
+
+
+def _clean_stale(out: Path):
+    """Remove staging folders a killed run left beside ``out`` (only ours: run files inside)."""
+    prefix = _staging_prefix(out)
+    try:
+        siblings = list(out.parent.iterdir())
+    except OSError:
+        return
+    for p in siblings:
+        if p.name.startswith(prefix) and p.is_dir() and not p.is_symlink():
+            try:
+                if all(q.name in RUN_FILES for q in p.iterdir()):
+                    shutil.rmtree(p)
+            except OSError:
+                pass
+
+
+def replace_folder(out, files: dict) -> dict:
+    """Make ``out`` hold exactly ``files`` ({name: bytes}), in one swap; returns {name: path}."""
+    out = check_output_folder(out)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"cannot create the output folder {out}: {exc.strerror}; choose another --out") from None
+    _clean_stale(out)
+    try:
+        staging = Path(tempfile.mkdtemp(prefix=_staging_prefix(out), dir=out.parent))
+    except OSError as exc:
+        raise UsageError(f"cannot create the output folder {out}: {exc.strerror}; choose another --out") from None
+    mask = _umask()
+    try:
+        os.chmod(staging, 0o777 & ~mask)
+        for name, data in files.items():
+            fd = os.open(staging / name, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # the umask applies
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+                f.flush()
+                os.fsync(f.fileno())
+        if not out.exists():
+            os.rename(staging, out)
+        elif _exchange(staging, out):
+            shutil.rmtree(staging, ignore_errors=True)  # it now holds the previous run
+        else:
+            old = Path(tempfile.mkdtemp(prefix=_staging_prefix(out), dir=out.parent))
+            os.rmdir(old)
+            os.rename(out, old)
+            os.rename(staging, out)
+            shutil.rmtree(old, ignore_errors=True)
+    except OSError as exc:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise UsageError(f"cannot write the outputs into {out}: {exc.strerror}; the previous outputs are kept; "
+                         "free some space or choose another --out") from None
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    return {name: out / name for name in files}
