@@ -92,7 +92,7 @@ def cli():
 def check_controllability_cmd(robot, at, param, depth, as_json):
     """Rank of each stratum's involutive closure and of their sum (Eq. 9). Exit 0 if controllable."""
     with _robot_file(robot, param) as model:
-        rep = check_controllability(model, _numbers(at, "--at"), depth)
+        rep = check_controllability(model, parse_numbers(at, "--at"), depth)
     if as_json:
         click.echo(json.dumps(rep.to_dict(), indent=2))
     else:
@@ -102,7 +102,8 @@ def check_controllability_cmd(robot, at, param, depth, as_json):
         for s in rep.strata:
             note = "complete" if s.complete else f"cut at depth {s.degree}"
             click.echo(f"  {s.stratum:<14}{','.join(s.contacts) or '-':<18}{s.rank:>5}{s.degree:>7}  {note}")
-        click.echo(f"  {'sum (Eq. 9)':<32}{rep.rank:>5}  of dimension {rep.dimension}")
+        click.echo(f"  {'sum (Eq. 9)':<32}{rep.rank:>5}  of dimension {rep.dimension}; margin {rep.margin:.2g} "
+                   "(the smallest singular value of the unit directions: near 0, nearly rank-deficient)")
         if rep.controllable:
             click.echo("controllable")
         else:
@@ -168,7 +169,7 @@ def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, to
     if segments is not None and segments < 1:
         raise UsageError("--segments must be at least 1")
     if order is not None and order != "auto":
-        if not order.isdigit() or not 1 <= int(order) <= 8:
+        if not (order.isascii() and order.isdigit()) or not 1 <= int(order) <= 8:
             raise UsageError(f"--order must be an integer between 1 and 8, or auto (got {order!r})")
         order = int(order)
     if tol is not None and not tol > 0:
@@ -235,7 +236,8 @@ def info_cmd(robot, param, as_json):
 @click.option("--dask-scheduler", metavar="ADDRESS", help="Run on an existing Dask cluster (tcp://host:port).")
 @click.option("--dask-local", is_flag=True, help="Start a local Dask cluster for the batch.")
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots of every job.")
-def batch_cmd(jobs_file, workers, out, dask_scheduler, dask_local, no_plots):
+@click.option("--allow-any-path", is_flag=True, help="Let jobs name robot files outside the jobs file's folder.")
+def batch_cmd(jobs_file, workers, out, dask_scheduler, dask_local, no_plots, allow_any_path):
     """Run a CSV or YAML jobs file; each job's outputs go to OUT/<id>/, OUT/results.csv lists them.
 
     Failing jobs are recorded and do not stop the others; jobs whose outputs are up to date are
@@ -244,7 +246,7 @@ def batch_cmd(jobs_file, workers, out, dask_scheduler, dask_local, no_plots):
 
     if dask_scheduler and dask_local:
         raise UsageError("give --dask-scheduler or --dask-local, not both")
-    jobs = read_jobs(jobs_file)
+    jobs = read_jobs(jobs_file, allow_any_path=allow_any_path)
     executor = DaskExecutor(dask_scheduler, workers) if (dask_scheduler or dask_local) else LocalExecutor(workers)
     try:
         report = run_batch(jobs, out, executor, plots=not no_plots, progress=terminal_progress())

@@ -7,11 +7,12 @@ import numpy as np
 import sympy
 
 from .lie.brackets import HallFields, bracket_is_zero, display_field, lie_bracket
-from .errors import UsageError
+from .errors import PlanningError, UsageError
 from .model.robot import Robot, compile_vector
 
 __all__ = ["ControllabilityReport", "StratumClosure", "check_controllability", "DecouplingReport",
-           "check_decoupling", "field_owners", "rank", "describe_direction", "MAX_BRACKETS"]
+           "check_decoupling", "field_owners", "rank", "rank_margin", "directions", "normalized_columns",
+           "describe_direction", "MAX_BRACKETS"]
 
 #: analysis stops adding brackets past this many non-zero ones per stratum
 MAX_BRACKETS = 3000
@@ -19,21 +20,77 @@ MAX_BRACKETS = 3000
 MAX_DECOUPLING_STRATA = 256
 
 
+#: a vector shorter than this fraction of the longest one at the same point counts as zero
+ZERO_FRACTION = 1e-12
+
+
+def directions(vectors, n: int) -> np.ndarray:
+    """The non-zero vectors scaled to unit length, one row each: rank decisions then do not depend
+    on how the fields are scaled (a field k e_z with k = 1e9 is one direction, as with k = 1).
+    ValueError when a vector is not finite (the fields are not defined there)."""
+    a = np.array(vectors, dtype=float).reshape(-1, n)
+    if not np.all(np.isfinite(a)):
+        raise ValueError("not finite")
+    norms = np.linalg.norm(a, axis=1)
+    keep = norms > ZERO_FRACTION * (norms.max() if len(norms) else 0.0)
+    return a[keep] / norms[keep, None] if keep.any() else np.zeros((0, n))
+
+
+def normalized_columns(E: np.ndarray) -> np.ndarray:
+    """The columns of each matrix in a batch (k, n, p) scaled to unit length, the ones shorter than
+    :data:`ZERO_FRACTION` of the longest at that point set to zero (finite input expected)."""
+    norms = np.sqrt(np.einsum("kij,kij->kj", E, E))
+    big = norms.max(axis=1, keepdims=True)
+    keep = norms > ZERO_FRACTION * big
+    return np.where(keep[:, None, :], E / np.where(keep, norms, 1.0)[:, None, :], 0.0)
+
+
+def _singular_values(vectors, n):
+    a = directions(vectors, n)
+    return np.linalg.svd(a, compute_uv=False) if len(a) else np.zeros(0)
+
+
 def rank(vectors, n: int, rtol: float = 1e-9) -> int:
-    if len(vectors) == 0:
-        return 0
-    s = np.linalg.svd(np.array(vectors, dtype=float).reshape(-1, n), compute_uv=False)
-    return int((s > rtol * max(1.0, s[0])).sum()) if len(s) else 0
+    """Rank of the span of the vectors, judged on their unit directions."""
+    s = _singular_values(vectors, n)
+    return int((s > rtol * s[0]).sum()) if len(s) else 0
+
+
+def rank_margin(vectors, n: int) -> float:
+    """How far the vectors are from failing to span R^n: the n-th singular value of their unit
+    directions over the largest (0 when they do not span; near 0, nearly rank-deficient)."""
+    s = _singular_values(vectors, n)
+    return float(s[n - 1] / s[0]) if len(s) >= n and s[0] > 0 else 0.0
 
 
 def complement(vectors, n: int, rtol: float = 1e-9):
     """Orthonormal basis of the directions not spanned by ``vectors``."""
-    if len(vectors) == 0:
+    a = directions(vectors, n)
+    if len(a) == 0:
         return np.eye(n)
-    a = np.array(vectors, dtype=float).reshape(-1, n)
     _, s, vt = np.linalg.svd(a)
-    r = int((s > rtol * max(1.0, s[0] if len(s) else 0)).sum())
-    return vt[r:]
+    r = int((s > rtol * s[0]).sum())
+    return _echelon(vt[r:])
+
+
+def _echelon(C):
+    """The same subspace in reduced row echelon form, rows scaled to unit length: coordinate
+    directions come out as themselves (``y``, ``theta``) rather than as an arbitrary rotation."""
+    C = np.array(C, dtype=float)
+    rows, col = 0, 0
+    while rows < len(C) and col < C.shape[1]:
+        pivot = rows + int(np.argmax(np.abs(C[rows:, col])))
+        if abs(C[pivot, col]) < 1e-9:
+            col += 1
+            continue
+        C[[rows, pivot]] = C[[pivot, rows]]
+        C[rows] /= C[rows, col]
+        for i in range(len(C)):
+            if i != rows:
+                C[i] -= C[i, col] * C[rows]
+        rows, col = rows + 1, col + 1
+    C[np.abs(C) < 1e-12] = 0.0
+    return C / np.linalg.norm(C, axis=1, keepdims=True)
 
 
 def describe_direction(v, names) -> str:
@@ -72,6 +129,7 @@ class ControllabilityReport:
     strata: list
     rank: int
     missing: list  # directions (as text) not spanned by the sum of the closures
+    margin: float = 0.0  # the n-th singular value of the unit directions over the largest: near 0, nearly deficient
 
     @property
     def controllable(self) -> bool:
@@ -80,6 +138,7 @@ class ControllabilityReport:
     def to_dict(self):
         return {"robot": self.robot, "point": self.point, "dimension": self.dimension,
                 "rank": self.rank, "controllable": self.controllable, "missing": self.missing,
+                "margin": self.margin,
                 "strata": [{"stratum": s.stratum, "contacts": list(s.contacts), "rank": s.rank,
                             "depth": s.degree, "brackets": s.brackets, "complete": s.complete}
                            for s in self.strata]}
@@ -92,7 +151,21 @@ def _point(robot: Robot, at) -> np.ndarray:
             raise UsageError(f"--at names {k!r}, which is not a state coordinate of {robot.name} "
                              f"(state: {', '.join(robot.state)})")
         x0[robot.state.index(k)] = float(v)
+        if not np.isfinite(x0[robot.state.index(k)]):
+            raise UsageError(f"--at {k}: the value must be finite")
     return x0
+
+
+def _check_defined_at(robot: Robot, stratum, at: dict, x0):
+    """A field with a pole at the point (``tan(phi)`` at phi = pi/2, given exactly) has no rank there."""
+    exact = {robot.x[robot.state.index(k)]: v for k, v in (at or {}).items()}
+    exact.update({x: sympy.Integer(0) for x in robot.x if x not in exact})
+    for name, g in zip(stratum.inputs, stratum.fields):
+        if any(e.xreplace(exact).has(sympy.zoo, sympy.nan, sympy.oo, -sympy.oo) for e in g):
+            state = ", ".join(f"{k}={v:.4g}" for k, v in zip(robot.state, x0))
+            raise PlanningError(f"the field {name} of stratum {stratum.name!r} is not defined at this point "
+                                f"({state}): it has a pole there, so no rank can be given; choose another point "
+                                "with --at")
 
 
 def closure_at(robot: Robot, stratum, x0, depth: int) -> StratumClosure:
@@ -113,7 +186,15 @@ def closure_at(robot: Robot, stratum, x0, depth: int) -> StratumClosure:
             d -= 1
             break
         f = compile_vector(sympy.Matrix.hstack(*[hf.fields[i] for i in new]), robot.x, cse=False)
-        vectors += list(np.asarray(f(x0), float).T)
+        with np.errstate(all="ignore"):
+            here = np.asarray(f(x0), float).T
+        bad = [i for i, v in zip(new, here) if not np.all(np.isfinite(v))]
+        if bad:
+            state = ", ".join(f"{k}={v:.4g}" for k, v in zip(robot.state, x0))
+            raise PlanningError(f"the field {hf.label(bad[0])} of stratum {stratum.name!r} is not defined at "
+                                f"this point ({state}): it is infinite or undefined there, so no rank can be "
+                                "given; choose another point with --at")
+        vectors += list(here)
         with np.errstate(all="ignore"):
             for vs, p in zip(at_generic, generic):
                 vs += [v for v in np.asarray(f(p), float).T if np.all(np.isfinite(v))]
@@ -145,6 +226,7 @@ def check_controllability(robot: Robot, at: dict | None = None, depth: int | Non
         for s in robot.strata_within(touching, lifted):
             if s.name not in done:
                 done.add(s.name)
+                _check_defined_at(robot, s, at, x0)
                 closures.append(closure_at(robot, s, x0, depth))
         if rank([v for c in closures for v in c.vectors], robot.n) == robot.n:
             break
@@ -155,7 +237,7 @@ def check_controllability(robot: Robot, at: dict | None = None, depth: int | Non
     total = rank(allv, robot.n)
     missing = [describe_direction(v, robot.state) for v in complement(allv, robot.n)]
     point = {name: float(v) for name, v in zip(robot.state, x0)}
-    return ControllabilityReport(robot.name, point, robot.n, closures, total, missing)
+    return ControllabilityReport(robot.name, point, robot.n, closures, total, missing, rank_margin(allv, robot.n))
 
 
 @dataclass

@@ -41,7 +41,13 @@ __all__ = ["Job", "read_jobs", "run_batch", "run_job", "LocalExecutor", "DaskExe
 
 JOB_COLUMNS = ["id", "robot", "task", "start", "goal", "path", "param", "segments", "order"]
 RESULT_COLUMNS = ["id", "status", "error", "iterations", "moves", "seconds", "message"]
-OUTPUT_FILES = ("controls.csv", "trajectory.csv", "summary.json")
+OUTPUT_FILES = ("controls.csv", "trajectory.csv", "summary.json", "job.json")
+#: the names the batch writes beside the job folders: no job may take them
+BATCH_FILES = ("results.csv", "summary.png")
+#: the most jobs one jobs file may expand to (a sweep is a product of its lists)
+MAX_JOBS = 10_000
+#: results.csv is rewritten at most this often while jobs finish (and once at the end)
+RESULTS_EVERY = 0.5
 
 
 @dataclass
@@ -64,20 +70,41 @@ class Job:
 def _check_id(job_id, source, line=None):
     import re
 
-    if not isinstance(job_id, str) or not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.=-]*", job_id):
-        raise SpecError(f"job id {job_id!r} must be letters, digits, '_', '.', '=' or '-' (it names a folder)",
-                        source, line)
+    if not isinstance(job_id, str) or not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.=-]{0,99}", job_id):
+        raise SpecError(f"job id {str(job_id)[:60]!r} must be letters, digits, '_', '.', '=' or '-', at most 100 "
+                        "(it names a folder)", source, line)
+    if job_id.lower() in BATCH_FILES:
+        raise SpecError(f"job id {job_id!r} is the name of a file the batch writes ({', '.join(BATCH_FILES)}); "
+                        "choose another id", source, line)
     return job_id
 
 
-def read_jobs(path) -> list:
+def _robot_path(base: Path, robot: str, source, line, allow_any_path: bool) -> str:
+    """The robot file of a job: relative to the jobs file's folder and inside it, unless
+    ``allow_any_path``."""
+    given = Path(robot)
+    full = Path(os.path.normpath(base / given))
+    if not allow_any_path and (given.is_absolute() or not full.is_relative_to(base)):
+        raise SpecError(f"the robot file {str(robot)[:80]!r} is outside the jobs file's folder; keep robot files "
+                        "beside the jobs file (or pass --allow-any-path)", source, line)
+    return str(full)
+
+
+def _int_cell(value: str, what: str):
+    """An integer cell of a job (ASCII digits only): ``2``, not ``²``."""
+    if value and not (value.isascii() and value.isdigit()):
+        raise UsageError(f"{what} must be a positive integer, got {value[:40]!r}")
+    return int(value) if value else None
+
+
+def read_jobs(path, allow_any_path: bool = False) -> list:
     """Jobs from a CSV or YAML jobs file (see the module docstring)."""
     path = Path(path)
     source = str(path)
     text = read_text_file(path, "jobs file")
-    base = path.resolve().parent
-    jobs = _read_yaml_jobs(text, source, base) if path.suffix.lower() in (".yaml", ".yml") else \
-        _read_csv_jobs(text, source, base)
+    base = Path(os.path.normpath(path.absolute().parent))
+    reader = _read_yaml_jobs if path.suffix.lower() in (".yaml", ".yml") else _read_csv_jobs
+    jobs = reader(text, source, base, allow_any_path)
     seen = set()
     for j in jobs:
         if j.id in seen:
@@ -88,7 +115,7 @@ def read_jobs(path) -> list:
     return jobs
 
 
-def _read_csv_jobs(text, source, base):
+def _read_csv_jobs(text, source, base, allow_any_path=False):
     reader = csv.DictReader(io.StringIO(text))
     if reader.fieldnames is None or "id" not in reader.fieldnames or "robot" not in reader.fieldnames:
         raise SpecError(f"a CSV jobs file needs a header with at least id and robot ({','.join(JOB_COLUMNS)})",
@@ -103,12 +130,14 @@ def _read_csv_jobs(text, source, base):
         if not values["robot"]:
             raise SpecError(f"job {values['id']!r} has no robot", source, line)
         values["id"] = _check_id(values["id"], source, line)
-        values["robot"] = str((base / values["robot"]).resolve())
+        values["robot"] = _robot_path(base, values["robot"], source, line, allow_any_path)
         jobs.append(Job(**values))
+        if len(jobs) > MAX_JOBS:
+            raise SpecError(f"the jobs file has more than {MAX_JOBS} jobs; split it", source, line)
     return jobs
 
 
-def _read_yaml_jobs(text, source, base):
+def _read_yaml_jobs(text, source, base, allow_any_path=False):
     doc = load_located(text, source)
     if not isinstance(doc, LocatedMap) or not isinstance(doc.get("jobs"), LocatedList):
         raise SpecError("a YAML jobs file is a mapping with a list under 'jobs'", source, 1, 1)
@@ -136,7 +165,13 @@ def _read_yaml_jobs(text, source, base):
             if k not in JOB_COLUMNS[2:] and not k.startswith("param."):
                 raise SpecError(f"cannot sweep {k!r} (sweep task, start, goal, path, param, segments, "
                                 "order or param.NAME)", source, *mark)
-        combos = list(itertools.product(*[sweep[k] for k in keys])) if keys else [()]
+        size = 1
+        for k in keys:
+            size *= len(sweep[k])
+        if len(jobs) + size > MAX_JOBS:
+            raise SpecError(f"the sweeps make more than {MAX_JOBS} jobs ({len(jobs) + size}); sweep fewer values",
+                            source, *mark)
+        combos = itertools.product(*[sweep[k] for k in keys]) if keys else [()]
         for n, combo in enumerate(combos, start=1):
             v = {k: "" if values.get(k) is None else str(values.get(k)) for k in JOB_COLUMNS}
             swept = {}
@@ -148,7 +183,7 @@ def _read_yaml_jobs(text, source, base):
                 else:
                     v[k] = str(value)
             v["id"] = _check_id(f"{v['id']}-{n}" if keys else v["id"], source, mark[0])
-            v["robot"] = str((base / v["robot"]).resolve())
+            v["robot"] = _robot_path(base, v["robot"], source, mark[0], allow_any_path)
             jobs.append(Job(**v, swept=swept))
     return jobs
 
@@ -166,18 +201,34 @@ def fingerprint(job: Job) -> str:
     return h.hexdigest()
 
 
-def is_up_to_date(job: Job, out: Path) -> bool:
+def saved_row(job: Job, out: Path) -> dict | None:
+    """The result row of a job whose outputs are complete and were made from this very job (robot
+    file, values, version): its folder holds job.json with the same fingerprint (the folder is written
+    as one whole, so a job killed midway left none)."""
     try:
         saved = json.loads((out / "job.json").read_text())
     except (OSError, ValueError):
-        return False
-    return saved.get("fingerprint") == fingerprint(job) and all((out / f).exists() for f in OUTPUT_FILES)
+        return None
+    if not isinstance(saved, dict) or saved.get("fingerprint") != fingerprint(job) or \
+            not all((out / f).exists() for f in OUTPUT_FILES) or not isinstance(saved.get("row"), dict):
+        return None
+    return {k: saved["row"].get(k, "") for k in RESULT_COLUMNS}
+
+
+def is_up_to_date(job: Job, out: Path) -> bool:
+    return saved_row(job, out) is not None
+
+
+def _short(message: str, limit: int = 300) -> str:
+    """A message for results.csv: one line, at most ``limit`` characters."""
+    line = " ".join(message.split())
+    return line if len(line) <= limit else line[:limit] + "..."
 
 
 def run_job(job: Job, out_dir: str, plots: bool = True) -> dict:
     """Plan one job and write its outputs; never raises: failures become a result row."""
     from .model.robot import load_robot
-    from .outputs.files import atomic_write, write_outputs
+    from .outputs.files import write_outputs
     from .planning.planner import plan
     from .planning.problem import parse_assignments, parse_numbers
 
@@ -188,30 +239,29 @@ def run_job(job: Job, out_dir: str, plots: bool = True) -> dict:
     try:
         params = parse_numbers(job.param, "param")
         robot = load_robot(job.robot, params)
-        if job.segments and not job.segments.isdigit():
-            raise UsageError(f"segments must be a positive integer, got {job.segments!r}")
+        segments = _int_cell(job.segments, "segments")
         order = job.order or None
         if order and order != "auto":
-            if not order.isdigit():
-                raise UsageError(f"order must be an integer or auto, got {order!r}")
-            order = int(order)
+            order = _int_cell(order, "order (or auto)")
         result = plan(robot, job.task or None, start=parse_assignments(job.start, "start"),
                       goal=parse_assignments(job.goal, "goal"), path=parse_assignments(job.path, "path"),
-                      segments=int(job.segments) if job.segments else None, order=order)
+                      segments=segments, order=order)
         robot.save_cache()
-        write_outputs(result, out, plots=plots)
         row.update(status="ok" if result.converged else "not-converged", error=f"{result.error:.6g}",
                    iterations=result.iterations, moves=len(result.moves))
         if not result.converged:
-            row["message"] = f"error {result.error:.3g} above tol {result.problem.tol:g}"
-        atomic_write(out / "job.json", (json.dumps({"job": job.values(), "swept": job.swept,
-                                                    "fingerprint": fingerprint(job)}, indent=2) + "\n").encode())
+            why = f": {result.stop['reason']}" if result.stop else ""
+            row["message"] = f"error {result.error:.3g} above tol {result.problem.tol:g}{why}"
+        row["seconds"] = f"{time.perf_counter() - t0:.3f}"
+        record = {"job": job.values(), "swept": job.swept, "fingerprint": fingerprint(job), "row": row}
+        write_outputs(result, out, plots=plots, extra={"job.json": (json.dumps(record, indent=2) + "\n").encode()})
     except StratplanError as exc:
-        row["message"] = str(exc)
+        row["message"] = _short(str(exc))
     except Exception as exc:  # a job must never stop the batch
-        row["message"] = f"internal error: {type(exc).__name__}: {exc}"
+        row["message"] = _short(f"internal error: {type(exc).__name__}: {exc}")
         row["traceback"] = traceback.format_exc(limit=3)
-    row["seconds"] = f"{time.perf_counter() - t0:.3f}"
+    if not row["seconds"] or row["status"] == "failed":
+        row["seconds"] = f"{time.perf_counter() - t0:.3f}"
     return row
 
 
@@ -265,53 +315,54 @@ class DaskExecutor:
 
 
 def run_batch(jobs, out_dir, executor=None, plots: bool = True, progress=None) -> dict:
-    """Run the jobs (skipping up-to-date ones), write ``results.csv`` and ``summary.png``.
+    """Run the jobs (skipping those whose outputs are complete and up to date), recording each in
+    ``results.csv`` as it finishes (so a batch killed midway resumes where it stopped), and write
+    ``summary.png`` at the end. Returns {"rows": [...], "skipped": [...ids]}. ``progress(done, total)``
+    is called per job."""
+    from .outputs.files import atomic_write
 
-    Returns {"rows": [...], "skipped": [...ids]}. ``progress(done, total)`` is called per job."""
     out = Path(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise UsageError(f"cannot create the output folder {out}: {exc.strerror}") from None
-    previous = _previous_results(out)
     rows, skipped, todo = {}, [], []
     for job in jobs:
-        if is_up_to_date(job, out / job.id) and job.id in previous:
-            rows[job.id] = previous[job.id]
+        row = saved_row(job, out / job.id)
+        if row is not None:
+            rows[job.id] = row
             skipped.append(job.id)
         else:
             todo.append(job)
     executor = executor or LocalExecutor()
-    done = len(skipped)
+    done, last = len(skipped), 0.0
+
+    def record(final=False):
+        ordered = [rows[j.id] for j in jobs if j.id in rows]
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=RESULT_COLUMNS, lineterminator="\n", extrasaction="ignore")
+        w.writeheader()
+        w.writerows(ordered)
+        atomic_write(out / "results.csv", buf.getvalue().encode())
+        return ordered
+
     if progress:
         progress(done, len(jobs))
     for row in executor.run(run_job, [(job, str(out), plots) for job in todo]):
         row.pop("traceback", None)
         rows[row["id"]] = row
         done += 1
+        if time.perf_counter() - last > RESULTS_EVERY:
+            record()
+            last = time.perf_counter()
         if progress:
             progress(done, len(jobs))
-    ordered = [rows[j.id] for j in jobs]
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=RESULT_COLUMNS, lineterminator="\n", extrasaction="ignore")
-    w.writeheader()
-    w.writerows(ordered)
-    from .outputs.files import atomic_write
-
-    atomic_write(out / "results.csv", buf.getvalue().encode())
+    ordered = record()
     if plots:
         from .outputs.plots import batch_summary_png
 
         atomic_write(out / "summary.png", batch_summary_png(ordered, jobs))
     return {"rows": ordered, "skipped": skipped}
-
-
-def _previous_results(out: Path) -> dict:
-    try:
-        with open(out / "results.csv", newline="") as f:
-            return {r["id"]: r for r in csv.DictReader(f) if r.get("status") in ("ok", "not-converged")}
-    except OSError:
-        return {}
 
 
 def terminal_progress(stream=None, unit: str = "jobs"):

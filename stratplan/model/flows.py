@@ -268,6 +268,8 @@ class FieldFlow:
             residual = (Y - y0 - G @ QT).T  # (N, d)
             D = jac(XT.T).reshape(N, d, d)
             J = eye - np.einsum("ij,jab->iajb", Q, D).reshape(N * d, N * d)
+            if not np.all(np.isfinite(J)) or not np.all(np.isfinite(residual)):
+                return False
             try:
                 step = np.linalg.solve(J, residual.reshape(N * d)).reshape(N, d).T
             except np.linalg.LinAlgError:

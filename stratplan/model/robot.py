@@ -361,6 +361,8 @@ def _project_onto(c_fn, jac_fn, x, iterations=50):
             if np.abs(c).max() < 1e-12:
                 return x
             J = jac_fn(x).reshape(len(c), -1)
+            if not np.all(np.isfinite(J)):
+                return None
             x = x - np.linalg.lstsq(J, c, rcond=None)[0]
     return None
 

@@ -51,6 +51,8 @@ def correct_aim(run, target, step: float, first, want: float, a0=None, jacobian=
             J, fresh = finite_differences(a, F), True
             if not np.all(np.isfinite(J)):
                 return None
+        if not (np.all(np.isfinite(J)) and np.all(np.isfinite(F))):
+            return None
         d = np.linalg.lstsq(J, -F, rcond=1e-10)[0]
         cap = 2.0 * scale + float(np.linalg.norm(F))
         if np.linalg.norm(d) > cap:
@@ -68,6 +70,8 @@ def correct_aim(run, target, step: float, first, want: float, a0=None, jacobian=
             J = None  # a stale Jacobian: differences again
             continue
         s = lam * d
+        if not float(s @ s) > 0 or not np.all(np.isfinite(F_new)):
+            return result()
         J = J + np.outer((F_new - F) - J @ s, s) / float(s @ s)
         fresh = False
         a, F, best = a + s, F_new, trial

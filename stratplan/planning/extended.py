@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import sympy
 
+from ..analysis import normalized_columns
 from ..lie.brackets import HallFields, _sample_points
 from ..errors import PlanningError
 from ..model.robot import compile_vector
@@ -117,9 +118,10 @@ def field_relations(hf: HallFields, n: int, seed: int = 11) -> dict:
 
 
 def _rank_lost(S, n):
-    """Per row of singular values S (descending): do the fields fail to span R^n there (Eq. 4 has
-    no solution, or only an ill-conditioned one)?"""
-    return S[:, n - 1] < RANK_RTOL * np.maximum(1.0, S[:, 0])
+    """Per row of singular values S (descending) of the fields' unit columns: do the fields fail to
+    span R^n there (Eq. 4 has no solution, or only an ill-conditioned one)? Judged on unit columns,
+    the test does not depend on how the fields are scaled."""
+    return S[:, n - 1] < RANK_RTOL * np.maximum(S[:, 0], 1e-300)
 
 
 def _trivial(reduction, hf) -> bool:
@@ -213,11 +215,11 @@ class ExtendedSystem:
             if E.shape[2] < n:
                 return V, 0
             vs = self._square_solve(E, Xdot) if E.shape[2] == n else None
-            if vs is None:  # the minimum-norm solution, and the rank test, by SVD
-                U, S, Wt = np.linalg.svd(E, full_matrices=False)
-                low = _rank_lost(S, n)
+            if vs is None:  # the minimum-norm solution by SVD; the rank test on unit columns
+                low = _rank_lost(np.linalg.svd(normalized_columns(E), compute_uv=False), n)
                 if low.any():
                     return V, int(np.argmax(low))
+                U, S, Wt = np.linalg.svd(E, full_matrices=False)
                 coef = np.einsum("kij,ki->kj", U[:, :, :n], Xdot) / S[:, :n]
                 vs = np.einsum("kjl,kj->kl", Wt[:, :n, :], coef)
         if use is None:
@@ -281,7 +283,8 @@ class ExtendedSystem:
         with np.errstate(all="ignore"):
             E = self._matrix.many(X)[:, :, use]
             bad = ~np.all(np.isfinite(E), axis=(1, 2))
-            bad |= _rank_lost(np.linalg.svd(np.where(bad[:, None, None], 0.0, E), compute_uv=False), n)
+            bad |= _rank_lost(np.linalg.svd(normalized_columns(np.where(bad[:, None, None], 0.0, E)),
+                                            compute_uv=False), n)
         failure = None
         if bad.any():
             k = int(np.argmax(bad))

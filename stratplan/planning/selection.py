@@ -98,6 +98,8 @@ def choose_strata(robot: Robot, bottom, problem: PlanningProblem):
 
 #: the default switching takes "exact" only while the merged algebra has at most this many elements
 MAX_EXACT_DIM = 160
+#: the most rounds of rapid switching a pass may take
+MAX_RAPID = 64
 #: ... and otherwise rapid switching with this many rounds
 FALLBACK_RAPID = 4
 
@@ -124,9 +126,11 @@ def resolve_switching(robot: Robot, strata, requested: str | None, order: int = 
         return "rapid", FALLBACK_RAPID
     if requested in ("blocks", "exact"):
         return requested, 1
-    if requested.startswith("rapid:") and requested[6:].isdigit() and int(requested[6:]) >= 1:
-        return "rapid", int(requested[6:])
-    raise UsageError(f"--switching must be blocks, exact or rapid:K with K >= 1 (got {requested!r})")
+    k = requested[6:] if requested.startswith("rapid:") else ""
+    if k.isascii() and k.isdigit() and 1 <= int(k) <= MAX_RAPID:
+        return "rapid", int(k)
+    raise UsageError(f"--switching must be blocks, exact or rapid:K with 1 <= K <= {MAX_RAPID} "
+                     f"(got {requested[:40]!r})")
 
 
 def _order_text(orders: dict) -> str:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sympy
 
-from .validate import Validator
+from .validate import Validator, excerpt
 
 __all__ = ["read_drawing"]
 
@@ -40,6 +40,6 @@ def read_drawing(r: Validator, doc, symbols, contacts, template) -> dict:
     fm = r.mapping(d["feet"], d.value_marks["feet"], "drawing: feet")
     for c, value in fm.items():
         if c not in contacts:
-            raise r.err(f"drawing names unknown contact {c!r}", fm.key_marks[c])
+            raise r.err(f"drawing names unknown contact {excerpt(c)}", fm.key_marks[c])
         out[c] = pair(value, fm.value_marks[c], symbols, f"drawing of {c}")
     return out

@@ -6,7 +6,7 @@ import sympy
 
 from .expressions import to_number
 from .templates import LegTemplate
-from .validate import Validator
+from .validate import Validator, excerpt
 from .yaml_nodes import LocatedList, LocatedMap
 from ..errors import SpecError
 
@@ -115,7 +115,7 @@ def read_legs(r: Validator, value, mark, body_state, parameters, parameter_symbo
             down = r.sequence(item, m, "each allowed set of legs down")
             for g, gm in zip(down, down.marks):
                 if g not in legs:
-                    raise r.err(f"allowed set names unknown leg {g!r} (legs: {', '.join(legs)})", gm)
+                    raise r.err(f"allowed set names unknown leg {excerpt(g)} (legs: {', '.join(legs)})", gm)
             if frozenset(down) in sets:
                 raise r.err("this allowed set of legs is listed twice", m)
             sets.append(frozenset(down))

@@ -90,6 +90,7 @@ def parse_spec(text: str, source: str = "<robot>") -> RobotSpec:
     else:
         strata, inputs = read_strata(r, doc["strata"], vm["strata"], state, symbols, contacts)
     inputs = _read_input_order(r, doc, inputs)
+    _check_names_apart(r, doc, state, parameters, contacts, [st.name for st in strata], inputs)
     drawing = read_drawing(r, doc, symbols if template is None else None, contacts, template)
     limits = read_limits(r, doc, state, parameter_symbols)
 
@@ -165,6 +166,21 @@ def _read_contacts(r: Validator, doc, symbols, state_symbols) -> dict:
             raise r.err(f"contact {cname!r} does not depend on the state; give the expression "
                         "that is 0 while the contact touches", cmap.value_marks[key])
     return contacts
+
+
+def _check_names_apart(r: Validator, doc, state, parameters, contacts, strata, inputs):
+    """State coordinates, parameters, contacts, strata and inputs are told apart by name (and none
+    is an output column of controls.csv), or the files and messages would be ambiguous."""
+    seen = {name: "an output column" for name in RESERVED_COLUMNS}
+    where = {"state coordinate": "state", "parameter": "parameters", "contact": "contacts",
+             "stratum": "strata", "input": "legs" if "legs" in doc else "strata"}
+    for what, names in (("state coordinate", state), ("parameter", parameters), ("contact", contacts),
+                        ("stratum", strata), ("input", inputs)):
+        for name in names:
+            if name in seen and not (what == "state coordinate" and seen[name] == "an output column"):
+                raise r.err(f"the {what} name {name!r} is also {seen[name]}; rename one of them",
+                            doc.value_marks.get(where[what], doc.mark))
+            seen.setdefault(name, f"a {what}")
 
 
 def _read_input_order(r: Validator, doc, inputs) -> list:

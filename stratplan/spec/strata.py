@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import sympy
 
-from .validate import MAX_ORDER, RESERVED_COLUMNS, Validator, kind
+from .validate import MAX_ORDER, RESERVED_COLUMNS, Validator, excerpt, kind
 from .yaml_nodes import LocatedList, LocatedMap
 
 __all__ = ["StratumSpec", "read_strata", "STRATUM_KEYS"]
@@ -57,10 +57,10 @@ def _stratum_contacts(r: Validator, st, sname, contacts) -> list:
         for c, cmark in zip(cl, cl.marks):
             if not isinstance(c, str) or c not in contacts:
                 known = ", ".join(contacts) or "none declared"
-                raise r.err(f"stratum {sname!r} names unknown contact {c!r} (contacts: {known}); "
+                raise r.err(f"stratum {sname!r} names unknown contact {excerpt(c)} (contacts: {known}); "
                             "declare it under 'contacts'", cmark)
             if c in ccs:
-                raise r.err(f"contact {c!r} listed twice in stratum {sname!r}", cmark)
+                raise r.err(f"contact {excerpt(c)} listed twice in stratum {sname!r}", cmark)
             ccs.append(c)
     return ccs
 

@@ -6,6 +6,7 @@ import difflib
 import math
 
 from ..errors import SpecError
+from .expressions import excerpt as cut
 from .expressions import parse_expression, validate_name
 from .yaml_nodes import LocatedList, LocatedMap
 
@@ -43,7 +44,7 @@ class Validator:
         ``name`` is in ``allowed``."""
         if name in allowed:
             return name
-        close = difflib.get_close_matches(str(name), list(allowed), n=1)
+        close = difflib.get_close_matches(str(name)[:100], list(allowed), n=1)
         hint = f"; did you mean {close[0]!r}?" if close else (f" ({listing}: {', '.join(allowed)})" if listing else "")
         raise self.err(message + hint, mark)
 
@@ -72,7 +73,7 @@ class Validator:
     def integer(self, value, mark, what, low=1, high=None):
         if isinstance(value, bool) or not isinstance(value, int) or value < low or (high and value > high):
             rng = f"between {low} and {high}" if high else f"at least {low}"
-            raise self.err(f"{what} must be an integer {rng}, got {value!r}", mark)
+            raise self.err(f"{what} must be an integer {rng}, got {excerpt(value)}", mark)
         return value
 
     def number(self, value, mark, what) -> float:
@@ -101,8 +102,7 @@ class Validator:
 
 def excerpt(value, limit: int = 60) -> str:
     """A value as quoted in a message: its repr, cut to a short excerpt."""
-    text = repr(value)
-    return text if len(text) <= limit else text[:limit] + "..."
+    return cut(repr(value), limit)
 
 
 def kind(value):
