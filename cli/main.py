@@ -18,7 +18,7 @@ from stratplan import __version__
 from stratplan.analysis import check_controllability, check_decoupling
 from stratplan.errors import StratplanError, UsageError
 from stratplan.model import load_robot
-from stratplan.outputs import default_out_dir, write_outputs
+from stratplan.outputs import check_output_folder, write_outputs
 from stratplan.planning.planner import plan as run_plan
 from stratplan.batch import terminal_progress
 from stratplan.planning.problem import parse_assignments, parse_numbers
@@ -49,6 +49,8 @@ def _robot_file(path, param):
     is saved to the disk cache when it succeeds."""
     with _about(path):
         model = load_robot(path, _params(param))
+        if model.cache.refused:
+            click.echo(f"stratplan: warning: {model.cache.refused}", err=True)
         yield model
     model.save_cache()
 
@@ -177,13 +179,14 @@ def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, to
     if iterations is not None and iterations < 1:
         raise UsageError("--iterations must be at least 1")
     with _robot_file(robot, param) as model:
+        out_dir = Path(out) if out is not None else Path("outputs") / model.name / (task or "custom")
+        check_output_folder(out_dir)  # before the planning, not after it
         result = run_plan(model, task, start=parse_assignments(start, "--start"),
                           goal=parse_assignments(goal, "--goal"), path=parse_assignments(path, "--path"),
                           segments=segments, order=order, tol=tol, iterations=iterations, switching=switching,
                           clearance=clearance, fixed_segments=fixed_segments, limits=_limits(limit), tube=tube,
                           max_moves=max_moves, time_limit=time_limit,
                           progress=None if quiet else terminal_progress(unit="segments"))
-    out_dir = out if out is not None else default_out_dir(result)
     write_outputs(result, out_dir, plots=not no_plots, animate=animate)
     if not quiet:
         status = "converged" if result.converged else "NOT converged"

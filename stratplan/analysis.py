@@ -294,8 +294,11 @@ def _field_owners(robot: Robot, strata) -> dict:
     return owners
 
 
-def check_decoupling(robot: Robot, strata=None) -> DecouplingReport:
-    """Strata decoupling: brackets between fields owned by different strata must vanish."""
+def check_decoupling(robot: Robot, strata=None, describe: bool = True) -> DecouplingReport:
+    """Strata decoupling: brackets between fields owned by different strata must vanish.
+
+    ``describe=False`` answers only whether they do: it stops at the first coupling and does not
+    simplify its bracket for printing (the planner's question)."""
     if strata is None:
         strata = robot.strata if robot.stratum_count() <= MAX_DECOUPLING_STRATA else \
             robot.strata_within(robot.lowest_containing(()).contacts, 1)
@@ -311,6 +314,8 @@ def check_decoupling(robot: Robot, strata=None) -> DecouplingReport:
             if sa == sb:
                 continue
             if not bracket_is_zero(ga, gb, robot.x, robot.cache, (sa, ia, sb, ib)):
+                if not describe:
+                    return DecouplingReport(robot.name, owners, [(sa, ia, sb, ib, [])])
                 br = lie_bracket(ga, gb, robot.x)
                 couplings.append((sa, ia, sb, ib, [str(e) for e in display_field(br)]))
     return DecouplingReport(robot.name, owners, couplings)

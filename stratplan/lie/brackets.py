@@ -13,7 +13,7 @@ from .algebra import format_element, free_nilpotent_algebra, hall_basis
 
 __all__ = ["lie_bracket", "derivative", "jacobian", "simplify_field", "display_field", "is_zero_field", "bracket_is_zero", "HallFields"]
 
-_SIMPLIFY_OPS = 150
+_SIMPLIFY_OPS = 60
 #: a bracket component with more terms than this is refused (symbolic blow-up)
 MAX_BRACKET_TERMS = 4000
 #: seconds one robot's brackets may take before the work is refused

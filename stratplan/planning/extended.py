@@ -135,11 +135,18 @@ def _first_equal(fields, robot):
     finger = compile_vector(sympy.Matrix.hstack(*fields), robot.x, cse=False)
     with np.errstate(all="ignore"):
         prints = np.array([finger(p) for p in _sample_points(robot.n)])  # (pts, n, cols)
-    first = []
+    first, reps = [], []  # reps: the representatives so far, ascending
     for j in range(len(fields)):
-        same = next((i for i in sorted(set(first))
-                     if np.allclose(prints[:, :, i], prints[:, :, j], rtol=1e-10, atol=1e-10)
-                     and np.all(np.isfinite(prints[:, :, j]))), j)
+        mine = prints[:, :, j]
+        same = j
+        if reps and np.all(np.isfinite(mine)):
+            with np.errstate(all="ignore"):  # np.allclose(prints[.., i], mine) for every representative i at once
+                close = np.abs(prints[:, :, reps] - mine[:, :, None]) <= 1e-10 + 1e-10 * np.abs(mine)[:, :, None]
+            hits = np.flatnonzero(close.all(axis=(0, 1)))
+            if len(hits):
+                same = reps[hits[0]]
+        if same == j:
+            reps.append(j)
         first.append(same)
     return first
 

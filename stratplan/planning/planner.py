@@ -172,6 +172,8 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
         path = (StraightPath(x_low, goal_low) if not problem.path_exprs
                 else ShiftedPath(problem.path, x_low, goal_low))
     bottom_problem = replace(problem, start=x_low, goal=goal_low, path=path)
+    for what, x in (("start", x_low), ("goal", goal_low)):
+        _check_fields_defined(robot, bottom, x, what)  # before any bracket is computed
     strata = choose_strata(robot, bottom, bottom_problem)
     top = problem.order if isinstance(problem.order, int) else max(s.order for s in strata)
     scheme, rapid = resolve_switching(robot, strata, switching, top, notes)
@@ -222,6 +224,20 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
         notes.add(f"stopped: {walk.stop['reason']}; {walk.stop['hint']}")
     result.notes = sorted(notes)
     return result
+
+
+def _check_fields_defined(robot, stratum, x, what):
+    """The fields of the stratum must be finite at the start and the goal (a PlanningError names the
+    first that is not: log(theta) at theta = 0, acos out of its domain)."""
+    from ..errors import PlanningError
+
+    with np.errstate(all="ignore"):
+        G = np.asarray(stratum.field_matrix(x), float)
+    bad = np.flatnonzero(~np.all(np.isfinite(G), axis=0))
+    if len(bad):
+        state = ", ".join(f"{k}={v:.4g}" for k, v in zip(robot.state, x))
+        raise PlanningError(f"the field {stratum.inputs[bad[0]]} of stratum {stratum.name!r} is not defined at the "
+                            f"{what} ({state}): it is infinite or undefined there; choose another {what}")
 
 
 def _best_prefix(walk, goal, x):

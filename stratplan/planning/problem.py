@@ -17,6 +17,8 @@ from ..spec import PATH_VARIABLE
 __all__ = ["PlanningProblem", "resolve_problem", "parse_assignments", "parse_numbers", "DEFAULTS"]
 
 DEFAULTS = {"segments": 1, "tol": 1e-6, "iterations": 10}
+#: a path (or its velocity) larger than this somewhere is taken to pass a pole (tan(2*pi*t) at t = 1/4)
+MAX_PATH_VALUE = 1e10
 #: the most segments a plan may ask for
 MAX_SEGMENTS = 100_000
 
@@ -169,8 +171,11 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
                                    [gamma.velocity(t) for t in np.linspace(0, 1, 101)])
             except (FloatingPointError, ZeroDivisionError, ValueError):
                 samples = np.array([np.nan])
-        if not np.all(np.isfinite(samples)):
-            raise UsageError("the path is not defined (or not finite) for some t in [0, 1]; check its expressions")
+        if not np.all(np.isfinite(samples)) or np.abs(samples).max() > MAX_PATH_VALUE:
+            k = int(np.argmax(~np.isfinite(samples).all(axis=1) | (np.abs(samples) > MAX_PATH_VALUE).any(axis=1)))
+            t_bad = np.linspace(0, 1, 101)[k % 101]
+            raise UsageError(f"the path is not defined (infinite, or a pole) near t={t_bad:.3g}; check its "
+                             "expressions")
         x1 = gamma.point(1.0)
         path_text = {k: str(v) for k, v in path_v.items()}
     else:

@@ -112,7 +112,7 @@ def resolve_switching(robot: Robot, strata, requested: str | None, order: int = 
     if requested is None:
         from ..analysis import check_decoupling, field_owners
 
-        if len(strata) == 1 or check_decoupling(robot, strata).decoupled:
+        if len(strata) == 1 or check_decoupling(robot, strata, describe=False).decoupled:
             return "blocks", 1
         owners = field_owners(robot, strata)
         m = len({o for o in owners.values()})

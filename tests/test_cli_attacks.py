@@ -1,0 +1,374 @@
+"""What an attack on the command found (issue 15), each as a test that fails if it comes back:
+crashes that must be input errors, hangs, wrong verdicts, long messages, outputs that mix two runs,
+and batches that do not resume. Plans that are written are replayed independently."""
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import replayed_error
+from stratplan.cli.main import main
+
+ROOT = Path(__file__).resolve().parents[1]
+ROBOTS = ROOT / "robots"
+UNICYCLE = (ROBOTS / "unicycle.yaml").read_text()
+
+
+def cli(capsys, *args):
+    started = time.perf_counter()
+    with pytest.raises(SystemExit) as exc:
+        main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    assert time.perf_counter() - started < 60, args  # every case ends within a minute
+    return exc.value.code, out, err
+
+
+def one_line_error(code, err, *needles):
+    assert code == 2, err
+    assert err.startswith("stratplan: error: ") and len(err.strip().splitlines()) == 1, err
+    assert "Traceback" not in err and "DLASCL" not in err and len(err) < 600, err
+    for needle in needles:
+        assert needle in err, (needle, err)
+
+
+def robot(tmp_path, text, name="robot.yaml"):
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def unicycle_with(tmp_path, drive):
+    return robot(tmp_path, UNICYCLE.replace("drive: [cos(theta), sin(theta), 0]", f"drive: {drive}"))
+
+
+# ---- crashes that are input errors ----------------------------------------------------------------
+@pytest.mark.parametrize("component", ["x**sqrt(-1)", "((999999999999999**64)**64)**2", "1e308*10", "sqrt(-1)",
+                                       "1 + asin(2)", "log(0)"])
+def test_values_the_numerics_cannot_take_are_refused_with_their_line(tmp_path, capsys, component):
+    path = unicycle_with(tmp_path, f'[cos(theta), "{component}", 0]')
+    code, _, err = cli(capsys, "check-controllability", path)
+    one_line_error(code, err, "robot.yaml:")
+    assert ":" in err.split("robot.yaml", 1)[1][:3]  # a line number
+
+
+def test_a_parameter_that_makes_a_field_undefined(tmp_path, capsys):
+    path = robot(tmp_path, """\
+        name: zz
+        parameters: {l: 0}
+        state: [x, y, z]
+        strata:
+          - name: s
+            fields:
+              a: [1, 0, 1/l]
+              b: [0, 1, x]
+        """)
+    code, _, err = cli(capsys, "check-controllability", path)
+    one_line_error(code, err, "robot.yaml:", "1/l", "l = 0")
+    code, _, err = cli(capsys, "check-controllability", ROBOTS / "hexapod.yaml", "--param", "l=1e308")
+    one_line_error(code, err, "larger than 1e300")
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--order", "²"], "--order"), (["--tol", "inf"], "--tol"), (["--tol", "nan"], "--tol"),
+    (["--clearance", "nan"], "--clearance"), (["--clearance", "inf"], "--clearance"),
+    (["--segments", "99999999999999999999"], "--segments"), (["--switching", "rapid:99999999999"], "--switching"),
+    (["--time-limit", "inf"], "--time-limit"), (["--max-moves", "0"], "--max-moves"), (["--tube", "nan"], "--tube"),
+    (["--limit", "theta=1:nan"], "--limit"), (["--start", "x=1e308*10"], "larger than 1e300"),
+])
+def test_hostile_command_line_values(tmp_path, capsys, args, needle):
+    code, _, err = cli(capsys, "plan", ROBOTS / "unicycle.yaml", "--goal", "y=1", "--out", tmp_path / "o", *args)
+    one_line_error(code, err, needle)
+    assert not (tmp_path / "o").exists()
+
+
+def test_at_values_are_checked(capsys):
+    code, _, err = cli(capsys, "check-controllability", ROBOTS / "unicycle.yaml", "--at", "x=1e308*10")
+    one_line_error(code, err, "--at x")
+
+
+def test_a_stratum_with_one_input_and_the_sign_function_plan(tmp_path, capsys):
+    one = robot(tmp_path, "name: one\nstate: [x]\nstrata:\n  - name: s\n    fields:\n      u1: [1]\n")
+    code, _, err = cli(capsys, "plan", one, "--goal", "x=0.5", "--out", tmp_path / "a", "--no-plots")
+    assert code == 0, err
+    assert replayed_error(tmp_path / "a", one, goal={"x": 0.5})[1] < 1e-12
+    signed = robot(tmp_path, "name: sig\nstate: [x, y, z]\nstrata:\n  - name: s\n    fields:\n"
+                   "      a: [1, 0, sign(y)]\n      b: [0, 1, x]\n", "sig.yaml")
+    goal = {"x": 0.2, "y": 0.1, "z": 0.3}
+    code, _, err = cli(capsys, "plan", signed, "--goal", "x=0.2,y=0.1,z=0.3", "--out", tmp_path / "b", "--no-plots")
+    assert code == 0, err
+    assert replayed_error(tmp_path / "b", signed, goal=goal)[1] < 1e-6
+    code, _, err = cli(capsys, "plan", ROBOTS / "unicycle.yaml", "--path", "x=sign(t-0.5)*t,y=t", "--out", tmp_path / "c",
+                       "--no-plots")
+    assert code in (0, 1) and "Traceback" not in err and "internal" not in err, err
+
+
+def test_yaml_merge_keys_work_and_tags_are_refused(tmp_path, capsys):
+    merged = robot(tmp_path, """\
+        name: merged
+        state: [x, y, z]
+        strata:
+          - name: s
+            fields:
+              a: [1, 0, 0]
+              b: [0, 1, x]
+        tasks:
+          go: &go {goal: {x: 0.3, z: 0.2}, segments: 2}
+          other: {<<: *go, tol: 1e-9}
+        """)
+    code, _, err = cli(capsys, "plan", merged, "--task", "other", "--out", tmp_path / "m", "--no-plots")
+    assert code == 0, err
+    summary = json.loads((tmp_path / "m" / "summary.json").read_text())
+    assert summary["segments"] == 2 and summary["tol"] == 1e-9  # the merged keys and the task's own
+    assert replayed_error(tmp_path / "m", merged, goal={"x": 0.3, "z": 0.2})[1] < 1e-9
+    for bad, where in [("name: !!python/object:os.system u\nstate: [x]\n", "robot.yaml:1:"),
+                       ("name: u\nstate: [x]\n? !!python/name:os.system x\n: 1\n", "robot.yaml:3:"),
+                       ("name: u\nstate: !custom [x]\n", "robot.yaml:2:")]:
+        code, _, err = cli(capsys, "check-controllability", robot(tmp_path, bad))
+        one_line_error(code, err, where)
+
+
+def test_sizes_are_capped_before_parsing(tmp_path, capsys):
+    code, _, err = cli(capsys, "check-controllability", "/dev/zero")
+    one_line_error(code, err, "not a regular file")
+    flat = tmp_path / "flat.yaml"
+    flat.write_text("name: flat\nstate: [" + ",".join(["1"] * 2_300_000) + "]\n")  # 4.6 MB, under the byte cap
+    started = time.perf_counter()
+    code, _, err = cli(capsys, "check-controllability", flat)
+    one_line_error(code, err, "more than 200000 values")
+    assert time.perf_counter() - started < 20
+    big = tmp_path / "big.yaml"
+    big.write_text("x" * 6_000_000)
+    code, _, err = cli(capsys, "check-controllability", big)
+    one_line_error(code, err, "larger than 5 MB")
+
+
+def test_fields_undefined_along_the_way_end_in_one_line(tmp_path, capsys):
+    """NaN reaching the linear algebra once hung or spoke LAPACK: log at 0, acos and asin out of their
+    domain, a path through a pole, a field singular on a line the path crosses."""
+    cases = [
+        (ROBOTS / "quadruped.yaml", "stance: {x: cos(theta)/2", "stance: {x: log(theta)/2", ["--task", "forward"]),
+        (ROBOTS / "fingers.yaml", 'x: "-k*sin(psi + s)"', 'x: "-k*asin(psi + s + 2)"', ["--task", "reorient"]),
+        (ROBOTS / "octopod.yaml", "y: sin(theta)/8", "y: acos(theta + 5)/8", ["--task", "forward"]),
+    ]
+    for source, old, new, args in cases:
+        text = source.read_text()
+        assert old in text, (source, old)
+        path = robot(tmp_path, text.replace(old, new, 1), source.name)
+        code, _, err = cli(capsys, "plan", path, *args, "--out", tmp_path / "o", "--no-plots")
+        one_line_error(code, err, source.name, "not defined")
+    code, _, err = cli(capsys, "plan", ROBOTS / "unicycle.yaml", "--path", "x=tan(2*pi*t),y=t", "--out", tmp_path / "p")
+    one_line_error(code, err, "pole", "t=0.25")
+    singular = robot(tmp_path, "name: sing\nstate: [x, y]\nstrata:\n  - name: s\n    fields:\n"
+                     "      a: [1, 0]\n      b: [0, 1/x]\n", "sing.yaml")
+    code, _, err = cli(capsys, "plan", singular, "--start", "x=-1", "--goal", "x=1,y=1", "--out", tmp_path / "q")
+    one_line_error(code, err, "sing.yaml", "not defined", "x=0")
+    code, _, err = cli(capsys, "check-controllability", singular)
+    one_line_error(code, err, "field b", "pole")
+
+
+def test_rank_verdicts_do_not_depend_on_the_scale(tmp_path, capsys):
+    code, out, _ = cli(capsys, "check-controllability", ROBOTS / "car_trailer.yaml", "--at", "phi=1.55")
+    assert code == 0 and "controllable" in out and "margin" in out and "NOT" not in out
+    scaled = robot(tmp_path, "name: k\nparameters: {k: 1}\nstate: [x, y, z]\nstrata:\n  - name: s\n    fields:\n"
+                   "      a: [1, 0, 0]\n      b: [0, 1, x]\n      c: [0, 0, k]\n")
+    for k in ("1", "1e9", "1e-9"):
+        code, out, _ = cli(capsys, "check-controllability", scaled, "--param", f"k={k}")
+        assert code == 0 and "NOT" not in out, (k, out)
+    code, _, err = cli(capsys, "check-controllability", ROBOTS / "car.yaml", "--at", "phi=pi/2")
+    one_line_error(code, err, "pole")
+
+
+@pytest.mark.parametrize("old, new, needle", [
+    ("names: [LF, RF, LH, RH]", "names: [start, RF, LH, RH]", "'t_start' is also an output column"),
+    ("names: [LF, RF, LH, RH]", "names: [LF, RF, LH, x]", "is also"),
+])
+def test_names_that_clash_in_a_leg_template(tmp_path, capsys, old, new, needle):
+    text = (ROBOTS / "quadruped.yaml").read_text().replace(old, new)
+    if "start" in new:
+        text = text.replace("    swing:", "    t:")
+    code, _, err = cli(capsys, "check-controllability", robot(tmp_path, text))
+    one_line_error(code, err, needle)
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("name: q\nstate: [x, y]\ncontacts: {x: y}\nstrata:\n  - name: s\n    contacts: [x]\n    fields: {u: [1, 0]}\n",
+     "contact name 'x' is also a state coordinate"),
+    ("name: q\nstate: [x, y]\nstrata:\n  - name: u\n    fields: {u: [1, 0], v: [0, 1]}\n", "is also a stratum"),
+    ("name: q\nstate: [x, y]\nstrata:\n  - name: s\n    fields: {x: [1, 0], v: [0, 1]}\n", "clashes"),
+])
+def test_names_that_clash(tmp_path, capsys, text, needle):
+    code, _, err = cli(capsys, "check-controllability", robot(tmp_path, text))
+    one_line_error(code, err, needle)
+
+
+def test_numbers_yaml_reads_as_text_are_numbers(tmp_path, capsys):
+    text = UNICYCLE.replace("tasks:", "tasks:\n  tight: {goal: {y: 0.3}, tol: 1e-6}\n  tighter: {goal: {y: 0.3}, tol: 1e-9}", 1)
+    path = robot(tmp_path, text)
+    code, _, err = cli(capsys, "plan", path, "--task", "tight", "--out", tmp_path / "o", "--no-plots")
+    assert code == 0, err
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["tol"] == 1e-6
+    code, _, err = cli(capsys, "plan", robot(tmp_path, text.replace("tol: 1e-6", "tol: .inf"), "inf.yaml"),
+                       "--task", "tight", "--out", tmp_path / "p", "--no-plots")
+    one_line_error(code, err, "finite")
+
+
+def test_messages_quote_short_excerpts(tmp_path, capsys):
+    long = tmp_path / "long.yaml"
+    long.write_text("word " * 800_000)  # 4 MB of text that is no robot
+    code, _, err = cli(capsys, "check-controllability", long)
+    one_line_error(code, err, "long.yaml")
+    jobs = tmp_path / "jobs.csv"
+    (tmp_path / "secret.yaml").write_text("root:x:0:0:root:/root:/bin/bash\n" * 40)
+    jobs.write_text("id,robot,goal\na,secret.yaml,x=1\n")
+    code, out, _ = cli(capsys, "batch", jobs, "--out", tmp_path / "b", "--no-plots", "--jobs", "1")
+    assert code == 1
+    row = next(csv.DictReader(open(tmp_path / "b" / "results.csv")))
+    assert row["status"] == "failed" and len(row["message"]) <= 304 and "\n" not in row["message"]
+    assert len(out) < 2000
+
+
+# ---- an output folder is one whole run ------------------------------------------------------------
+def test_a_rerun_without_plots_leaves_no_old_plots_and_the_umask_applies(tmp_path, capsys):
+    out = tmp_path / "o"
+    old = os.umask(0o022)
+    try:
+        assert cli(capsys, "plan", ROBOTS / "heisenberg.yaml", "--task", "corner", "--out", out)[0] == 0
+        assert (out / "path.png").exists()
+        assert cli(capsys, "plan", ROBOTS / "heisenberg.yaml", "--task", "lift", "--out", out, "--no-plots")[0] == 0
+    finally:
+        os.umask(old)
+    assert sorted(p.name for p in out.iterdir()) == ["controls.csv", "summary.json", "trajectory.csv"]
+    assert all((p.stat().st_mode & 0o777) == 0o644 for p in out.iterdir())
+    assert json.loads((out / "summary.json").read_text())["task"] == "lift"
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no staging folder left
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.txt").write_text("keep me")
+    code, _, err = cli(capsys, "plan", ROBOTS / "heisenberg.yaml", "--task", "lift", "--out", tmp_path / "mine")
+    one_line_error(code, err, "stratplan did not write")
+    assert (tmp_path / "mine" / "notes.txt").read_text() == "keep me"
+
+
+def test_a_full_disk_midway_keeps_the_previous_run_whole(tmp_path, capsys, monkeypatch):
+    out = tmp_path / "o"
+    assert cli(capsys, "plan", ROBOTS / "heisenberg.yaml", "--task", "corner", "--out", out, "--no-plots")[0] == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    real_fdopen, written = os.fdopen, []
+
+    def full(fd, *a, **kw):
+        f = real_fdopen(fd, *a, **kw)
+        written.append(fd)
+        if len(written) == 2:  # the second file of the run: the disk is full
+            f.close()
+            raise OSError(28, "No space left on device")
+        return f
+
+    monkeypatch.setattr(os, "fdopen", full)
+    code, _, err = cli(capsys, "plan", ROBOTS / "heisenberg.yaml", "--task", "lift", "--out", out, "--no-plots")
+    monkeypatch.undo()
+    one_line_error(code, err, "No space left", "previous outputs are kept")
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_a_run_killed_while_writing_leaves_the_previous_run(tmp_path):
+    out = tmp_path / "o"
+    run = [sys.executable, "-m", "stratplan.cli.main", "plan", str(ROBOTS / "heisenberg.yaml"), "--out", str(out)]
+    assert subprocess.run(run + ["--task", "corner", "--no-plots"], cwd=ROOT, capture_output=True).returncode == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    # the same command, stopped for good in the middle of writing its files
+    slow = ("import os, sys, time\nreal = os.fsync\n"
+            "def fsync(fd):\n    real(fd)\n    open(sys.argv[1], 'w').close()\n    time.sleep(60)\n"
+            "os.fsync = fsync\nfrom stratplan.cli.main import main\nmain(sys.argv[2:])\n")
+    flag = tmp_path / "writing"
+    p = subprocess.Popen([sys.executable, "-c", slow, str(flag), "plan", str(ROBOTS / "heisenberg.yaml"), "--task",
+                          "lift", "--out", str(out), "--no-plots"], cwd=ROOT)
+    for _ in range(600):
+        if flag.exists():
+            break
+        time.sleep(0.1)
+    assert flag.exists()
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    assert {q.name: q.read_bytes() for q in out.iterdir()} == before  # the old run, whole
+    assert [q for q in tmp_path.iterdir() if q.name.startswith(".o.stratplan-")]  # the killed run's staging
+    assert subprocess.run(run + ["--task", "lift", "--no-plots"], cwd=ROOT, capture_output=True).returncode == 0
+    assert json.loads((out / "summary.json").read_text())["task"] == "lift"
+    assert not [q for q in tmp_path.iterdir() if q.name.startswith(".")]  # cleaned by the next run
+
+
+# ---- batch ------------------------------------------------------------------------------------------
+def batch_jobs(tmp_path, count, extra=""):
+    (tmp_path / "robots").mkdir(exist_ok=True)
+    (tmp_path / "robots" / "unicycle.yaml").write_text(UNICYCLE)
+    lines = ["id,robot,goal"] + [f"j{k},robots/unicycle.yaml,\"x=0.{k + 1},y=0.{k + 2}\"" for k in range(count)]
+    path = tmp_path / "jobs.csv"
+    path.write_text(extra + "\n".join(lines) + "\n")
+    return path
+
+
+def test_a_killed_batch_resumes_where_it_stopped(tmp_path):
+    jobs = batch_jobs(tmp_path, 8)
+    out = tmp_path / "out"
+    slow = ("import sys, time\nimport stratplan.batch as b\nreal = b.run_job\n"
+            "def run_job(job, out, plots=True):\n    row = real(job, out, plots)\n    time.sleep(0.6)\n    return row\n"
+            "b.run_job = run_job\nfrom stratplan.cli.main import main\nmain(sys.argv[1:])\n")
+    cmd = ["batch", str(jobs), "--out", str(out), "--jobs", "1", "--no-plots"]
+    p = subprocess.Popen([sys.executable, "-c", slow, *cmd], cwd=ROOT, stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL)
+    for _ in range(600):
+        done = [d for d in out.glob("j*") if (d / "job.json").exists()] if out.exists() else []
+        if len(done) >= 3:
+            break
+        time.sleep(0.1)
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    done = {d.name for d in out.glob("j*") if (d / "job.json").exists()}
+    assert 3 <= len(done) < 8
+    recorded = {r["id"] for r in csv.DictReader(open(out / "results.csv"))}
+    assert recorded  # results.csv holds the jobs finished so far, not only at the end
+    again = subprocess.run([sys.executable, "-m", "stratplan.cli.main", *cmd], cwd=ROOT, capture_output=True, text=True)
+    assert again.returncode == 0, again.stdout + again.stderr
+    assert f"skipped {len(done)} up-to-date job(s)" in again.stdout
+    rows = list(csv.DictReader(open(out / "results.csv")))
+    assert [r["id"] for r in rows] == [f"j{k}" for k in range(8)] and all(r["status"] == "ok" for r in rows)
+    _, err, _ = replayed_error(out / "j7", tmp_path / "robots" / "unicycle.yaml", goal={"x": 0.8, "y": 0.9})
+    assert err < 1e-6
+
+
+def test_jobs_files_a_user_writes(tmp_path, capsys):
+    jobs = batch_jobs(tmp_path, 1, extra="\ufeff")  # a byte-order mark, as spreadsheets save it
+    code, out, _ = cli(capsys, "batch", jobs, "--out", tmp_path / "a", "--no-plots", "--jobs", "1")
+    assert code == 0, out
+    jobs.write_text("id,robot,goal,segments\nsup,robots/unicycle.yaml,y=0.2,²\n")
+    code, out, _ = cli(capsys, "batch", jobs, "--out", tmp_path / "b", "--no-plots", "--jobs", "1")
+    row = next(csv.DictReader(open(tmp_path / "b" / "results.csv")))
+    assert code == 1 and row["status"] == "failed" and "segments must be a positive integer" in row["message"]
+    assert "internal" not in row["message"]
+    for bad, needle in [("id,robot,goal\nresults.csv,robots/unicycle.yaml,y=1\n", "name of a file the batch writes"),
+                        ("id,robot,goal\nup,../../etc/robot.yaml,y=1\n", "outside the jobs file's folder"),
+                        ("id,robot,goal\nabs,/etc/passwd,y=1\n", "outside the jobs file's folder")]:
+        jobs.write_text(bad)
+        code, _, err = cli(capsys, "batch", jobs, "--out", tmp_path / "c", "--no-plots")
+        one_line_error(code, err, needle)
+    sweep = tmp_path / "sweep.yaml"
+    sweep.write_text("robot: robots/unicycle.yaml\njobs:\n  - id: s\n    sweep: {param.a: "
+                     + str(list(range(1000))) + ", param.b: " + str(list(range(1000))) + ", goal: "
+                     + str([f"y={k}" for k in range(1000)]) + "}\n")
+    started = time.perf_counter()
+    code, _, err = cli(capsys, "batch", sweep, "--out", tmp_path / "d")
+    one_line_error(code, err, "more than 10000 jobs")
+    assert time.perf_counter() - started < 20
+    outside = tmp_path / "elsewhere"
+    outside.mkdir()
+    jobs = outside / "jobs.csv"
+    jobs.write_text(f"id,robot,goal\nfar,{tmp_path / 'robots' / 'unicycle.yaml'},y=0.2\n")
+    code, out, _ = cli(capsys, "batch", jobs, "--out", tmp_path / "e", "--no-plots", "--allow-any-path", "--jobs", "1")
+    assert code == 0, out
