@@ -170,7 +170,7 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
                 samples = np.array([gamma.point(t) for t in np.linspace(0, 1, 101)] +
                                    [gamma.velocity(t) for t in np.linspace(0, 1, 101)])
             except (FloatingPointError, ZeroDivisionError, ValueError):
-                samples = np.array([np.nan])
+                samples = np.full((1, robot.n), np.nan)
         if not np.all(np.isfinite(samples)) or np.abs(samples).max() > MAX_PATH_VALUE:
             k = int(np.argmax(~np.isfinite(samples).all(axis=1) | (np.abs(samples) > MAX_PATH_VALUE).any(axis=1)))
             t_bad = np.linspace(0, 1, 101)[k % 101]
