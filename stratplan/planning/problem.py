@@ -172,10 +172,11 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
             except (FloatingPointError, ZeroDivisionError, ValueError):
                 samples = np.full((1, robot.n), np.nan)
         if not np.all(np.isfinite(samples)) or np.abs(samples).max() > MAX_PATH_VALUE:
-            k = int(np.argmax(~np.isfinite(samples).all(axis=1) | (np.abs(samples) > MAX_PATH_VALUE).any(axis=1)))
-            t_bad = np.linspace(0, 1, 101)[k % 101]
-            raise UsageError(f"the path is not defined (infinite, or a pole) near t={t_bad:.3g}; check its "
-                             "expressions")
+            where = "for some t in [0, 1]"
+            if len(samples) > 1:
+                k = int(np.argmax(~np.isfinite(samples).all(axis=1) | (np.abs(samples) > MAX_PATH_VALUE).any(axis=1)))
+                where = f"near t={np.linspace(0, 1, 101)[k % 101]:.3g}"
+            raise UsageError(f"the path is not defined (infinite, or a pole) {where}; check its expressions")
         x1 = gamma.point(1.0)
         path_text = {k: str(v) for k, v in path_v.items()}
     else:
