@@ -158,7 +158,8 @@ def _point(robot: Robot, at) -> np.ndarray:
 
 def _check_defined_at(robot: Robot, stratum, at: dict, x0):
     """A field with a pole at the point (``tan(phi)`` at phi = pi/2, given exactly) has no rank there."""
-    exact = {robot.x[robot.state.index(k)]: v for k, v in (at or {}).items()}
+    exact = {robot.x[robot.state.index(k)]: v if isinstance(v, sympy.Basic) else sympy.Float(float(v))
+             for k, v in (at or {}).items()}
     exact.update({x: sympy.Integer(0) for x in robot.x if x not in exact})
     for name, g in zip(stratum.inputs, stratum.fields):
         if any(e.xreplace(exact).has(sympy.zoo, sympy.nan, sympy.oo, -sympy.oo) for e in g):

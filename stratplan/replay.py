@@ -27,7 +27,9 @@ class _Budget(Exception):
     pass
 
 
-def _counted(f, limit=MAX_EVALUATIONS):
+def _counted(f, limit=None):
+    """f, raising _Budget after ``limit`` calls (default :data:`MAX_EVALUATIONS`, read when called)."""
+    limit = MAX_EVALUATIONS if limit is None else limit
     calls = [0]
 
     def g(t, y):
@@ -86,7 +88,7 @@ def replay_moves(robot, start, moves, samples_per_move: int = 0, t0: float = 0.0
                                     method="DOP853", rtol=RTOL, atol=ATOL, t_eval=ts)
                 except _Budget:
                     raise PlanningError(f"replay of move {k + 1} ({mv.stratum}.{mv.input} = {u:.6g}) needs more "
-                                        f"than {MAX_EVALUATIONS} steps: the field is stiff or blows up there. "
+                                        f"than {MAX_EVALUATIONS} field evaluations: the field is stiff or blows up there. "
                                         "Try more --segments or another path") from None
                 xs = sol.y.T if sol.success else np.full((len(ts), len(x)), np.nan)
             if not np.all(np.isfinite(xs)):

@@ -78,3 +78,21 @@ def assert_moves_start_touching(out_dir: Path, robot_path: Path, params=None, **
         for c in owned[stratum]:
             assert abs(values[c]) <= 1e-9, f"move {k} on {stratum} starts with {c} = {values[c]}"
     return len(starts)
+
+
+def replay_passes(out_dir: Path, robot_path: Path, params=None, **request):
+    """The state after each kept pass, replayed independently from the start the test asked for
+    (the pass boundaries are the move counts of summary.json; plans without lowering or lifting)."""
+    summary = json.loads((out_dir / "summary.json").read_text())
+    rows = (out_dir / "controls.csv").read_text().splitlines()
+    counts = [p["moves"] for p in summary["passes"]]
+    assert sum(counts) == len(rows) - 1, "a plan with lowering or lifting moves"
+    x, _ = requested(robot_path, params, **request)
+    out, used = [], 0
+    text = Path(robot_path).read_text()
+    for count in counts:
+        chunk = "\n".join([rows[0]] + rows[1 + used:1 + used + count]) + "\n"
+        x, _ = replay_controls(chunk, text, x, params)
+        out.append(x)
+        used += count
+    return out

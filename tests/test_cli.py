@@ -148,3 +148,47 @@ def test_progress_bar_for_a_tracking_plan(monkeypatch, capsys):
     assert assert_replays(result, ROOT / "robots/heisenberg.yaml", task="circle") < 1e-6
     assert "8/8 segments" in stream.getvalue() and stream.getvalue().endswith("\n")
     assert terminal_progress(io.StringIO()) is None
+
+
+def test_an_internal_error_is_one_line_and_exit_3(monkeypatch, capsys):
+    """A bug (not bad input) ends with exit 3 and one line; STRATPLAN_DEBUG=1 shows the traceback."""
+    import stratplan.cli.main as cli_main
+
+    def broken(*a, **kw):
+        raise RuntimeError("planted")
+
+    monkeypatch.setattr(cli_main, "run_plan", broken)
+    monkeypatch.delenv("STRATPLAN_DEBUG", raising=False)
+    with pytest.raises(SystemExit) as exc:
+        cli_main.main(["plan", str(ROOT / "robots/unicycle.yaml"), "--goal", "y=1"])
+    err = capsys.readouterr().err
+    assert exc.value.code == 3 and "internal error: RuntimeError: planted" in err and len(err.splitlines()) == 1
+    monkeypatch.setenv("STRATPLAN_DEBUG", "1")
+    with pytest.raises(RuntimeError, match="planted"):
+        cli_main.main(["plan", str(ROOT / "robots/unicycle.yaml"), "--goal", "y=1"])
+
+
+def test_batch_on_dask_from_the_command_line(tmp_path, capsys):
+    pytest.importorskip("dask.distributed")
+    from dask.distributed import LocalCluster
+
+    from stratplan.cli.main import main
+
+    (tmp_path / "robots").mkdir()
+    (tmp_path / "robots" / "unicycle.yaml").write_text((ROOT / "robots/unicycle.yaml").read_text())
+    jobs = tmp_path / "jobs.csv"
+    jobs.write_text('id,robot,goal\na,robots/unicycle.yaml,"x=0.2,y=0.3"\nb,robots/unicycle.yaml,y=0.4\n')
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        with pytest.raises(SystemExit) as exc:
+            main(["batch", str(jobs), "--out", str(tmp_path / "s"), "--no-plots", "--dask-scheduler",
+                  cluster.scheduler_address])
+    assert exc.value.code == 0, capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:
+        main(["batch", str(jobs), "--out", str(tmp_path / "l"), "--no-plots", "--dask-local", "--jobs", "1"])
+    assert exc.value.code == 0, capsys.readouterr()
+    for folder in ("s", "l"):
+        _, err, _ = replayed_error(tmp_path / folder / "b", tmp_path / "robots" / "unicycle.yaml", goal={"y": 0.4})
+        assert err < 1e-6
+    with pytest.raises(SystemExit) as exc:
+        main(["batch", str(jobs), "--out", str(tmp_path / "x"), "--dask-scheduler", "tcp://127.0.0.1:9"])
+    assert exc.value.code == 2 and "cannot reach the Dask scheduler" in capsys.readouterr().err

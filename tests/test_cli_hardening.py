@@ -1,6 +1,7 @@
 """Hardening (issue 5): hostile and malformed input gets one clean line, exit 2, no side effects."""
 import json
 import os
+import time
 from pathlib import Path
 
 import pytest
@@ -124,11 +125,18 @@ def test_repeated_runs_are_byte_identical(tmp_path, capsys):
         assert (tmp_path / "0" / f).read_bytes() == (tmp_path / "1" / f).read_bytes(), f
 
 
-# ---- fuzz: mutated robot files give a plan or a clean exit 2, never a traceback -------------------
+# ---- fuzz: mutated robot files and hostile command lines give a plan or a clean exit 2 ------------
+# CI runs a few dozen cases (derandomised); a campaign before a release runs thousands by hand:
+#   FUZZ_EXAMPLES=1500 python -m pytest tests/test_cli_hardening.py -k fuzz -q
 
-FUZZ_ROBOTS = ["unicycle.yaml", "heisenberg.yaml", "hexapod.yaml", "quadruped.yaml", "chained4.yaml"]
+FUZZ_ROBOTS = sorted(p.name for p in ROBOTS.glob("*.yaml"))
 GARBAGE = st.sampled_from(["", "x +", "cos(", "1/0", "y**y**y**y**y", "__x__", "[1, 2]", "l*l*l", "nan",
-                           "theta", "2e308", "-0", "exp(1000)", "log(0)", "sqrt(-1)", "h1", "zz", "1e-300"])
+                           "theta", "2e308", "-0", "exp(1000)", "log(0)", "sqrt(-1)", "h1", "zz", "1e-300",
+                           "asin(2)", "x**sqrt(-1)", "1e308*10", "exp(exp(exp(exp(exp(x)))))", "sign(x)",
+                           "tan(theta)", "1/x", "log(theta)", "acos(theta + 1)", "((999999999999999**64)**64)**2",
+                           ".inf", "1e-6", "<<", "²", "t_start", "x" * 3000])
+#: a case may take at most this long, whatever it is given
+CASE_SECONDS = 60
 
 
 def _paths(obj, prefix=()):
@@ -158,8 +166,26 @@ def _mutate(doc, path, how, garbage):
     return doc
 
 
-@settings(max_examples=int(os.environ.get("FUZZ_EXAMPLES", 60)), deadline=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture])
+def _judge(code, err, robot, folder, request, elapsed):
+    """The rules every fuzz case obeys: an answer within a minute; exit 0, 1 or 2, never a traceback
+    or an internal error; exit 2 in one line naming the file; exit 0 only with a plan that the
+    independent replay finds within tol of what was asked."""
+    assert elapsed < CASE_SECONDS, elapsed
+    assert code in (0, 1, 2), err
+    assert "Traceback" not in err and "internal error" not in err and "DLASCL" not in err, err
+    if code == 2:
+        assert len(err.strip().splitlines()) == 1 and err.startswith("stratplan: error:"), err
+    if code == 0:
+        import json
+        from conftest import replayed_error
+
+        summary = json.loads((folder / "out" / "summary.json").read_text())
+        _, error, _ = replayed_error(folder / "out", robot, summary["parameters"], **request)
+        assert error <= summary["tol"] * 1.01 + 1e-9, (error, summary["tol"])
+
+
+@settings(max_examples=int(os.environ.get("FUZZ_EXAMPLES", 40)), deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(st.sampled_from(FUZZ_ROBOTS), st.data())
 def test_fuzzed_robot_files(tmp_path_factory, capsys, name, data):
     text = (ROBOTS / name).read_text()
@@ -176,12 +202,45 @@ def test_fuzzed_robot_files(tmp_path_factory, capsys, name, data):
     folder = tmp_path_factory.mktemp("fuzz")
     robot = folder / "robot.yaml"
     robot.write_text(mutated)
+    started = time.perf_counter()
     code, _, err = cli(capsys, "plan", robot, "--goal", f"{first}=0.2", "--iterations", "2",
-                       "--no-plots", "--out", folder / "out")
-    assert code in (0, 1, 2), err
-    assert "Traceback" not in err and "internal error" not in err, err
+                       "--no-plots", "--time-limit", "20", "--out", folder / "out")
+    _judge(code, err, robot, folder, {"goal": {first: 0.2}}, time.perf_counter() - started)
     if code == 2:
-        assert len(err.strip().splitlines()) == 1 and "robot.yaml" in err, err
+        assert "robot.yaml" in err, err
+
+
+HOSTILE_VALUES = ["0", "-1", "1e3", "x", "99999999999999999999", "²", "nan", "inf", "-inf", "1e-300", "", " ",
+                  "1e308*10", "__import__('os')", "pi/2", "2", "0.5", "auto", "rapid:0", "rapid:3", "exact",
+                  "theta=-1:1", "y=0:", "x=1:0", "q=1:2", "y=0.3", "x=cos(2*pi*t),y=t", "theta=t*1e300"]
+OPTIONS = ["--segments", "--order", "--tol", "--iterations", "--switching", "--clearance", "--limit", "--tube",
+           "--max-moves", "--time-limit", "--start", "--goal", "--path", "--param", "--fixed-segments"]
+
+
+@settings(max_examples=int(os.environ.get("FUZZ_EXAMPLES", 30)), deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(st.sampled_from(["unicycle.yaml", "hexapod.yaml", "car_trailer.yaml", "heisenberg.yaml"]),
+       st.lists(st.tuples(st.sampled_from(OPTIONS), st.sampled_from(HOSTILE_VALUES)), min_size=1, max_size=4,
+                unique_by=lambda o: o[0]))
+def test_fuzzed_command_lines(tmp_path_factory, capsys, name, options):
+    folder = tmp_path_factory.mktemp("cli")
+    args, request = [], {}
+    for option, value in options:
+        if option == "--fixed-segments":
+            args.append(option)
+            continue
+        args += [option, value]
+        if option in ("--goal", "--start", "--path") and "=" in value and ":" not in value:
+            key = option[2:]
+            request[key] = dict(part.split("=", 1) for part in value.split(","))
+    if "goal" not in request and "path" not in request:
+        args += ["--goal", "y=0.3"] if not any(o in ("--goal", "--path") for o, _ in options) else []
+        request.setdefault("goal", {"y": 0.3})
+    if "path" in request:
+        request.pop("goal", None)
+    started = time.perf_counter()
+    code, _, err = cli(capsys, "plan", ROBOTS / name, *args, "--no-plots", "--out", folder / "out")
+    _judge(code, err, ROBOTS / name, folder, request, time.perf_counter() - started)
 
 
 def test_an_order_whose_algebra_is_too_large_is_refused(tmp_path, capsys):

@@ -3,7 +3,11 @@ import sympy
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from stratplan.lie.brackets import is_zero_field, lie_bracket
+from pathlib import Path
+
 from stratplan.model import load_robot
+
+ROBOTS = Path(__file__).resolve().parents[1] / "robots"
 
 X = sympy.symbols("a b c", real=True)
 
@@ -47,3 +51,23 @@ def test_hexapod_brackets_from_paper_and_errata(robots_dir):
     want = -2 * l ** 2 * sympy.Matrix([sympy.cos(theta), sympy.sin(theta), 0, 0, 0, 0, 0])
     assert sympy.simplify(g13 - want) == sympy.zeros(7, 1)
     assert sympy.simplify(g23 + want) == sympy.zeros(7, 1)
+
+
+def test_bracket_budgets_stop_a_blow_up(monkeypatch):
+    """A bracket component over MAX_BRACKET_TERMS terms, or brackets running past the time budget,
+    stop with a message naming the degree (made small here, so a real robot trips them)."""
+    import pytest
+
+    import stratplan.lie.brackets as brackets
+    from stratplan import PlanningError, check_controllability
+
+    robot = load_robot(ROBOTS / "car_trailer.yaml", cache=False)
+    monkeypatch.setattr(brackets, "MAX_BRACKET_TERMS", 3)
+    with pytest.raises(PlanningError, match="degree [0-9] of drive, steer grow too large"):
+        check_controllability(robot)
+    monkeypatch.setattr(brackets, "MAX_BRACKET_TERMS", 4000)
+    monkeypatch.setattr(brackets, "BRACKET_BUDGET_SECONDS", 0.0)
+    with pytest.raises(PlanningError, match="grow too large"):
+        check_controllability(load_robot(ROBOTS / "car_trailer.yaml", cache=False))
+    monkeypatch.setattr(brackets, "BRACKET_BUDGET_SECONDS", 300.0)
+    assert check_controllability(load_robot(ROBOTS / "car_trailer.yaml", cache=False)).controllable

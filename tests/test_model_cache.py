@@ -184,3 +184,28 @@ def test_a_file_swapped_while_it_is_read_is_read_once(tmp_path):
         t.join()
     assert not any(("planted", "by someone else") in c.entries for c in caches)  # the link was never followed
     assert any(c.loaded for c in caches)
+
+
+def test_the_key_covers_the_source_and_the_versions(tmp_path, monkeypatch):
+    """A change to stratplan's code, or to sympy, numpy or Python, names another file: entries made by
+    other code are never read."""
+    import stratplan.model.cache as cache
+
+    def name():
+        return load_robot(QUADRUPED, cache=tmp_path).cache.path.name
+
+    base = name()
+    assert base == name()  # the same inputs, the same file
+    cache._code_digest.cache_clear()
+    monkeypatch.setattr(cache, "_code_digest", lambda: "other source")
+    assert name() != base
+    monkeypatch.undo()
+    cache._code_digest.cache_clear()
+    for module, attr in ((cache.sympy, "__version__"), (cache.np, "__version__")):
+        monkeypatch.setattr(module, attr, "0.0-other")
+        assert name() != base
+        monkeypatch.undo()
+    monkeypatch.setattr(cache, "_package_version", lambda: "9.9")
+    assert name() != base
+    monkeypatch.setattr(cache.sys, "version_info", (2, 7, 0))
+    assert name() != base

@@ -105,7 +105,7 @@ def replay_plan(tmp_path, robot_path, **kw):
 ])
 def test_one_pass_one_segment_exact(tmp_path, robot, task, order):
     result, err = replay_plan(tmp_path, ROOT / robot, task=task, order=order, iterations=1, fixed_segments=True, segments=1)
-    assert err < 1e-10 and result.iterations == 1
+    assert err < 1e-13 and result.iterations == 1
 
 
 def test_free_step_three_reference(tmp_path):
@@ -183,4 +183,4 @@ def test_random_nilpotent_systems_one_pass_exact(tmp_path_factory, shape, coeffs
         assume(False)  # this draw is not controllable along the path
     write_outputs(result, folder / "out", plots=False)
     _, err, _ = replayed_error(folder / "out", folder / "robot.yaml", goal=target)
-    assert err < 1e-10, text
+    assert err < 1e-12, text

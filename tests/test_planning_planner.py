@@ -15,7 +15,7 @@ from stratplan.planning.paths import ExpressionPath, PathPiece, StraightPath
 from stratplan.planning.planner import backward_coordinates, extended_system
 from stratplan.spec import parse_spec
 
-from conftest import assert_replays, replayed_error, request_of
+from conftest import assert_replays, replay_passes, replayed_error, request_of
 
 HERE = Path(__file__).parent
 
@@ -68,7 +68,9 @@ def test_hexapod_reference_replays(tmp_path, robots_dir, l, one_pass):
 def test_hexapod_iterated_and_segmented(tmp_path, robots_dir):
     result, err = plan_and_replay(tmp_path / "a", robots_dir / "hexapod.yaml", goal={"x": 1, "y": 1},
                                   iterations=3, fixed_segments=True, tol=1e-14)
-    errors = [p.error for p in result.passes]
+    goal = np.array([1, 1, 0, 0, 0, 0, 0])
+    errors = [float(np.linalg.norm(x - goal))
+              for x in replay_passes(tmp_path / "a", robots_dir / "hexapod.yaml", goal={"x": 1, "y": 1})]
     assert errors[1] == pytest.approx(1.35e-5, rel=0.05) and errors[2] < 1e-11 and err < 1e-11
     result, err = plan_and_replay(tmp_path / "b", robots_dir / "hexapod.yaml", goal={"x": 1, "y": 1},
                                   segments=4, iterations=1, fixed_segments=True)
@@ -86,25 +88,31 @@ def test_hexapod_straight_task_reaches_tol(tmp_path, robots_dir):
                                          ("tests/robots/nilpotent_hexapod.yaml", "corner")])
 def test_one_pass_exact_on_nilpotent_order_two(tmp_path, robot, task):
     result, err = plan_and_replay(tmp_path, HERE.parent / robot, task=task, iterations=1, fixed_segments=True)
-    assert err < 1e-10 and len(result.passes) == 1
+    assert err < 1e-13 and len(result.passes) == 1
 
 
 def test_unicycle_iteration_matches_method_notes(tmp_path, robots_dir):
-    result, err = plan_and_replay(tmp_path, robots_dir / "unicycle.yaml", goal={"y": 1}, iterations=4, fixed_segments=True, tol=1e-12)
-    errors = [p.error for p in result.passes]
+    result, err = plan_and_replay(tmp_path, robots_dir / "unicycle.yaml", goal={"y": 1}, iterations=4,
+                                  fixed_segments=True, tol=1e-12)
+    errors = [float(np.linalg.norm(x - [0, 1, 0]))
+              for x in replay_passes(tmp_path, robots_dir / "unicycle.yaml", goal={"y": 1})]
     np.testing.assert_allclose(errors, [0.486, 0.031, 1.3e-4, 2.4e-9], rtol=0.05)
     assert err == pytest.approx(errors[-1], rel=1e-3)
 
 
 def test_path_tracking_stays_near_the_path(tmp_path, robots_dir):
+    """Every segment of the paper's ellipse ends on the ellipse: the independent replay, cut at the
+    last pass of each segment, against the points the test computes itself."""
     result, err = plan_and_replay(tmp_path, robots_dir / "hexapod.yaml", task="ellipse")
     assert result.converged and err < 1e-6
-    targets = np.array([p.target for p in result.passes])
+    states = replay_passes(tmp_path, robots_dir / "hexapod.yaml", task="ellipse")
+    last = {p.segment: k for k, p in enumerate(result.passes)}  # the last kept pass of each segment
     t = np.arange(1, 21) / 20
     want = np.stack([np.cos(2 * np.pi * t) - 1, 0.5 * np.sin(2 * np.pi * t)], axis=1)
-    reached = {p.segment: p.reached for p in result.passes}
-    got = np.array([reached[k][:2] for k in range(1, 21)])
+    got = np.array([states[last[k]][:2] for k in range(1, 21)])
     np.testing.assert_allclose(got, want, atol=1e-6)
+    for p, x in zip(result.passes, states):  # each pass's reported state and error, replayed
+        np.testing.assert_allclose(x, p.reached, atol=1e-9)
 
 
 coef = st.floats(-2, 2).filter(lambda c: abs(c) > 1e-3)
@@ -161,7 +169,7 @@ def test_random_nilpotent_systems_exact_in_one_pass(tmp_path_factory, a, b, c, d
     out = path.parent / "out"
     write_outputs(result, out, plots=False)
     _, err, _ = replayed_error(out, path, goal=dict(zip(names, goal)))
-    assert err < 1e-10
+    assert err < 1e-12
 
 
 ROBOTS = Path(__file__).resolve().parents[1] / "robots"
@@ -225,8 +233,15 @@ def test_iteration_converges_at_every_order(tmp_path, order):
 
 
 def test_car_iteration_matches_method_notes(tmp_path):
-    result, err = plan_and_replay(tmp_path, ROOT / "robots/car.yaml", task="sideways", iterations=4, fixed_segments=True, tol=1e-12)
-    np.testing.assert_allclose([p.error for p in result.passes], [0.255, 8.3e-3, 6.5e-5, 2.3e-8], rtol=0.1)
+    """METHOD-NOTES: the car to (0, .5, 0, 0), order 3, errors .255, 8.3e-3, 6.5e-5, 2.3e-8 after
+    passes 1-4, each measured on the independent replay cut at that pass."""
+    result, err = plan_and_replay(tmp_path, ROOT / "robots/car.yaml", task="sideways", iterations=4,
+                                  fixed_segments=True, tol=1e-12)
+    goal = np.array([0, 0.5, 0, 0])
+    errors = [float(np.linalg.norm(x - goal)) for x in replay_passes(tmp_path, ROOT / "robots/car.yaml",
+                                                                     task="sideways")]
+    np.testing.assert_allclose(errors, [0.255, 8.3e-3, 6.5e-5, 2.3e-8], rtol=0.1)
+    assert err == pytest.approx(errors[-1], rel=1e-3, abs=1e-12)
 
 
 def test_auto_order_and_refusal():

@@ -30,7 +30,7 @@ def run_and_check(tmp_path, robot_path, **kw):
 
 def test_coupled_robot_default_is_exact_and_one_pass_exact(tmp_path):
     result, err, summary = run_and_check(tmp_path, ROBOTS / "coupled_walker.yaml", task="reach", iterations=1, fixed_segments=True)
-    assert summary["switching"] == "exact" and err < 1e-10
+    assert summary["switching"] == "exact" and err < 1e-13
     strata_used = {m.stratum for m in result.moves}
     assert strata_used == {"S12", "S1", "S2"}
 
@@ -91,3 +91,16 @@ def test_clearance_lifts_feet_without_changing_the_body(tmp_path):
     h2_on_s1 = h2[[s == "S1" for s in strata]]
     assert h2_on_s1.max() == pytest.approx(0.08) and abs(final[6]) < 1e-12
     assert_moves_start_touching(tmp_path, ROBOTS / "hexapod.yaml", **asked)
+
+
+def test_coupled_strata_fall_back_to_rapid_switching_above_the_exact_limit(monkeypatch):
+    """Exact switching while the merged free algebra has at most MAX_EXACT_DIM elements, else
+    rapid:4 with a note (the octopod's 80 merged fields would need 3240)."""
+    import stratplan.planning.selection as selection
+
+    walker = ROBOTS / "coupled_walker.yaml"
+    assert plan(load_robot(walker), "reach").switching == "exact"
+    monkeypatch.setattr(selection, "MAX_EXACT_DIM", 2)
+    result = plan(load_robot(walker), "reach")
+    assert result.switching == "rapid:4" and any("rapid:4 is used" in n for n in result.notes)
+    assert assert_replays(result, walker, task="reach") < 1e-6

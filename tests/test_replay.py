@@ -21,3 +21,21 @@ def test_replay_of_a_rotation_and_the_integrator_fallback():
     robot.stratum("s").flows[0] = None  # no structure: DOP853 integrates it
     np.testing.assert_allclose(replay_moves(robot, [1.0, 0.0, 0.0], [Move("s", "spin", np.pi / 2)]).final,
                                [0, 1, 0], atol=1e-11)
+
+
+def test_an_integration_past_its_budget_stops_naming_the_move(monkeypatch):
+    import pytest
+
+    import stratplan.replay as replay
+    from stratplan import PlanningError
+
+    text = ("name: rotor\nstate: [x, y, z]\nstrata:\n  - name: s\n    fields:\n"
+            "      spin: [-y, x, 0]\n      lift: [0, 0, 1]\n")
+    robot = build_robot(parse_spec(text, "rotor.yaml"))
+    robot.stratum("s").flows[0] = None  # DOP853, with a budget of field evaluations
+    monkeypatch.setattr(replay, "MAX_EVALUATIONS", 50)
+    with pytest.raises(PlanningError, match=r"move 2 \(s.spin = 40\) needs more than 50 field evaluations"):
+        replay_moves(robot, [1.0, 0.0, 0.0], [Move("s", "lift", 0.1), Move("s", "spin", 40.0)])
+    monkeypatch.setattr(replay, "MAX_EVALUATIONS", 200_000)
+    np.testing.assert_allclose(replay_moves(robot, [1.0, 0.0, 0.0], [Move("s", "spin", 2 * np.pi)]).final,
+                               [1, 0, 0], atol=1e-10)
