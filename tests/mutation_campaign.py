@@ -1,0 +1,161 @@
+"""A mutation campaign, run by hand before a release (not in CI): plant one fault at a time in the
+algebra, the move synthesis, the coordinates, the replay and the problem set-up, run the tests that
+should catch it, and count the mutants they kill. docs/testing.md has the last run and explains every
+survivor.
+
+    python tests/mutation_campaign.py              # every mutant, about half an hour on two cores
+    python tests/mutation_campaign.py moves lie    # only mutants whose name contains a word
+
+Each mutant is applied to a copy of the repository (the working tree is never touched), which the
+tests then import first on sys.path. A mutant is *killed* when the tests fail with it.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+TESTS = ["tests/test_lie_algebra.py", "tests/test_lie_coordinates.py", "tests/test_lie_brackets.py",
+         "tests/test_planning_moves.py", "tests/test_planning_planner.py", "tests/test_model_flows.py",
+         "tests/test_replay.py", "tests/test_planning_transitions.py", "tests/test_robots.py",
+         "tests/test_planning_refinement.py"]
+
+#: (name, file, the text replaced, its replacement): each a fault a plausible bug would make
+MUTANTS = [
+    ("lie: Hall rule < for <=", "stratplan/lie/algebra.py", "bj.left <= bi.index", "bj.left < bi.index"),
+    ("lie: bracket of expansions reversed", "stratplan/lie/algebra.py",
+     "return np.outer(x, y).ravel() - np.outer(y, x).ravel()", "return np.outer(y, x).ravel() - np.outer(x, y).ravel()"),
+    ("lie: Witt without Moebius", "stratplan/lie/algebra.py", "total += _moebius(e) * m ** (d // e)", "total += m ** (d // e)"),
+    ("lie: structure constants rounded", "stratplan/lie/algebra.py", "c[np.abs(c) < 1e-12] = 0.0", "c[np.abs(c) < 0.3] = 0.0"),
+    ("lie: exp without factorials", "stratplan/lie/tensor.py", "out = out + power / factorial(n)", "out = out + power / n"),
+    ("lie: log without alternating signs", "stratplan/lie/tensor.py", "(1.0 if n % 2 else -1.0) * power / n", "power / n"),
+    ("lie: move group element a^d/d", "stratplan/lie/tensor.py", "a**d / factorial(d)", "a**d / d"),
+    ("lie: product order swapped", "stratplan/lie/tensor.py", "weights=x[a_idx[:c]] * y[b_idx[:c]]",
+     "weights=y[a_idx[:c]] * x[b_idx[:c]]"),
+    ("lie: M(h) with Ad(e^{+h})", "stratplan/lie/coordinates.py", "q = q @ self.Ad_exp(j, -h[j])", "q = q @ self.Ad_exp(j, h[j])"),
+    ("lie: batched rates without 1/p", "stratplan/lie/coordinates.py", "term = (term @ self._adT[j]) * (h / p)[:, None]",
+     "term = (term @ self._adT[j]) * h[:, None]"),
+    ("lie: Ad series without 1/p", "stratplan/lie/coordinates.py", "term = term @ a / p", "term = term @ a"),
+    ("lie: backward product in forward order", "stratplan/lie/coordinates.py",
+     "for i in reversed(range(self.dim)):\n            if h[i]:", "for i in range(self.dim):\n            if h[i]:"),
+    ("lie: vector-field bracket sign", "stratplan/lie/brackets.py", "out.append(sympy.expand(a - b))",
+     "out.append(sympy.expand(b - a))"),
+    ("lie: zero test too loose", "stratplan/lie/brackets.py", "abs(value) > 1e-10:", "abs(value) > 10.0:"),
+    ("moves: no inverse word for negative coefficients", "stratplan/planning/moves.py",
+     "return w if c > 0 else invert_word(w)", "return w"),
+    ("moves: commutator in the wrong order", "stratplan/planning/moves.py",
+     "return p + q + invert_word(p) + invert_word(q)", "return p + q + invert_word(q) + invert_word(p)"),
+    ("moves: odd root loses its sign", "stratplan/planning/moves.py",
+     "float(np.sign(c)) * abs(c) ** (1.0 / d)", "abs(c) ** (1.0 / d)"),
+    ("moves: graded correction stops a degree early", "stratplan/planning/moves.py",
+     "for d in range(2, algebra.k + 1):", "for d in range(2, algebra.k):"),
+    ("moves: residuals ignored below 1e-3", "stratplan/planning/moves.py", "RESIDUAL_TOL = 1e-13", "RESIDUAL_TOL = 1e-3"),
+    ("moves: merge overwrites", "stratplan/planning/moves.py", "out[-1][1] += a", "out[-1][1] = a"),
+    ("moves: factors in forward order", "stratplan/planning/moves.py",
+     "for i in reversed(range(algebra.dim)):\n        # leading", "for i in range(algebra.dim):\n        # leading"),
+    ("extended: square solve transposed", "stratplan/planning/extended.py",
+     'return np.einsum("kij,kj->ki", Einv, Xdot)', 'return np.einsum("kji,kj->ki", Einv, Xdot)'),
+    ("extended: rank test lax", "stratplan/planning/extended.py", "RANK_RTOL = 1e-8", "RANK_RTOL = 1e-30"),
+    ("extended: equal fields too loose", "stratplan/planning/extended.py",
+     "<= 1e-10 + 1e-10 * np.abs(mine)[:, :, None]", "<= 1e-1 + 1e-1 * np.abs(mine)[:, :, None]"),
+    ("extended: relation pivots too strict", "stratplan/planning/extended.py", "if sv[-1] > 1e-9 * sv[0]:",
+     "if sv[-1] > 1e-1 * sv[0]:"),
+    ("extended: inputs on every degree", "stratplan/planning/extended.py",
+     "            if self.rank_failure(path, degree=d) is None:\n                return d",
+     "            if self.rank_failure(path, degree=d) is None:\n                return None"),
+    ("coordinates: one Picard sweep short", "stratplan/planning/coordinates.py", "for _ in range(alg.k):",
+     "for _ in range(alg.k - 1):"),
+    ("coordinates: h at the wrong node", "stratplan/planning/coordinates.py", "out.append(H[-1].copy())",
+     "out.append(H[-2].copy())"),
+    ("planner: amplitudes negated", "stratplan/planning/planner.py", "out.append((*gens[mv.generator], float(mv.amplitude)))",
+     "out.append((*gens[mv.generator], -float(mv.amplitude)))"),
+    ("paths: shift grows instead of fading", "stratplan/planning/paths.py",
+     "return self.path.point(self.t0 + s * (self.t1 - self.t0)) + (1 - s) * self.offset",
+     "return self.path.point(self.t0 + s * (self.t1 - self.t0)) + s * self.offset"),
+    ("paths: straight velocity reversed", "stratplan/planning/paths.py",
+     "    def velocity(self, t):\n        return self.q - self.p", "    def velocity(self, t):\n        return self.p - self.q"),
+    ("refinement: passes kept when worse", "stratplan/planning/refinement.py", "CONTRACTION = 0.5", "CONTRACTION = 5.0"),
+    ("refinement: a kept pass loses its last move", "stratplan/planning/refinement.py",
+     "        self.moves.extend(att.moves)\n", "        self.moves.extend(att.moves[:-1])\n"),
+    ("refinement: limits not checked", "stratplan/planning/refinement.py", "if bad is not None:\n            k, what",
+     "if False:\n            k, what"),
+    ("refinement: best prefix is the worst", "stratplan/planning/planner.py", "best = int(np.argmin(errors))",
+     "best = int(np.argmax(errors))"),
+    ("aiming: Broyden update sign", "stratplan/planning/aiming.py", "J = J + np.outer((F_new - F) - J @ s, s)",
+     "J = J - np.outer((F_new - F) - J @ s, s)"),
+    ("transitions: lowering the wrong way", "stratplan/planning/transitions.py", "a = -c0 / float(rate_fn(x)[0, 0])",
+     "a = c0 / float(rate_fn(x)[0, 0])"),
+    ("problem: unnamed goal coordinates zeroed", "stratplan/planning/problem.py", "        x1 = x0.copy()\n        for k, e in goal_v.items():",
+     "        x1 = np.zeros(robot.n)\n        for k, e in goal_v.items():"),
+    ("problem: aims halfway to the goal", "stratplan/planning/problem.py",
+     'x1[robot.state.index(k)] = _numeric(e, f"goal {k}")', 'x1[robot.state.index(k)] = 0.5 * _numeric(e, f"goal {k}")'),
+    ("replay: keeps the state before the move", "stratplan/replay.py", "x = xs[-1].copy()", "x = xs[0].copy()"),
+    ("replay: moves a little short", "stratplan/replay.py", "xs = flow.flow(x, u, dur, ts) if flow is not None else None",
+     "xs = flow.flow(x, u * (1 - 1e-9), dur, ts) if flow is not None else None"),
+    ("replay: contacts not checked", "stratplan/replay.py", "if check_contacts and stratum.contacts:", "if False:"),
+    ("flows: Picard stops early", "stratplan/model/flows.py", "limit = 2e-15 * (1.0 + np.abs(Y).max())",
+     "limit = 1e-7 * (1.0 + np.abs(Y).max())"),
+    ("flows: a cascade sweep short", "stratplan/model/flows.py", "for _ in range(self.structure.depth + 1):",
+     "for _ in range(self.structure.depth):"),
+    ("flows: straight line at half speed", "stratplan/model/flows.py",
+     "return x0[None, :] + (u * ts)[:, None] * g[None, :]", "return x0[None, :] + (0.5 * u * ts)[:, None] * g[None, :]"),
+]
+
+
+def tracked_files():
+    out = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    return [line for line in out.splitlines() if line]
+
+
+def run_mutant(copy: Path, name, path, old, new, timeout=900):
+    target = copy / path
+    original = target.read_text()
+    assert original.count(old) == 1, f"{name}: the text to replace is not found exactly once in {path}"
+    target.write_text(original.replace(old, new))
+    env = dict(os.environ, PYTHONPATH=str(copy), CI="true", STRATPLAN_CACHE="off")
+    started = time.perf_counter()
+    try:
+        p = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *TESTS], cwd=copy,
+                           env=env, capture_output=True, text=True, timeout=timeout)
+        killed, how = p.returncode != 0, (p.stdout.strip().splitlines() or ["?"])[-1]
+    except subprocess.TimeoutExpired:
+        killed, how = True, f"timed out after {timeout} s"
+    finally:
+        target.write_text(original)
+    return killed, how, time.perf_counter() - started
+
+
+def main(words):
+    chosen = [m for m in MUTANTS if not words or any(w in m[0] for w in words)]
+    with tempfile.TemporaryDirectory() as folder:
+        copy = Path(folder) / "repo"
+        for rel in tracked_files():
+            dest = copy / rel
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / rel, dest)
+        results = []
+        for name, path, old, new in chosen:
+            killed, how, seconds = run_mutant(copy, name, path, old, new)
+            results.append((name, killed, how, seconds))
+            print(f"{'killed  ' if killed else 'SURVIVED'} {seconds:6.0f} s  {name}: {how}", flush=True)
+    areas = {}
+    for name, killed, _, _ in results:
+        area = name.split(":")[0]
+        done = areas.setdefault(area, [0, 0])
+        done[0] += killed
+        done[1] += 1
+    print("\n| area | killed | mutants |\n|---|---:|---:|")
+    for area, (k, n) in areas.items():
+        print(f"| {area} | {k} | {n} |")
+    total = sum(k for _, k, _, _ in results)
+    print(f"| all | {total} | {len(results)} ({100 * total / max(1, len(results)):.0f} % killed) |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
