@@ -85,7 +85,7 @@ def cli():
     """Trajectory generation for kinematic robots on stratified configuration spaces."""
 
 
-@cli.command("check-controllability")
+@cli.command("check-controllability", short_help="Is the robot controllable at a point (Eq. 9)?")
 @ROBOT
 @click.option("--at", "at", metavar="K=V,...", help="The point (default: all coordinates 0).")
 @PARAM
@@ -113,7 +113,7 @@ def check_controllability_cmd(robot, at, param, depth, as_json):
     sys.exit(0 if rep.controllable else 1)
 
 
-@cli.command("check-decoupling")
+@cli.command("check-decoupling", short_help="Are the strata decoupled?")
 @ROBOT
 @PARAM
 @JSON
@@ -133,7 +133,7 @@ def check_decoupling_cmd(robot, param, as_json):
     sys.exit(0 if rep.decoupled else 1)
 
 
-@cli.command("plan")
+@cli.command("plan", short_help="Plan controls, replay them, write the outputs.")
 @ROBOT
 @click.option("--task", help="A task of the robot file.")
 @click.option("--start", metavar="K=V,...", help="Start state (default all 0).")
@@ -200,7 +200,7 @@ def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, to
     sys.exit(0 if result.converged else 1)
 
 
-@cli.command("info")
+@cli.command("info", short_help="Strata, inputs and Hall basis of a robot.")
 @ROBOT
 @PARAM
 @JSON
@@ -232,7 +232,7 @@ def info_cmd(robot, param, as_json):
             click.echo(f"    ({s['zero_elements']} more Hall elements vanish)")
 
 
-@cli.command("batch")
+@cli.command("batch", short_help="Run many plans from a CSV or YAML jobs file.")
 @click.argument("jobs_file", type=click.Path(dir_okay=False))
 @click.option("--jobs", "workers", type=click.IntRange(1, 512), help="Parallel workers (default: the cores).")
 @click.option("--out", "out", type=click.Path(file_okay=False), default="outputs/batch", show_default=True)
@@ -267,7 +267,7 @@ def batch_cmd(jobs_file, workers, out, dask_scheduler, dask_local, no_plots, all
     sys.exit(0 if ok == len(rows) else 1)
 
 
-@cli.command("expand")
+@cli.command("expand", short_help="Print a leg template as an explicit file.")
 @ROBOT
 def expand_cmd(robot):
     """Print the robot file in the explicit format, every stratum listed (expands a leg template)."""

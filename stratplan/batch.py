@@ -219,6 +219,30 @@ def is_up_to_date(job: Job, out: Path) -> bool:
     return saved_row(job, out) is not None
 
 
+#: robots a worker process keeps loaded between jobs: (file, its size and time, parameters) -> Robot
+_LOADED: dict = {}
+_KEEP = 8
+
+
+def _robot(path: str, params: dict):
+    """The robot of a job, prepared once per worker process: jobs on one robot file share its
+    symbolic preparation and compiled functions (a changed file is loaded again)."""
+    from .model.robot import load_robot
+
+    try:
+        info = os.stat(path)
+        key = (path, info.st_size, info.st_mtime_ns, tuple(sorted((k, str(v)) for k, v in params.items())))
+    except OSError:
+        return load_robot(path, params)  # it fails with the error the user should see
+    robot = _LOADED.get(key)
+    if robot is None:
+        robot = load_robot(path, params)
+        if len(_LOADED) >= _KEEP:
+            _LOADED.pop(next(iter(_LOADED)))
+        _LOADED[key] = robot
+    return robot
+
+
 def _short(message: str, limit: int = 300) -> str:
     """A message for results.csv: one line, at most ``limit`` characters."""
     line = " ".join(message.split())
@@ -227,7 +251,6 @@ def _short(message: str, limit: int = 300) -> str:
 
 def run_job(job: Job, out_dir: str, plots: bool = True) -> dict:
     """Plan one job and write its outputs; never raises: failures become a result row."""
-    from .model.robot import load_robot
     from .outputs.files import write_outputs
     from .planning.planner import plan
     from .planning.problem import parse_assignments, parse_numbers
@@ -238,7 +261,7 @@ def run_job(job: Job, out_dir: str, plots: bool = True) -> dict:
            "message": ""}
     try:
         params = parse_numbers(job.param, "param")
-        robot = load_robot(job.robot, params)
+        robot = _robot(job.robot, params)
         segments = _int_cell(job.segments, "segments")
         order = job.order or None
         if order and order != "auto":

@@ -10,10 +10,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from .errors import PlanningError
 from .model.robot import CONTACT_TOL
+
+
+def _solve_ivp():
+    """scipy's solve_ivp, imported when a flow first needs it (scipy.integrate takes 0.4 s to import)."""
+    from scipy.integrate import solve_ivp
+
+    return solve_ivp
+
 
 __all__ = ["ReplayResult", "replay_moves", "RTOL", "ATOL", "MAX_EVALUATIONS"]
 
@@ -84,7 +91,7 @@ def replay_moves(robot, start, moves, samples_per_move: int = 0, t0: float = 0.0
             xs = flow.flow(x, u, dur, ts) if flow is not None else None
             if xs is None:
                 try:
-                    sol = solve_ivp(_counted(lambda _t, y: u * stratum.field_vector(j, y)), (0.0, dur), x,
+                    sol = _solve_ivp()(_counted(lambda _t, y: u * stratum.field_vector(j, y)), (0.0, dur), x,
                                     method="DOP853", rtol=RTOL, atol=ATOL, t_eval=ts)
                 except _Budget:
                     raise PlanningError(f"replay of move {k + 1} ({mv.stratum}.{mv.input} = {u:.6g}) needs more "

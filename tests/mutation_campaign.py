@@ -7,7 +7,7 @@ survivor.
     python tests/mutation_campaign.py moves lie    # only mutants whose name contains a word
 
 Each mutant is applied to a copy of the repository (the working tree is never touched), which the
-tests then import first on sys.path. A mutant is *killed* when the tests fail with it.
+tests then import first on sys.path. A mutant is *killed* when the tests fail with it (or take over four minutes: a plan that no longer converges runs into its time limit).
 """
 from __future__ import annotations
 
@@ -112,7 +112,7 @@ def tracked_files():
     return [line for line in out.splitlines() if line]
 
 
-def run_mutant(copy: Path, name, path, old, new, timeout=900):
+def run_mutant(copy: Path, name, path, old, new, timeout=240):
     target = copy / path
     original = target.read_text()
     assert original.count(old) == 1, f"{name}: the text to replace is not found exactly once in {path}"

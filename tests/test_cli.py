@@ -192,3 +192,10 @@ def test_batch_on_dask_from_the_command_line(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["batch", str(jobs), "--out", str(tmp_path / "x"), "--dask-scheduler", "tcp://127.0.0.1:9"])
     assert exc.value.code == 2 and "cannot reach the Dask scheduler" in capsys.readouterr().err
+
+
+def test_the_command_list_reads_whole():
+    p = run("--help")
+    listing = p.stdout.split("Commands:", 1)[1]
+    assert p.returncode == 0 and "..." not in listing and "the P." not in listing
+    assert len([line for line in listing.splitlines() if line.strip()]) == 6

@@ -156,6 +156,7 @@ class Robot:
         stratum._field_fns = [compile_vector(g, self.x) for g in fields]
         stratum.flows = [self._field_flow(g, fn) for g, fn in zip(fields, stratum._field_fns)]
         stratum._spec_mark = st.mark
+        stratum._field_marks = st.field_marks or {}
         self._built[frozenset(st.contacts)] = stratum
         return stratum
 
@@ -348,7 +349,7 @@ class Robot:
                     raise SpecError(
                         f"field {name!r} of stratum {s.name!r} moves contact {bad[0]!r}, which touches "
                         f"on that stratum; a field there must keep {bad[0]!r} at 0 (move it to a "
-                        f"stratum without {bad[0]!r})", self.source, *s._spec_mark)
+                        f"stratum without {bad[0]!r})", self.source, *s._field_marks.get(name, s._spec_mark))
 
 
 def _project_onto(c_fn, jac_fn, x, iterations=50):

@@ -75,7 +75,7 @@ def states_png(result) -> bytes:
         ax.plot(result.times, result.states[:, k], color="C0", lw=1.1)
         ax.set_ylabel(state[k])
         ax.grid(alpha=0.3)
-    axes[-1].set_xlabel("time (moves of unit duration)")
+    axes[-1].set_xlabel(f"time ({_time_unit(result)})")
     handles = [plt.Rectangle((0, 0), 1, 1, color=colours[nm]) for nm in names if any(s[2] == nm for s in spans)]
     labels = [nm for nm in names if any(s[2] == nm for s in spans)]
     if handles:
@@ -95,39 +95,73 @@ def _move_spans(result):
 
 
 def gait_png(result) -> bytes:
-    """The footfall diagram: a bar per contact where it touches (the move's stratum has it down)."""
+    """The footfall diagram: a bar per contact (named as in the robot file) where it touches, over
+    a band showing the stratum of each move."""
     robot = result.robot
     contacts = list(robot.contacts)
-    fig, ax = plt.subplots(figsize=(8, 0.45 * len(contacts) + 1.4))
     spans = _move_spans(result)
+    fig, ax = plt.subplots(figsize=(8, 0.45 * len(contacts) + 1.8))
+    names = list(dict.fromkeys(s for _, _, s in spans))
+    colours = {name: plt.cm.Pastel1(k % 9) for k, name in enumerate(names)}
+    band = len(contacts) + 0.1
+    for name in names:  # the strata, as a band under the contacts
+        ax.broken_barh([(a, b - a) for a, b, s in spans if s == name], (band, 0.8), color=colours[name], label=name)
     for k, c in enumerate(contacts):
         down = [(a, b - a) for a, b, s in spans if c in robot.stratum(s).contacts]
         ax.broken_barh(down, (k - 0.35, 0.7), color="0.2")
-    ax.set_yticks(range(len(contacts)))
-    ax.set_yticklabels(contacts)
+    ax.set_yticks(list(range(len(contacts))) + [band + 0.4])
+    ax.set_yticklabels(contacts + ["stratum"])
     ax.invert_yaxis()
-    ax.set_xlabel("time (moves of unit duration); black: touching")
+    ax.set_xlabel(f"time ({_time_unit(result)}); black: touching")
     ax.set_xlim(0, spans[-1][1] if spans else 1)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.28), ncol=min(6, max(1, len(names))), fontsize=7,
+              frameon=False, title="strata")
     ax.set_title(f"{robot.name} / {result.problem.task}: gait")
     fig.tight_layout()
     return _png(fig)
 
 
+def _time_unit(result) -> str:
+    return "moves of unit duration" if all(m.duration == 1.0 for m in result.moves) else "s"
+
+
 def convergence_png(result) -> bytes:
-    """Error after each pass, per segment."""
+    """The error after each kept pass against the pass number, a thin line per segment coloured by
+    the segment's index (a colour bar when there are several), the tolerance dashed."""
+    from matplotlib.collections import LineCollection
+    from matplotlib.ticker import MaxNLocator
+
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     segments = sorted({p.segment for p in result.passes})
-    cmap = plt.cm.viridis
-    for k, seg in enumerate(segments):
-        errs = [p.error for p in result.passes if p.segment == seg]
-        ax.semilogy(range(1, len(errs) + 1), np.maximum(errs, 1e-17), "o-", ms=3, lw=1,
-                    color=cmap(k / max(1, len(segments) - 1)), label=f"segment {seg}" if len(segments) <= 8 else None)
+    lines = []
+    for seg in segments:
+        errs = np.maximum([p.error for p in result.passes if p.segment == seg], 1e-17)
+        lines.append(np.column_stack([np.arange(1, len(errs) + 1), errs]))
+    longest = max(len(line) for line in lines)
+    ax.set_yscale("log")
+    if len(segments) == 1:
+        ax.plot(lines[0][:, 0], lines[0][:, 1], "o-", ms=3, lw=1, color="C0", label="the segment")
+    else:
+        norm = plt.Normalize(segments[0], segments[-1])
+        collection = LineCollection(lines, cmap="viridis", norm=norm, linewidths=0.8)
+        collection.set_array(np.array(segments, dtype=float))
+        ax.add_collection(collection)
+        ends = np.array([line[-1] for line in lines])
+        ax.scatter(ends[:, 0], ends[:, 1], c=segments, cmap="viridis", norm=norm, s=8, zorder=3)
+        bar = fig.colorbar(collection, ax=ax)
+        bar.set_label("segment")
+        bar.locator = MaxNLocator(integer=True)
+        bar.update_ticks()
+    every = np.concatenate([line[:, 1] for line in lines] + [[result.problem.tol]])
+    ax.set_xlim(0.5, longest + 0.5)
+    ax.set_ylim(every.min() / 3, every.max() * 3)
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.axhline(result.problem.tol, color="C3", ls="--", lw=1, label="tol")
-    ax.set_xlabel("pass")
+    ax.set_xlabel("pass (kept passes of a segment)")
     ax.set_ylabel("error to the segment's goal")
     ax.grid(alpha=0.3, which="both")
-    ax.set_title(f"{result.robot.name} / {result.problem.task}: convergence")
-    ax.legend(fontsize=7)
+    ax.set_title(f"{result.robot.name} / {result.problem.task}: convergence ({len(segments)} segments)")
+    ax.legend(fontsize=7, loc="upper right")
     fig.tight_layout()
     return _png(fig)
 

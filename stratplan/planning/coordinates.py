@@ -3,13 +3,20 @@ inputs v(t) of Eq. 4, by spectral Picard sweeps (DOP853 as the fallback and the 
 from __future__ import annotations
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from ..chebyshev import NODE_COUNTS, cumulative_integral, resolved
 from ..chebyshev import nodes as cheb_nodes
 from ..errors import PlanningError
 from ..replay import MAX_EVALUATIONS, _Budget, _counted
 from .extended import ExtendedSystem
+
+
+def _solve_ivp():
+    """scipy's solve_ivp, imported when a flow first needs it (scipy.integrate takes 0.4 s to import)."""
+    from scipy.integrate import solve_ivp
+
+    return solve_ivp
+
 
 __all__ = ["backward_coordinates", "COORD_RTOL", "COORD_ATOL"]
 
@@ -72,7 +79,7 @@ def _ode_coordinates(ext: ExtendedSystem, gamma, degree):
                                for b in range(len(dims))])
 
     try:
-        sol = solve_ivp(_counted(rates), (0.0, 1.0), np.zeros(offsets[-1]), method="DOP853",
+        sol = _solve_ivp()(_counted(rates), (0.0, 1.0), np.zeros(offsets[-1]), method="DOP853",
                         rtol=COORD_RTOL, atol=COORD_ATOL)
     except _Budget:
         raise PlanningError(f"integrating the P. Hall coordinates needs more than {MAX_EVALUATIONS} steps: the "

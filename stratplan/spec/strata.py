@@ -21,6 +21,7 @@ class StratumSpec:
     fields: dict  # input name -> tuple of sympy expressions over state and parameter symbols
     order: int | None
     mark: tuple
+    field_marks: dict = None  # input name -> (line, column) of its field
 
 
 def read_strata(r: Validator, value, mark, state, symbols, contacts) -> tuple[list, list]:
@@ -41,12 +42,12 @@ def read_strata(r: Validator, value, mark, state, symbols, contacts) -> tuple[li
             raise r.err(f"strata {seen_contact_sets[key]!r} and {sname!r} have the same contacts; "
                         "a stratum is defined by which contacts touch", st.mark)
         seen_contact_sets[key] = sname
-        fields = _stratum_fields(r, st, sname, state, symbols, contacts)
+        fields, marks = _stratum_fields(r, st, sname, state, symbols, contacts)
         inputs += [i for i in fields if i not in inputs]
         sorder = None
         if "order" in st:
             sorder = r.integer(st["order"], st.value_marks["order"], f"order of stratum {sname!r}", 1, MAX_ORDER)
-        strata.append(StratumSpec(sname, tuple(ccs), fields, sorder, st.mark))
+        strata.append(StratumSpec(sname, tuple(ccs), fields, sorder, st.mark, marks))
     return strata, inputs
 
 
@@ -69,7 +70,7 @@ def _stratum_fields(r: Validator, st, sname, state, symbols, contacts) -> dict:
     fields_map = r.mapping(st["fields"], st.value_marks["fields"], f"fields of stratum {sname!r}")
     if not fields_map:
         raise r.err(f"stratum {sname!r} has no fields", st.value_marks["fields"])
-    fields = {}
+    fields, marks = {}, {}
     for iname, fval in fields_map.items():
         iname = r.name(iname, fields_map.key_marks[iname], "input name")
         if iname in symbols or iname in RESERVED_COLUMNS or iname in contacts:
@@ -92,4 +93,5 @@ def _stratum_fields(r: Validator, st, sname, state, symbols, contacts) -> dict:
             raise r.err(f"{what} must be a list over the state or a mapping state: expression, "
                         f"got {kind(fval)}", fmark)
         fields[iname] = comps
-    return fields
+        marks[iname] = fields_map.key_marks[iname]
+    return fields, marks
