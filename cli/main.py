@@ -157,13 +157,20 @@ def check_decoupling_cmd(robot, param, as_json):
               "--segments: a quarter of its extent).")
 @click.option("--max-moves", type=int, help="Stop with the best plan beyond this many moves (default 100000).")
 @click.option("--time-limit", type=float, help="Stop with the best plan after this many seconds (default 30).")
+@click.option("--profile", type=click.Choice(["constant", "smooth"]),
+              help="Each move's input: constant (default), or smooth: a (1 - cos(2 pi s / T)), 0 at both ends.")
+@click.option("--max-input", "max_input", metavar="U=LIMIT,...", help="Input limits on top of the robot file's "
+              "input_limits: moves are stretched in time so that |u| stays below them.")
+@click.option("--move-duration", type=float, help="The shortest duration of a move, in seconds (default 1).")
+@click.option("--rate", type=float, help="Also write inputs.csv, the inputs sampled at this rate (Hz).")
 @PARAM
 @click.option("--out", "out", type=click.Path(file_okay=False), help="Output folder (default outputs/<robot>/<task>).")
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
 @click.option("--animate", is_flag=True, help="Also write animation.gif, a top view of the robot moving.")
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors.")
 def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, tol, iterations, switching, clearance,
-             limit, tube, max_moves, time_limit, param, out, no_plots, animate, quiet):
+             limit, tube, max_moves, time_limit, profile, max_input, move_duration, rate, param, out, no_plots,
+             animate, quiet):
     """Plan controls, replay them on the true equations and write CSV, JSON and PNG outputs.
 
     Exit 0 when the goal is reached within --tol, 1 when not (outputs are still written).
@@ -176,6 +183,8 @@ def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, to
         order = int(order)
     if tol is not None and not tol > 0:
         raise UsageError("--tol must be positive")
+    if rate is not None and not (0 < rate <= 100_000):
+        raise UsageError("--rate must be a positive number of samples per second, at most 100000")
     if iterations is not None and iterations < 1:
         raise UsageError("--iterations must be at least 1")
     with _robot_file(robot, param) as model:
@@ -185,13 +194,16 @@ def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, to
                           goal=parse_assignments(goal, "--goal"), path=parse_assignments(path, "--path"),
                           segments=segments, order=order, tol=tol, iterations=iterations, switching=switching,
                           clearance=clearance, fixed_segments=fixed_segments, limits=_limits(limit), tube=tube,
-                          max_moves=max_moves, time_limit=time_limit,
+                          max_moves=max_moves, time_limit=time_limit, profile=profile,
+                          input_limits=_numbers(max_input, "--max-input"), move_duration=move_duration,
                           progress=None if quiet else terminal_progress(unit="segments"))
-    write_outputs(result, out_dir, plots=not no_plots, animate=animate)
+    write_outputs(result, out_dir, plots=not no_plots, animate=animate, rate=rate)
     if not quiet:
         status = "converged" if result.converged else "NOT converged"
+        timed = "" if result.problem.profile == "constant" and not result.problem.input_limits and \
+            result.problem.move_duration == 1.0 else f" ({result.duration:.4g} s, {result.problem.profile})"
         click.echo(f"{model.name}/{result.problem.task}: {status}, error {result.error:.3e}, "
-                   f"{len(result.moves)} moves in {result.iterations} passes over {result.problem.segments} "
+                   f"{len(result.moves)} moves{timed} in {result.iterations} passes over {result.problem.segments} "
                    f"segment(s), {result.switching} switching; outputs in {out_dir}")
         for note in result.notes:
             click.echo(f"note: {note}")

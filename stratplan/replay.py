@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import PlanningError
+from .model.flows import profile_time
 from .model.robot import CONTACT_TOL
 
 
@@ -87,6 +88,8 @@ def replay_moves(robot, start, moves, samples_per_move: int = 0, t0: float = 0.0
             u, dur = float(mv.amplitude), float(mv.duration)
             count = samples_per_move if samples_for is None else samples_for(stratum, j)
             ts = np.linspace(0.0, dur, count + 1)[1:] if count else np.array([dur])
+            profile = getattr(mv, "profile", "constant")
+            sample_times, ts = ts, (profile_time(profile, ts, dur) if profile != "constant" else ts)
             flow = stratum.flows[j]
             xs = flow.flow(x, u, dur, ts) if flow is not None else None
             if xs is None:
@@ -103,7 +106,7 @@ def replay_moves(robot, start, moves, samples_per_move: int = 0, t0: float = 0.0
                                     "overflow; the field is not defined along the move. Try more --segments "
                                     "or another path")
             x = xs[-1].copy()
-            times.extend(t + ts)
+            times.extend(t + sample_times)
             states.extend(xs)
             index.extend([k] * len(ts))
             t += dur

@@ -179,14 +179,17 @@ def replay_controls(controls_text: str, robot_text: str, x0, params=None, sample
     for row in rows:
         starts.append((row["stratum"], x.copy()))
         inputs = {k: float(v) for k, v in row.items()
-                  if k not in ("segment", "move", "stratum", "t_start", "duration") and float(v) != 0.0}
+                  if k not in ("segment", "move", "stratum", "t_start", "duration", "profile") and float(v) != 0.0}
         f = fields[row["stratum"]]
         assert set(inputs) <= set(f), f"row {row['move']} drives inputs not defined on {row['stratum']}"
-
-        def rhs(_t, y, inputs=inputs, f=f):
-            return sum(u * f[name](y) for name, u in inputs.items()) if inputs else np.zeros_like(y)
-
         T = float(row["duration"])
+        smooth = row.get("profile", "constant") == "smooth"
+        assert row.get("profile", "constant") in ("constant", "smooth")
+
+        def rhs(t, y, inputs=inputs, f=f, T=T, smooth=smooth):
+            shape = 1 - math.cos(2 * math.pi * t / T) if smooth else 1.0  # u(s) = a (1 - cos(2 pi s / T))
+            return sum(shape * u * f[name](y) for name, u in inputs.items()) if inputs else np.zeros_like(y)
+
         t_eval = np.linspace(0.0, T, samples + 1) if samples else None
         sol = solve_ivp(rhs, (0.0, T), x, method="DOP853", rtol=1e-13, atol=1e-14, t_eval=t_eval)
         assert sol.success

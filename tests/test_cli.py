@@ -24,7 +24,7 @@ def test_plan_writes_every_output_and_replays(tmp_path):
     assert {f.name for f in out.iterdir()} == {"controls.csv", "trajectory.csv", "summary.json", "path.png",
                                               "states.png", "gait.png", "convergence.png"}
     header = (out / "controls.csv").read_text().splitlines()[0]
-    assert header == "segment,move,stratum,t_start,duration,u1,u2,u4,u3"
+    assert header == "segment,move,stratum,t_start,duration,profile,u1,u2,u4,u3"
     traj = (out / "trajectory.csv").read_text().splitlines()
     assert traj[0] == "t,segment,stratum,x,y,theta,phi1,phi2,h1,h2" and len(traj) > 100
     final, err, summary = replayed_error(out, ROOT / "robots/hexapod.yaml", task="straight")

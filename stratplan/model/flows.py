@@ -25,7 +25,7 @@ import numpy as np
 
 from ..chebyshev import NODE_COUNTS, cumulative_integral, interpolate, quadrature_matrix, resolved
 
-__all__ = ["FlowStructure", "flow_structure", "FieldFlow", "MAX_DEPTH", "MAX_BLOCK"]
+__all__ = ["FlowStructure", "flow_structure", "FieldFlow", "profile_time", "MAX_DEPTH", "MAX_BLOCK"]
 
 #: fields with more levels than this are integrated adaptively (each level costs one evaluation)
 MAX_DEPTH = 12
@@ -37,6 +37,18 @@ PIECE_NODES = (17, 33, 65)
 MAX_HALVINGS = 10
 NEWTON_STEPS = 12
 PICARD_SWEEPS = 30
+
+
+def profile_time(profile: str, s, T: float):
+    """tau(s): a move with a time profile (``smooth``: u(s) = a (1 - cos(2 pi s / T))) is at time s
+    where the constant move with the same mean input a is at tau(s) = s - (T / 2 pi) sin(2 pi s / T),
+    since both have the same integral of u so far (identity for ``constant``)."""
+    s = np.asarray(s, dtype=float)
+    if profile == "constant" or T <= 0:
+        return s
+    tau = s - (T / (2 * np.pi)) * np.sin(2 * np.pi * s / T)
+    tau[s == T] = T  # the end of the move, exactly
+    return tau
 
 
 @dataclass(frozen=True)

@@ -26,17 +26,32 @@ def _num(v) -> str:
 
 
 def controls_csv(result) -> str:
-    """One row per move with constant inputs: segment,move,stratum,t_start,duration,<inputs>."""
+    """One row per move: segment,move,stratum,t_start,duration,profile,<inputs>; an input's value is
+    its mean over the move (constant: its value; smooth: u(s) = value * (1 - cos(2 pi s / duration)))."""
     inputs = result.robot.inputs
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["segment", "move", "stratum", "t_start", "duration", *inputs])
+    w.writerow(["segment", "move", "stratum", "t_start", "duration", "profile", *inputs])
     t = 0.0
     for k, mv in enumerate(result.moves, start=1):
         row = ["0"] * len(inputs)
         row[inputs.index(mv.input)] = _num(mv.amplitude)
-        w.writerow([mv.segment, k, mv.stratum, _num(t), _num(mv.duration), *row])
+        w.writerow([mv.segment, k, mv.stratum, _num(t), _num(mv.duration), mv.profile, *row])
         t += mv.duration
+    return buf.getvalue()
+
+
+def inputs_csv(result, rate: float) -> str:
+    """The input signal sampled at ``rate`` Hz: t,<every input>, from t = 0 to the plan's end (all
+    inputs 0 at and after it), for a controller to play back."""
+    from ..planning.timing import sample_inputs
+
+    t, U = sample_inputs(result.moves, list(result.robot.inputs), rate)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["t", *result.robot.inputs])
+    for ti, row in zip(t, U):
+        w.writerow([_num(ti), *(_num(v) if v else "0" for v in row)])
     return buf.getvalue()
 
 
@@ -76,6 +91,11 @@ def summary(result) -> dict:
         "segments": problem.segments,
         "iterations": result.iterations,
         "moves": len(result.moves),
+        "duration": result.duration,
+        "effort": result.effort,
+        "profile": problem.profile,
+        "input_limits": dict(problem.input_limits),
+        "move_duration": problem.move_duration,
         "order": result.orders,
         "bottom_stratum": result.bottom,
         "strata": result.strata,
@@ -129,17 +149,20 @@ def default_out_dir(result, root="outputs") -> Path:
     return Path(root) / result.robot.name / result.problem.task
 
 
-def write_outputs(result, out_dir=None, plots: bool = True, animate: bool = False, extra: dict | None = None) -> dict:
+def write_outputs(result, out_dir=None, plots: bool = True, animate: bool = False, extra: dict | None = None,
+                  rate: float | None = None) -> dict:
     """Render and write every output of a plan into ``out_dir``, replacing what a previous run left
     there as one whole (:mod:`.folder`); returns {file name: path}.
 
     Plots: path.png, states.png, convergence.png, and gait.png for stratified robots; with
-    ``animate`` also animation.gif; ``extra``: more {name: bytes} to write with them."""
+    ``animate`` also animation.gif; with ``rate`` (Hz) inputs.csv; ``extra``: more {name: bytes}."""
     out = Path(out_dir) if out_dir is not None else default_out_dir(result)
     files = {
         "controls.csv": controls_csv(result).encode(),
         "trajectory.csv": trajectory_csv(result).encode(),
     }
+    if rate is not None:
+        files["inputs.csv"] = inputs_csv(result, rate).encode()
     if plots:
         from .plots import convergence_png, gait_png, path_png, states_png
 

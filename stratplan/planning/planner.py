@@ -23,6 +23,7 @@ from .paths import PathPiece, ShiftedPath, StraightPath, Tube
 from .problem import PlanningProblem, resolve_problem
 from .refinement import DEFAULT_TUBE_FRACTION, Options, PassRecord, Refinement
 from .selection import choose_extended_system, choose_strata, extended_system, resolve_switching
+from .timing import effort, time_moves
 from .transitions import DEFAULT_CLEARANCE, add_clearance, lift_to, lower_contacts
 
 __all__ = ["PlannedMove", "PassRecord", "PlanResult", "plan", "plan_pass", "backward_coordinates", "extended_system",
@@ -40,8 +41,9 @@ class PlannedMove:
     iteration: int
     stratum: str
     input: str
-    amplitude: float
+    amplitude: float  # the input's mean over the move (its value for a constant profile)
     duration: float = MOVE_DURATION
+    profile: str = "constant"  # constant, or smooth: amplitude * (1 - cos(2 pi s / duration))
 
 
 @dataclass
@@ -86,6 +88,16 @@ class PlanResult:
         index[0] = -1
         return index
 
+    @property
+    def duration(self) -> float:
+        """The plan's total time (seconds when the moves were timed by input limits)."""
+        return float(sum(m.duration for m in self.moves))
+
+    @property
+    def effort(self) -> float:
+        """The integral of |u|^2 over the plan (:func:`.timing.effort`)."""
+        return effort(self.moves)
+
     def max_path_deviation(self) -> float | None:
         """The largest distance of the replayed trajectory (sampled ``samples_per_move`` times per
         move) to the path, in the coordinates the path names; None for a goal."""
@@ -121,7 +133,8 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
          order=None, tol=None, iterations=None, switching: str | None = None,
          clearance: float | None = None, samples_per_move: int = 8, fixed_segments: bool | None = None,
          tube: float | None = None, limits: dict | None = None, max_moves: int | None = None,
-         time_limit: float | None = None, problem: PlanningProblem | None = None, progress=None) -> PlanResult:
+         time_limit: float | None = None, profile: str | None = None, input_limits: dict | None = None,
+         move_duration: float | None = None, problem: PlanningProblem | None = None, progress=None) -> PlanResult:
     """Plan controls for a task of the robot file or an explicit start/goal/path.
 
     ``segments`` is the least number of pieces the path is cut into; the planner subdivides where a
@@ -132,7 +145,9 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
     to lift the free contacts during a swing on a higher stratum (default 0.05, 0 to disable).
     ``limits``: {state: (low, high)} on top of the robot file's; ``tube``: the largest distance from
     a path (default: a fraction of its extent); ``max_moves`` and ``time_limit`` (seconds) bound the
-    work. A start or goal with contacts lifted is joined to the lowest stratum both reach by
+    work. ``profile`` ("constant" or "smooth"), ``input_limits`` ({input: largest |u|}, on top of the
+    robot file's) and ``move_duration`` (the shortest move, default 1) give the moves real durations
+    (:mod:`.timing`); the end state does not depend on them. A start or goal with contacts lifted is joined to the lowest stratum both reach by
     lowering/lifting moves. ``progress(done, total)`` is called after each segment.
 
     >>> robot = load_robot("robots/hexapod.yaml")            # doctest: +SKIP
@@ -142,7 +157,8 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
     if problem is None:
         problem = resolve_problem(robot, task, start, goal, path, segments, order, tol, iterations,
                                   fixed_segments=fixed_segments, tube=tube, limits=limits, max_moves=max_moves,
-                                  time_limit=time_limit)
+                                  time_limit=time_limit, profile=profile, input_limits=input_limits,
+                                  move_duration=move_duration)
     clearance = DEFAULT_CLEARANCE if clearance is None else float(clearance)
     if not clearance >= 0 or not np.isfinite(clearance):
         raise UsageError("--clearance must be 0 or a positive finite number")
@@ -206,6 +222,7 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
     if up and walk.stop is None:
         moves = moves + new_moves(up, problem.segments, problem.iterations + 1)
         x = replay_moves(robot, x, moves[len(walk.moves):], check_contacts=True).final
+    moves = time_moves(moves, problem.profile, problem.input_limits, problem.move_duration)
     final_error = float(np.linalg.norm(x - problem.goal))
     converged = converged and final_error <= problem.tol
     labels = [c.label for c, d in zip(ext.columns, ext.column_degree) if d <= input_degree]

@@ -40,6 +40,9 @@ class PlanningProblem:
     limits: dict = field(default_factory=dict)  # state name -> (low, high), numbers
     max_moves: int = DEFAULT_MAX_MOVES
     time_limit: float = DEFAULT_TIME_LIMIT
+    profile: str = "constant"  # the time profile of each move (planning.timing)
+    input_limits: dict = field(default_factory=dict)  # input name -> the largest |u|
+    move_duration: float = 1.0
 
 
 def parse_assignments(text: str, what: str) -> dict:
@@ -126,7 +129,8 @@ def _numeric(expr, what):
 
 def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None, path=None,
                     segments=None, order=None, tol=None, iterations=None, *, fixed_segments=None, tube=None,
-                    limits=None, max_moves=None, time_limit=None) -> PlanningProblem:
+                    limits=None, max_moves=None, time_limit=None, profile=None, input_limits=None,
+                    move_duration=None) -> PlanningProblem:
     """Combine a named task of the robot file with explicit values (explicit values win).
 
     ``start``/``goal``: {coordinate: number or expression}; ``path``: {coordinate: expression in t}.
@@ -211,6 +215,18 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
     tube = pick(tube, spec_task.tube if spec_task else None, None, "tube", positive)
     max_moves = pick(max_moves, None, DEFAULT_MAX_MOVES, "max-moves", integer(1, 10**8))
     time_limit = pick(time_limit, None, DEFAULT_TIME_LIMIT, "time-limit", lambda v: positive(v) and v <= 86400)
+    profile = pick(profile, spec_task.profile if spec_task else None, "constant", "profile",
+                   lambda v: v in ("constant", "smooth"))
+    move_duration = pick(move_duration, robot.spec.move_duration, 1.0, "move-duration",
+                         lambda v: positive(v) and v <= 1e6)
+    input_caps = dict(robot.spec.input_limits)
+    for k, v in (input_limits or {}).items():
+        if k not in robot.inputs:
+            raise UsageError(f"--max-input names {k!r}, which is not an input of {robot.name} "
+                             f"(inputs: {', '.join(robot.inputs)})")
+        if not positive(v):
+            raise UsageError(f"--max-input {k}: the limit must be a positive finite number")
+        input_caps[k] = float(v)
     bounds = robot.with_limits(limits)
     _check_inside(robot, bounds, x0, "the start")
     _check_inside(robot, bounds, x1, "the goal")
@@ -219,7 +235,7 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
     return PlanningProblem(task or "custom", x0, x1, gamma, segments, order, float(tol), iterations, path_text,
                            fixed, None if tube is None else float(tube),
                            bool(path_v) and tube is None and not segments_given and not fixed, bounds, max_moves,
-                           float(time_limit))
+                           float(time_limit), profile, input_caps, float(move_duration))
 
 
 def _check_inside(robot: Robot, limits: dict, x, what: str):

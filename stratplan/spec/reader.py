@@ -25,7 +25,7 @@ __all__ = ["RobotSpec", "load_spec", "parse_spec", "TOP_KEYS"]
 
 TOP_KEYS = {"name": True, "description": False, "parameters": False, "state": True,
             "contacts": False, "order": False, "strata": False, "legs": False, "inputs": False,
-            "drawing": False, "limits": False, "tasks": False}
+            "drawing": False, "limits": False, "input_limits": False, "move_duration": False, "tasks": False}
 
 
 @dataclass
@@ -46,6 +46,8 @@ class RobotSpec:
     drawing: dict = field(default_factory=dict)  # contact -> (x expr, y expr) for the animation
     digest: str = ""  # sha256 of the file's text (names the symbolic cache)
     limits: dict = field(default_factory=dict)  # state name -> (low, high) expressions or None
+    input_limits: dict = field(default_factory=dict)  # input name -> the largest |u|
+    move_duration: float = 1.0  # the shortest duration of a move, seconds
 
     @property
     def symbols(self) -> dict:
@@ -93,6 +95,9 @@ def parse_spec(text: str, source: str = "<robot>") -> RobotSpec:
     _check_names_apart(r, doc, state, parameters, contacts, [st.name for st in strata], inputs)
     drawing = read_drawing(r, doc, symbols if template is None else None, contacts, template)
     limits = read_limits(r, doc, state, parameter_symbols)
+    input_limits = _read_input_limits(r, doc, inputs)
+    move_duration = r.positive(doc["move_duration"], vm["move_duration"], "move_duration") \
+        if doc.get("move_duration") is not None else 1.0
 
     tasks = {}
     if doc.get("tasks") is not None:
@@ -103,7 +108,7 @@ def parse_spec(text: str, source: str = "<robot>") -> RobotSpec:
 
     return RobotSpec(source, name, description, parameters, tuple(state), contacts, order, strata,
                      tasks, tuple(inputs), tuple(state_symbols), parameter_symbols, template, drawing,
-                     hashlib.sha256(text.encode("utf-8")).hexdigest(), limits)
+                     hashlib.sha256(text.encode("utf-8")).hexdigest(), limits, input_limits, move_duration)
 
 
 def _read_name(r: Validator, doc) -> tuple[str, str]:
@@ -181,6 +186,19 @@ def _check_names_apart(r: Validator, doc, state, parameters, contacts, strata, i
                 raise r.err(f"the {what} name {name!r} is also {seen[name]}; rename one of them",
                             doc.value_marks.get(where[what], doc.mark))
             seen.setdefault(name, f"a {what}")
+
+
+def _read_input_limits(r: Validator, doc, inputs) -> dict:
+    """``input_limits: {u1: 0.5}``: the largest |u| an input may take; moves are stretched in time to
+    respect it."""
+    if doc.get("input_limits") is None:
+        return {}
+    m = r.mapping(doc["input_limits"], doc.value_marks["input_limits"], "input_limits")
+    out = {}
+    for name, value in m.items():
+        r.member(name, inputs, m.key_marks[name], f"input_limits names {name!r}, which is not an input", "inputs")
+        out[name] = r.positive(value, m.value_marks[name], f"the input limit of {name}")
+    return out
 
 
 def _read_input_order(r: Validator, doc, inputs) -> list:

@@ -10,7 +10,8 @@ from .validate import MAX_ORDER, PATH_VARIABLE, Validator
 __all__ = ["TaskSpec", "read_task", "TASK_KEYS"]
 
 TASK_KEYS = {"start": False, "goal": False, "path": False, "segments": False, "order": False,
-             "iterations": False, "tol": False, "tube": False, "fixed_segments": False, "description": False}
+             "iterations": False, "tol": False, "tube": False, "fixed_segments": False, "profile": False,
+             "description": False}
 
 
 @dataclass
@@ -26,6 +27,7 @@ class TaskSpec:
     description: str = ""
     tube: float | None = None  # the largest distance from the path (path tasks)
     fixed_segments: bool | None = None  # True: exactly `segments` pieces, as the paper
+    profile: str | None = None  # constant or smooth
 
 
 def read_task(r: Validator, name, value, mark, state, parameter_symbols) -> TaskSpec:
@@ -62,6 +64,10 @@ def read_task(r: Validator, name, value, mark, state, parameter_symbols) -> Task
     tube = r.positive(t["tube"], t.value_marks["tube"], f"tube of task {name!r}") if "tube" in t else None
     fixed = r.boolean(t["fixed_segments"], t.value_marks["fixed_segments"], f"fixed_segments of task {name!r}") \
         if "fixed_segments" in t else None
+    profile = None
+    if "profile" in t:
+        profile = r.member(t["profile"], ("constant", "smooth"), t.value_marks["profile"],
+                           f"profile of task {name!r} must be constant or smooth, not {str(t['profile'])[:40]!r}")
     desc = t.get("description") or ""
     return TaskSpec(name, parts["start"], parts["goal"], parts["path"], segments, order, iterations, tol,
-                    str(desc), tube, fixed)
+                    str(desc), tube, fixed, profile)

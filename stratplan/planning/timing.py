@@ -1,0 +1,82 @@
+"""Controls a robot can execute: the time profile of each move, real durations from input limits, the
+sampled input signal, and the control effort.
+
+A move drives one input of its stratum, x' = u(s) g(x) for 0 <= s <= T, so its flow depends only on
+the integral of u: the planner's moves (unit duration, input = the integral A) can be given any
+duration and profile with the same end state. With ``a = A / T`` (the move's mean input, the value
+written in controls.csv):
+
+* ``constant``: u(s) = a;
+* ``smooth``: u(s) = a (1 - cos(2 pi s / T)): it starts and ends at 0 with zero slope, peaks at 2a.
+
+The state along a smooth move at time s is the state of the constant move at
+tau(s) = s - (T / 2 pi) sin(2 pi s / T) (the same integral of u so far).
+
+Durations: T = max(move_duration, peak |a| / limit) for an input with a limit (peak 1 for constant,
+2 for smooth), so |u(s)| never exceeds the limit; the plan's total time is in real seconds.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from ..model.flows import profile_time
+
+__all__ = ["PROFILES", "PEAK", "time_moves", "profile_time", "input_value", "sample_inputs", "effort"]
+
+PROFILES = ("constant", "smooth")
+#: the largest |u| of a move over its mean input
+PEAK = {"constant": 1.0, "smooth": 2.0}
+#: the integral of u^2 over a move, over a^2 T
+SQUARE = {"constant": 1.0, "smooth": 1.5}
+
+
+def time_moves(moves, profile: str = "constant", input_limits: dict | None = None, move_duration: float = 1.0):
+    """The moves with their durations stretched to respect the input limits and their profile set;
+    each keeps its integral (duration x amplitude), so the end state does not change. With the
+    defaults (constant, no limits, duration 1) the moves are returned as they are."""
+    if profile not in PROFILES:
+        raise ValueError(profile)
+    limits = input_limits or {}
+    if profile == "constant" and not limits and move_duration == 1.0:
+        return list(moves)
+    out = []
+    for mv in moves:
+        integral = mv.amplitude * mv.duration
+        T = move_duration
+        limit = limits.get(mv.input)
+        if limit is not None and integral != 0:
+            T = max(T, PEAK[profile] * abs(integral) / limit)
+        out.append(replace(mv, amplitude=integral / T, duration=T, profile=profile))
+    return out
+
+
+def input_value(profile: str, a: float, s, T: float):
+    """u(s) of a move with mean input a over [0, T]."""
+    s = np.asarray(s, dtype=float)
+    if profile == "constant":
+        return np.full_like(s, a)
+    return a * (1 - np.cos(2 * math.pi * s / T))
+
+
+def sample_inputs(moves, inputs, rate: float):
+    """(t, U): the inputs at t = 0, 1/rate, ... up to the plan's end; U has a column per input, 0
+    for the inputs a move does not drive, and all 0 at and after the end."""
+    starts = np.cumsum([0.0] + [m.duration for m in moves])
+    total = starts[-1]
+    t = np.arange(0, int(math.floor(total * rate + 1e-9)) + 1) / rate
+    U = np.zeros((len(t), len(inputs)))
+    which = np.searchsorted(starts, t, side="right") - 1
+    for k, mv in enumerate(moves):
+        rows = np.flatnonzero(which == k)
+        if len(rows):
+            U[rows, inputs.index(mv.input)] = input_value(getattr(mv, "profile", "constant"), mv.amplitude,
+                                                          t[rows] - starts[k], mv.duration)
+    return t, U
+
+
+def effort(moves) -> float:
+    """The integral of |u|^2 over the plan."""
+    return float(sum(SQUARE[getattr(m, "profile", "constant")] * m.amplitude ** 2 * m.duration for m in moves))
