@@ -65,12 +65,15 @@ class Piece:
 
 
 def pieces_from_moves(robot, moves):
-    """stratplan's moves (one input held per move) as pieces."""
+    """stratplan's moves (one input held per move, or several in a polished row) as pieces."""
+    from stratplan.replay import move_inputs
+
     out = []
     for m in moves:
         s = robot.stratum(m.stratum)
         u = np.zeros(s.m)
-        u[s.inputs.index(m.input)] = m.amplitude
+        for name, value in move_inputs(m):
+            u[s.inputs.index(name)] = value
         out.append(Piece(m.stratum, float(m.duration), u, u))
     return out
 

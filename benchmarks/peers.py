@@ -14,6 +14,7 @@ import itertools
 import math
 import time
 import warnings
+from types import SimpleNamespace
 
 import numpy as np
 import sympy
@@ -69,10 +70,16 @@ def _casadi_functions(robot, strata):
 class CasadiPeer:
     """Builds the NLP once per (task, grid); :meth:`solve` is what is timed."""
 
-    def __init__(self, robot, problem, schedule, intervals_per_unit: float, bounds=(), seed: int = 0):
+    def __init__(self, robot, problem, schedule, intervals_per_unit: float, bounds=(), seed: int = 0,
+                 waypoints: bool = True):
+        """``waypoints=False``: only the goal is a target (all phases one segment), as the polish
+        of ``--optimize effort`` treats a goal task."""
         import casadi as ca
 
         t = time.perf_counter()
+        if not waypoints:
+            schedule = [(1, stratum, d) for _, stratum, d in schedule]
+            problem = SimpleNamespace(segments=1, goal=problem.goal, start=problem.start)
         self.robot, self.schedule = robot, schedule
         fns = _casadi_functions(robot, sorted({s for _, s, _ in schedule}))
         opti = ca.Opti()

@@ -121,6 +121,10 @@ def write(results, path: Path):
         L.append(f"- Far goals with nothing but the goal (the table below): **{len(ok)} of {len(far)}** reached "
                  f"{FAR_GOAL_TOL:g}, replayed independently, in under {FAR_GOAL_SECONDS:g} s of planning"
                  + (f"; not: {slow}" if slow else "") + ".")
+    if results.get("polish"):
+        pol = results["polish"]
+        L.append(f"- `--optimize effort` against CasADi's cold start (its own table below): **{sum(r['met'] for r in pol)} "
+                 f"of {len(pol)} rows met**.")
     L.append(f"- Hexapod ellipse in 40 segments planned in **{fine['plan_seconds']:.3f} s** once loaded "
              f"(target {tg['ellipse_fine_seconds']} s), final error {_e(fine['final_error'])}, {fine['moves']} moves.")
     seg = results["studies"]["segments"]
@@ -147,6 +151,31 @@ def write(results, path: Path):
         for r in far:
             L.append(f"| {r['case']} | {r['robot']} | {_s(r['plan_seconds'])} | {_e(r['final_error'])} | "
                      f"{'yes' if r['converged'] else 'no'} | {r['moves']} | {r['passes']} | {r['trial_passes']} |")
+        L.append("")
+
+    polish = results.get("polish", [])
+    if polish:
+        from polish_study import EFFORT_RATIO_TARGET
+
+        L.append("## Effort polish (`--optimize effort`)\n")
+        met = sum(r["met"] for r in polish)
+        L.append(f"stratplan's plan at the default tol, then polished (`stratplan.planning.polish`); CasADi + IPOPT "
+                 "from its own cold start solves the same problem (the plan's mode schedule and total time, the goal "
+                 "as the only target, the same number of RK4 intervals). Both are replayed by the common replay. "
+                 f"Targets: the polish within {EFFORT_RATIO_TARGET:g} times CasADi's effort, its replayed error within "
+                 "tol, plan + polish faster than CasADi's build + solve, and a result where CasADi's cold start "
+                 f"fails: **{met} of {len(polish)} rows met**. *polish s* and *CasADi s* are medians of three.\n")
+        L.append("| task | plan s | polish s | effort before | effort | error | CasADi s | CasADi effort | CasADi error "
+                 "| ratio | met |")
+        L.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+        for r in polish:
+            c = r["casadi"]
+            ok = c["status"] == "ok"
+            L.append(f"| {r['task']} | {_s(r['plan_seconds'])} | {_s(r['polish_seconds'])} | {_s(r['effort_before'])} | "
+                     f"{_s(r['effort'])}{'' if r['kept'] else ' (not kept: ' + r['reason'] + ')'} | "
+                     f"{_e(r['final_error'])} | {_s(r['casadi_seconds']) if ok else c['status']} | "
+                     f"{_s(c.get('effort')) if ok else ''} | {_e(c.get('final_error')) if ok else ''} | "
+                     f"{_s(r['effort_ratio']) if ok else ''} | {'yes' if r['met'] else 'NO'} |")
         L.append("")
 
     # ---- comparison --------------------------------------------------------------------------------
@@ -186,20 +215,19 @@ def write(results, path: Path):
             ratios.append((sp[r["task"]]["effort"] / max(r["effort"], 1e-300), r))
     if ratios:
         lo, hi = min(x for x, _ in ratios), max(x for x, _ in ratios)
-        L.append(f"**Control effort.** Every peer minimises the integral of |u|^2 and stratplan does not: its moves "
-                 f"use {lo:.1f} to {hi:.0f} times the peers' effort over the same time. The moves are "
+        L.append(f"**Control effort.** Every peer minimises the integral of |u|^2 and stratplan's planner does not: "
+                 f"its moves use {lo:.1f} to {hi:.0f} times the peers' effort over the same time. The moves are "
                  "bang-bang commutator sequences (X, Y, -X, -Y realises [X, Y] to leading order) with "
                  "minimum-norm fictitious inputs, the paper's construction, which is exact rather than "
-                 "economical; iterating adds correction passes, and each segment's block of strata lifts and "
-                 "swings every group in turn even where a smooth gait would blend them. When effort matters "
-                 "more than exactness and speed, an optimiser (possibly started from stratplan's plan) is the "
-                 "better tool.\n")
+                 "economical. `--optimize effort` closes that gap from stratplan's side (the polish table "
+                 "above): the exact plan is the optimiser's starting point.\n")
     L.append("**Smoothness and continuous inputs.** The peers give inputs on a grid (python-control: continuous, "
-             "piecewise linear); stratplan's inputs are piecewise constant, one input at a time, with jumps "
-             "between moves.\n")
-    L.append("**Free timing and constraints.** CasADi chooses the phase durations and accepts state and input "
-             "bounds (the car needs a steering limit |phi| <= 1.2 for IPOPT to converge at all); stratplan has "
-             "no bounds beyond the contact constraints and fixes each move to unit time.\n")
+             "piecewise linear) with all inputs at once; stratplan's moves drive one input at a time, "
+             "piecewise constant or, with `--profile smooth`, continuous with zero slope at both ends of each "
+             "move. Only the polish drives several inputs together.\n")
+    L.append("**Free timing.** CasADi chooses the phase durations; stratplan's moves last `move_duration` or "
+             "as long as the input limits require (state limits, input limits and tubes are honoured by both; "
+             "the car needs a steering limit |phi| <= 1.2 for IPOPT's cold start to converge at all).\n")
     L.append("**Accuracy on polynomial systems.** On the chained form (polynomial fields of low degree) RK4 with "
              "constant inputs is exact, so CasADi's replayed error is at round-off too; the comparison of "
              "errors there is a tie at the replay's resolution.\n")

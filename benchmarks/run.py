@@ -28,6 +28,7 @@ import numpy as np  # noqa: E402
 
 import common  # noqa: E402
 import peers  # noqa: E402
+import polish_study  # noqa: E402
 import report  # noqa: E402
 import scaling  # noqa: E402
 from stratplan import load_robot, plan  # noqa: E402
@@ -196,6 +197,8 @@ def main(argv=None):
     log("far goals with the defaults")
     with tempfile.TemporaryDirectory() as folder:
         far = scaling.far_goals_study(3, folder)
+    log("effort polish against CasADi")
+    polish = polish_study.polish_study(settings["repeats"]) if peers.available("casadi") else []
     log("scaling: segments")
     studies = {"segments": scaling.segments_study(settings["segments"], settings["repeats"])}
     log("scaling: order")
@@ -205,7 +208,7 @@ def main(argv=None):
     log("scaling: leg groups")
     studies["groups"] = scaling.legs_study(settings["groups"], settings["repeats"])
     results = {"rows": rows, "verdicts": verdicts(rows), "ellipse_fine": fine, "studies": studies, "far_goals": far,
-               "machine": machine(), "quick": args.quick, "seconds": time.perf_counter() - started,
+               "polish": polish, "machine": machine(), "quick": args.quick, "seconds": time.perf_counter() - started,
                "targets": {"speedup": SPEEDUP_TARGET, "ellipse_fine_seconds": ELLIPSE_FINE_TARGET, "tol": TOL,
                            "replay_floor": REPLAY_FLOOR}}
     report.write(results, Path(args.report))
@@ -213,7 +216,7 @@ def main(argv=None):
         Path(args.json).write_text(json.dumps(rows, indent=2, default=float) + "\n")
     met = all(v["met"] for v in results["verdicts"]) and fine["plan_seconds"] < ELLIPSE_FINE_TARGET and all(
         r["converged"] and r["final_error"] <= scaling.FAR_GOAL_TOL and r["plan_seconds"] < scaling.FAR_GOAL_SECONDS
-        for r in far)
+        for r in far) and all(r["met"] for r in polish)
     log(f"done in {results['seconds']:.0f} s; targets {'met' if met else 'NOT all met'}; report: {args.report}")
     return 0
 

@@ -163,13 +163,16 @@ def check_decoupling_cmd(robot, param, as_json):
               "input_limits: moves are stretched in time so that |u| stays below them.")
 @click.option("--move-duration", type=float, help="The shortest duration of a move, in seconds (default 1).")
 @click.option("--rate", type=float, help="Also write inputs.csv, the inputs sampled at this rate (Hz).")
+@click.option("--optimize", type=click.Choice(["effort"]), help="Polish the converged plan for the least "
+              "integral of |u|^2 with CasADi (pip install 'stratplan[optimize]'); kept only if its replay "
+              "reaches the goal within --tol.")
 @PARAM
 @click.option("--out", "out", type=click.Path(file_okay=False), help="Output folder (default outputs/<robot>/<task>).")
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
 @click.option("--animate", is_flag=True, help="Also write animation.gif, a top view of the robot moving.")
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors.")
 def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, tol, iterations, switching, clearance,
-             limit, tube, max_moves, time_limit, profile, max_input, move_duration, rate, param, out, no_plots,
+             limit, tube, max_moves, time_limit, profile, max_input, move_duration, rate, optimize, param, out, no_plots,
              animate, quiet):
     """Plan controls, replay them on the true equations and write CSV, JSON and PNG outputs.
 
@@ -196,6 +199,7 @@ def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, to
                           clearance=clearance, fixed_segments=fixed_segments, limits=_limits(limit), tube=tube,
                           max_moves=max_moves, time_limit=time_limit, profile=profile,
                           input_limits=_numbers(max_input, "--max-input"), move_duration=move_duration,
+                          optimize=optimize,
                           progress=None if quiet else terminal_progress(unit="segments"))
     write_outputs(result, out_dir, plots=not no_plots, animate=animate, rate=rate)
     if not quiet:

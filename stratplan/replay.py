@@ -1,6 +1,7 @@
 """Replay of a control sequence on the true stratified equations.
 
-Each move holds one input constant for its duration on its stratum: x' = g_{S, input}(x) u. Fields
+Each move holds one input constant for its duration on its stratum: x' = g_{S, input}(x) u (a
+polished row, several: x' = G_S(x) u). Fields
 that are constant along their own flow (those that do not depend on the state, among others) are
 integrated exactly, other cascades (:mod:`stratplan.model.flows`) by nested spectral quadrature, and the
 rest with scipy's DOP853 at tight tolerances. This is the ground truth every plan is judged by.
@@ -23,7 +24,7 @@ def _solve_ivp():
     return solve_ivp
 
 
-__all__ = ["ReplayResult", "replay_moves", "RTOL", "ATOL", "MAX_EVALUATIONS"]
+__all__ = ["ReplayResult", "replay_moves", "move_inputs", "RTOL", "ATOL", "MAX_EVALUATIONS"]
 
 RTOL = 1e-12
 ATOL = 1e-12
@@ -49,6 +50,13 @@ def _counted(f, limit=None):
     return g
 
 
+def move_inputs(mv) -> tuple:
+    """The (input, value) pairs a move drives: one for a planner's move (``input``, ``amplitude``),
+    several for a row with ``values`` (the effort polish's rows)."""
+    values = getattr(mv, "values", None)
+    return tuple(values) if values is not None else ((mv.input, mv.amplitude),)
+
+
 @dataclass
 class ReplayResult:
     final: np.ndarray
@@ -62,7 +70,8 @@ def replay_moves(robot, start, moves, samples_per_move: int = 0, t0: float = 0.0
     """Replay moves (objects with ``stratum``, ``input``, ``amplitude``, ``duration``) from ``start``.
 
     With ``samples_per_move`` > 0 the trajectory is sampled densely (including each move's end);
-    ``samples_for(stratum, j)``, when given, says how many samples a move along input j takes.
+    ``samples_for(stratum, j)``, when given, says how many samples a move along input j takes (j None
+    for a row of several inputs).
     With ``check_contacts`` every move must begin with its stratum's contacts touching (within
     :data:`~stratplan.model.CONTACT_TOL`): a plan that fails it is not physically executable.
     """
@@ -75,39 +84,49 @@ def replay_moves(robot, start, moves, samples_per_move: int = 0, t0: float = 0.0
             stratum = strata.get(mv.stratum)
             if stratum is None:
                 stratum = strata[mv.stratum] = robot.stratum(mv.stratum)
-            try:
-                j = stratum.inputs.index(mv.input)
-            except ValueError:
-                raise PlanningError(f"move {k + 1}: input {mv.input!r} is not defined on stratum {mv.stratum!r}") from None
+            pairs = move_inputs(mv)
+            for name, _ in pairs:
+                if name not in stratum.inputs:
+                    raise PlanningError(f"move {k + 1}: input {name!r} is not defined on stratum {mv.stratum!r}")
             if check_contacts and stratum.contacts:
                 values = robot.contact_values(x)
                 off = [c for c in stratum.contacts if abs(values[c]) > CONTACT_TOL]
                 if off:
                     raise PlanningError(f"move {k + 1} on stratum {mv.stratum!r} would begin with contact "
                                         f"{off[0]!r} off the ground ({values[off[0]]:.3g}); the plan is not executable")
-            u, dur = float(mv.amplitude), float(mv.duration)
+            dur = float(mv.duration)
+            if len(pairs) == 1:
+                j, u = stratum.inputs.index(pairs[0][0]), float(pairs[0][1])
+                flow, rate = stratum.flows[j], (lambda _t, y, j=j, u=u: u * stratum.field_vector(j, y))
+            else:
+                j, u = None, 1.0
+                w = np.zeros(stratum.m)
+                for name, value in pairs:
+                    w[stratum.inputs.index(name)] += float(value)
+                flow, rate = stratum.combined_flow(w), (lambda _t, y, w=w: stratum.field_matrix(y) @ w)
             count = samples_per_move if samples_for is None else samples_for(stratum, j)
             ts = np.linspace(0.0, dur, count + 1)[1:] if count else np.array([dur])
             profile = getattr(mv, "profile", "constant")
             sample_times, ts = ts, (profile_time(profile, ts, dur) if profile != "constant" else ts)
-            flow = stratum.flows[j]
             xs = flow.flow(x, u, dur, ts) if flow is not None else None
             if xs is None:
                 try:
-                    sol = _solve_ivp()(_counted(lambda _t, y: u * stratum.field_vector(j, y)), (0.0, dur), x,
-                                    method="DOP853", rtol=RTOL, atol=ATOL, t_eval=ts)
+                    sol = _solve_ivp()(_counted(rate), (0.0, dur), x, method="DOP853", rtol=RTOL, atol=ATOL, t_eval=ts)
                 except _Budget:
-                    raise PlanningError(f"replay of move {k + 1} ({mv.stratum}.{mv.input} = {u:.6g}) needs more "
-                                        f"than {MAX_EVALUATIONS} field evaluations: the field is stiff or blows up there. "
+                    raise PlanningError(f"replay of move {k + 1} ({_label(mv, pairs)}) needs more than "
+                                        f"{MAX_EVALUATIONS} field evaluations: the field is stiff or blows up there. "
                                         "Try more --segments or another path") from None
                 xs = sol.y.T if sol.success else np.full((len(ts), len(x)), np.nan)
             if not np.all(np.isfinite(xs)):
-                raise PlanningError(f"replay of move {k + 1} ({mv.stratum}.{mv.input} = {u:.6g}) gives NaN or "
-                                    "overflow; the field is not defined along the move. Try more --segments "
-                                    "or another path")
+                raise PlanningError(f"replay of move {k + 1} ({_label(mv, pairs)}) gives NaN or overflow; the "
+                                    "field is not defined along the move. Try more --segments or another path")
             x = xs[-1].copy()
             times.extend(t + sample_times)
             states.extend(xs)
             index.extend([k] * len(ts))
             t += dur
     return ReplayResult(x, np.array(times), np.array(states), np.array(index))
+
+
+def _label(mv, pairs) -> str:
+    return ", ".join(f"{mv.stratum}.{name} = {float(value):.6g}" for name, value in pairs)

@@ -20,10 +20,10 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-TESTS = ["tests/test_lie_algebra.py", "tests/test_lie_coordinates.py", "tests/test_lie_brackets.py",
+TESTS = ["tests/test_planning_extended.py", "tests/test_lie_algebra.py", "tests/test_lie_coordinates.py", "tests/test_lie_brackets.py",
          "tests/test_planning_moves.py", "tests/test_planning_planner.py", "tests/test_model_flows.py",
          "tests/test_replay.py", "tests/test_planning_transitions.py", "tests/test_robots.py",
-         "tests/test_planning_refinement.py"]
+         "tests/test_planning_refinement.py", "tests/test_planning_polish.py"]
 
 #: (name, file, the text replaced, its replacement): each a fault a plausible bug would make
 MUTANTS = [
@@ -102,6 +102,15 @@ MUTANTS = [
      "limit = 1e-7 * (1.0 + np.abs(Y).max())"),
     ("flows: a cascade sweep short", "stratplan/model/flows.py", "for _ in range(self.structure.depth + 1):",
      "for _ in range(self.structure.depth):"),
+    ("polish: kept above tol", "stratplan/planning/polish.py", "if worst <= problem.tol:",
+     "if worst <= 1e6 * problem.tol:"),
+    ("polish: targets shifted the wrong way", "stratplan/planning/polish.py",
+     "aim = {seg: aim[seg] - misses[seg] for seg in targets}", "aim = {seg: aim[seg] + misses[seg] for seg in targets}"),
+    ("polish: kept with more effort", "stratplan/planning/polish.py", "if eff >= before:", "if eff >= 1e9 * before:"),
+    ("polish: limits not checked", "stratplan/planning/polish.py", "bad = robot.limit_violation(rep.states, problem.limits)",
+     "bad = None"),
+    ("replay: a row's inputs added up wrong", "stratplan/replay.py", "w[stratum.inputs.index(name)] += float(value)",
+     "w[stratum.inputs.index(name)] = abs(float(value))"),
     ("flows: straight line at half speed", "stratplan/model/flows.py",
      "return x0[None, :] + (u * ts)[:, None] * g[None, :]", "return x0[None, :] + (0.5 * u * ts)[:, None] * g[None, :]"),
 ]
@@ -112,22 +121,32 @@ def tracked_files():
     return [line for line in out.splitlines() if line]
 
 
+def run_tests(copy: Path, timeout):
+    """Exit code (None on timeout) and last line of the tests run in the copy."""
+    env = dict(os.environ, PYTHONPATH=str(copy), CI="true", STRATPLAN_CACHE="off")
+    try:
+        p = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *TESTS], cwd=copy,
+                           env=env, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return None, f"timed out after {timeout} s"
+    return p.returncode, (p.stdout.strip().splitlines() or ["?"])[-1]
+
+
 def run_mutant(copy: Path, name, path, old, new, timeout=240):
     target = copy / path
     original = target.read_text()
     assert original.count(old) == 1, f"{name}: the text to replace is not found exactly once in {path}"
     target.write_text(original.replace(old, new))
-    env = dict(os.environ, PYTHONPATH=str(copy), CI="true", STRATPLAN_CACHE="off")
     started = time.perf_counter()
     try:
-        p = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *TESTS], cwd=copy,
-                           env=env, capture_output=True, text=True, timeout=timeout)
-        killed, how = p.returncode != 0, (p.stdout.strip().splitlines() or ["?"])[-1]
-    except subprocess.TimeoutExpired:
-        killed, how = True, f"timed out after {timeout} s"
+        code, how = run_tests(copy, timeout)
     finally:
         target.write_text(original)
-    return killed, how, time.perf_counter() - started
+    # pytest exits 1 on failing tests; 2-5 (interrupted, internal error, usage, nothing collected) are
+    # not a kill but a broken campaign
+    if code not in (None, 0, 1):
+        raise SystemExit(f"{name}: pytest exited {code} ({how}); is every file in TESTS tracked by git?")
+    return code != 0, how, time.perf_counter() - started
 
 
 def main(words):
@@ -138,6 +157,9 @@ def main(words):
             dest = copy / rel
             dest.parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(ROOT / rel, dest)
+        code, how = run_tests(copy, 600)
+        if code != 0:
+            raise SystemExit(f"the tests fail without a mutant ({how}): fix them first")
         results = []
         for name, path, old, new in chosen:
             killed, how, seconds = run_mutant(copy, name, path, old, new)

@@ -52,3 +52,32 @@ def test_explicit_allowed_sets_template():
         "allowed: {min_down: 3}", "allowed: [[RF, LH, RH], [LF, LH, RH], [LF, RF, RH], [LF, RF, LH], [LF, RH]]")
     robot = build_robot(parse_spec(text, "q.yaml"))
     assert robot.stratum_count() == 6 and "up_RF_LH" in [s.name for s in robot.strata]
+
+
+def test_expand_keeps_limits_timing_drawing_and_task_keys():
+    text = """name: two
+state: [x, y]
+parameters: {w: 0.5}
+limits: {x: [-2, w]}
+input_limits: {swing_A: 0.25, lift_B: 1}
+move_duration: 0.5
+legs:
+  names: [A, B]
+  coordinates: [phi, h]
+  contact: h
+  inputs:
+    swing:
+      stance: {x: 1, phi: 1}
+      air: {phi: 1}
+    lift:
+      air: {h: 1}
+  allowed: {min_down: 1}
+drawing: {foot: [x + phi, y]}
+tasks:
+  go: {goal: {x: 0.1}, profile: smooth, tol: 1e-8}
+"""
+    spec = parse_spec(text, "two.yaml")
+    again = parse_spec(expand_spec(spec), "two_explicit.yaml")
+    assert again.limits == spec.limits and again.input_limits == spec.input_limits
+    assert again.move_duration == 0.5 and again.drawing == spec.drawing
+    assert again.tasks["go"].profile == "smooth" and again.tasks["go"].tol == spec.tasks["go"].tol

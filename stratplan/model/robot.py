@@ -102,6 +102,22 @@ class Stratum:
         """The field of input number i at x."""
         return self._field_fns[i](x).ravel()
 
+    def combined_flow(self, u):
+        """The flow of x' = G(x) u (several inputs at once, a polished row) when the sum of the
+        fields is a cascade (:mod:`.flows`), as a :class:`FieldFlow` to run with input 1; else None
+        (the replay integrates adaptively)."""
+        if "_combined" not in self.__dict__:
+            # the dependencies of a generic combination: weights no two fields can cancel
+            weights = [sympy.Rational(1, 2 ** k + 1) for k in range(self.m)]
+            g = sum((w * f for w, f in zip(weights, self.fields)), sympy.zeros(len(self.fields[0]), 1))
+            structure = flow_structure(g, self._symbols)
+            self._combined = structure if structure is not None and structure.is_cascade else None
+        if self._combined is None:
+            return None
+        u = np.asarray(u, dtype=float)
+        many = self._matrix_fn.many
+        return FieldFlow(self._combined, lambda X: np.einsum("kij,j->ki", many(X), u), None)
+
 
 class Robot:
     """A robot model: state, contacts, strata and tasks, with parameters substituted."""
@@ -156,6 +172,7 @@ class Robot:
         stratum._field_fns = [compile_vector(g, self.x) for g in fields]
         stratum.flows = [self._field_flow(g, fn) for g, fn in zip(fields, stratum._field_fns)]
         stratum._spec_mark = st.mark
+        stratum._symbols = self.x
         stratum._field_marks = st.field_marks or {}
         self._built[frozenset(st.contacts)] = stratum
         return stratum

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UsageError
+from ..replay import move_inputs
 from .folder import check_output_folder, replace_folder
 
 __all__ = ["controls_csv", "trajectory_csv", "summary", "write_outputs", "atomic_write", "default_out_dir",
@@ -26,8 +27,8 @@ def _num(v) -> str:
 
 
 def controls_csv(result) -> str:
-    """One row per move: segment,move,stratum,t_start,duration,profile,<inputs>; an input's value is
-    its mean over the move (constant: its value; smooth: u(s) = value * (1 - cos(2 pi s / duration)))."""
+    """One row per move (or per interval of a polished plan, several inputs at once):
+    segment,move,stratum,t_start,duration,profile,<inputs>; an input's value is its mean over the row (constant: its value; smooth: u(s) = value * (1 - cos(2 pi s / duration)))."""
     inputs = result.robot.inputs
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -35,7 +36,8 @@ def controls_csv(result) -> str:
     t = 0.0
     for k, mv in enumerate(result.moves, start=1):
         row = ["0"] * len(inputs)
-        row[inputs.index(mv.input)] = _num(mv.amplitude)
+        for name, value in move_inputs(mv):
+            row[inputs.index(name)] = _num(value)
         w.writerow([mv.segment, k, mv.stratum, _num(t), _num(mv.duration), mv.profile, *row])
         t += mv.duration
     return buf.getvalue()
@@ -76,6 +78,7 @@ def _state_dict(robot, x):
 
 def summary(result) -> dict:
     robot, problem = result.robot, result.problem
+    polish = getattr(result, "polish", None)
     return {
         "robot": robot.name,
         "robot_file": str(robot.source),
@@ -93,6 +96,8 @@ def summary(result) -> dict:
         "moves": len(result.moves),
         "duration": result.duration,
         "effort": result.effort,
+        "effort_before_optimize": polish.effort_before if polish is not None else None,
+        "optimize": polish.as_dict() if polish is not None else None,
         "profile": problem.profile,
         "input_limits": dict(problem.input_limits),
         "move_duration": problem.move_duration,

@@ -19,6 +19,7 @@ from ..replay import replay_moves
 from .coordinates import backward_coordinates
 from .extended import ExtendedSystem
 from .moves import synthesize_moves
+from .polish import polish_effort
 from .paths import PathPiece, ShiftedPath, StraightPath, Tube
 from .problem import PlanningProblem, resolve_problem
 from .refinement import DEFAULT_TUBE_FRACTION, Options, PassRecord, Refinement
@@ -134,7 +135,8 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
          clearance: float | None = None, samples_per_move: int = 8, fixed_segments: bool | None = None,
          tube: float | None = None, limits: dict | None = None, max_moves: int | None = None,
          time_limit: float | None = None, profile: str | None = None, input_limits: dict | None = None,
-         move_duration: float | None = None, problem: PlanningProblem | None = None, progress=None) -> PlanResult:
+         move_duration: float | None = None, optimize: str | None = None, problem: PlanningProblem | None = None,
+         progress=None) -> PlanResult:
     """Plan controls for a task of the robot file or an explicit start/goal/path.
 
     ``segments`` is the least number of pieces the path is cut into; the planner subdivides where a
@@ -147,7 +149,9 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
     a path (default: a fraction of its extent); ``max_moves`` and ``time_limit`` (seconds) bound the
     work. ``profile`` ("constant" or "smooth"), ``input_limits`` ({input: largest |u|}, on top of the
     robot file's) and ``move_duration`` (the shortest move, default 1) give the moves real durations
-    (:mod:`.timing`); the end state does not depend on them. A start or goal with contacts lifted is joined to the lowest stratum both reach by
+    (:mod:`.timing`); the end state does not depend on them. ``optimize="effort"`` polishes a
+    converged plan for the least int |u|^2 with CasADi (:mod:`.polish`), kept only when its replay
+    reaches the goal within tol (``result.polish`` says what happened). A start or goal with contacts lifted is joined to the lowest stratum both reach by
     lowering/lifting moves. ``progress(done, total)`` is called after each segment.
 
     >>> robot = load_robot("robots/hexapod.yaml")            # doctest: +SKIP
@@ -159,6 +163,11 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
                                   fixed_segments=fixed_segments, tube=tube, limits=limits, max_moves=max_moves,
                                   time_limit=time_limit, profile=profile, input_limits=input_limits,
                                   move_duration=move_duration)
+    if optimize not in (None, "effort"):
+        raise UsageError(f"--optimize takes effort, not {str(optimize)[:40]!r}")
+    if optimize and problem.profile != "constant":
+        raise UsageError("--optimize effort writes piecewise-constant inputs (several at once); "
+                         "drop --profile smooth (or profile: smooth in the task)")
     clearance = DEFAULT_CLEARANCE if clearance is None else float(clearance)
     if not clearance >= 0 or not np.isfinite(clearance):
         raise UsageError("--clearance must be 0 or a positive finite number")
@@ -239,6 +248,12 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
     result.tube = tube_check.radius if tube_check is not None else None
     if walk.stop is not None:
         notes.add(f"stopped: {walk.stop['reason']}; {walk.stop['hint']}")
+    result.polish = None
+    if optimize == "effort":
+        left = problem.time_limit - sum(seconds.values())
+        result, result.polish = polish_effort(result, time_limit=max(1.0, left))
+        verdict = "kept" if result.polish.kept else "not kept"
+        notes.add(f"optimize effort: {verdict}: {result.polish.reason}")
     result.notes = sorted(notes)
     return result
 

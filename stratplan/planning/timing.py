@@ -23,6 +23,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..model.flows import profile_time
+from ..replay import move_inputs
 
 __all__ = ["PROFILES", "PEAK", "time_moves", "profile_time", "input_value", "sample_inputs", "effort"]
 
@@ -72,11 +73,13 @@ def sample_inputs(moves, inputs, rate: float):
     for k, mv in enumerate(moves):
         rows = np.flatnonzero(which == k)
         if len(rows):
-            U[rows, inputs.index(mv.input)] = input_value(getattr(mv, "profile", "constant"), mv.amplitude,
+            for name, value in move_inputs(mv):
+                U[rows, inputs.index(name)] = input_value(getattr(mv, "profile", "constant"), value,
                                                           t[rows] - starts[k], mv.duration)
     return t, U
 
 
 def effort(moves) -> float:
     """The integral of |u|^2 over the plan."""
-    return float(sum(SQUARE[getattr(m, "profile", "constant")] * m.amplitude ** 2 * m.duration for m in moves))
+    return float(sum(SQUARE[getattr(m, "profile", "constant")] * sum(v ** 2 for _, v in move_inputs(m)) * m.duration
+                     for m in moves))

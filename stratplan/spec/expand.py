@@ -40,6 +40,12 @@ def expand_spec(spec: RobotSpec) -> str:
     doc["order"] = spec.order
     if spec.limits:
         doc["limits"] = {k: [None if b is None else _value(b) for b in v] for k, v in spec.limits.items()}
+    if spec.input_limits:
+        doc["input_limits"] = {k: _value(v) for k, v in spec.input_limits.items()}
+    if spec.move_duration != 1.0:
+        doc["move_duration"] = spec.move_duration
+    if spec.drawing:
+        doc["drawing"] = {"feet": {k: [_value(e) for e in xy] for k, xy in spec.drawing.items()}}
     doc["inputs"] = list(spec.inputs)
     strata = []
     if spec.template is not None:
@@ -65,7 +71,7 @@ def expand_spec(spec: RobotSpec) -> str:
                 values = getattr(task, key)
                 if values:
                     entry[key] = {k: _value(v) for k, v in values.items()}
-            for key in ("segments", "fixed_segments", "order", "iterations", "tol", "tube"):
+            for key in ("segments", "fixed_segments", "order", "iterations", "tol", "tube", "profile"):
                 if getattr(task, key) is not None:
                     entry[key] = getattr(task, key)
             tasks[name] = entry

@@ -1,0 +1,36 @@
+"""The stratified extended system (planning.extended): which fields are merged, and which are not."""
+from stratplan.model import build_robot
+from stratplan.planning.selection import extended_system
+from stratplan.spec import parse_spec
+
+TWO_FEET = """name: feet
+state: [x, y, z, h]
+contacts: {A: h}
+strata:
+  - name: down
+    contacts: [A]
+    fields:
+      u1: [1, 0, 0, 0]
+      u2: [0, 1, x, 0]
+  - name: up
+    fields:
+      u1: [1, NEAR, 0, 0]
+      u3: [0, 0, 0, 1]
+"""
+
+
+def columns(text):
+    robot = build_robot(parse_spec(text, "feet.yaml"))
+    strata = robot.strata_around(robot.stratum("down"))
+    return [c.label for c in extended_system(robot, strata, {s.name: 2 for s in strata}).columns]
+
+
+def test_equal_fields_merge_into_the_stratum_with_more_contacts():
+    labels = columns(TWO_FEET.replace("NEAR", "0"))
+    assert "down:u1" in labels and "up:u1" not in labels  # the same field: owned by the lower stratum
+
+
+def test_fields_that_differ_slightly_stay_apart():
+    for near in ("0.01", "0.001*x", "1e-6"):
+        labels = columns(TWO_FEET.replace("NEAR", near))
+        assert "down:u1" in labels and "up:u1" in labels, near
