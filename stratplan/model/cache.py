@@ -32,6 +32,8 @@ from pathlib import Path
 import numpy as np
 import sympy
 
+from ..spec.files import read_capped
+
 __all__ = ["SymbolicCache", "cache_directory", "CACHE_FORMAT", "encode", "decode", "NotStorable"]
 
 #: bumped whenever the meaning of an entry or the file format changes
@@ -271,16 +273,7 @@ class SymbolicCache:
             info = os.fstat(fd)  # the file that was opened, whatever the path points at now
             if not stat.S_ISREG(info.st_mode) or not _private(info) or info.st_size > MAX_CACHE_BYTES:
                 return None
-            chunks, total = [], 0
-            while True:
-                chunk = os.read(fd, 1 << 20)
-                if not chunk:
-                    break
-                total += len(chunk)
-                if total > MAX_CACHE_BYTES:
-                    return None
-                chunks.append(chunk)
-            return b"".join(chunks)
+            return read_capped(fd, MAX_CACHE_BYTES)
         except OSError:
             return None
         finally:

@@ -8,10 +8,23 @@ from pathlib import Path
 
 from ..errors import SpecError
 
-__all__ = ["read_text_file", "MAX_FILE_BYTES"]
+__all__ = ["read_text_file", "read_capped", "MAX_FILE_BYTES"]
 
 #: the largest file read (robot and jobs files are a few kB)
 MAX_FILE_BYTES = 5_000_000
+
+
+def read_capped(fd: int, max_bytes: int) -> bytes | None:
+    """All bytes of an open descriptor, or None as soon as there are more than ``max_bytes``."""
+    chunks, total = [], 0
+    while True:
+        chunk = os.read(fd, 1 << 20)
+        if not chunk:
+            return b"".join(chunks)
+        total += len(chunk)
+        if total > max_bytes:
+            return None
+        chunks.append(chunk)
 
 
 def read_text_file(path, what: str = "file", max_bytes: int = MAX_FILE_BYTES) -> str:
@@ -35,21 +48,15 @@ def read_text_file(path, what: str = "file", max_bytes: int = MAX_FILE_BYTES) ->
             raise SpecError(f"is not a regular file (a pipe or a device?); give the path of a {what}", source)
         if info.st_size > max_bytes:
             raise SpecError(f"the {what} is larger than {max_bytes // 1_000_000} MB", source)
-        chunks, total = [], 0
-        while True:
-            chunk = os.read(fd, 1 << 20)
-            if not chunk:
-                break
-            total += len(chunk)
-            if total > max_bytes:  # it grew while being read
-                raise SpecError(f"the {what} is larger than {max_bytes // 1_000_000} MB", source)
-            chunks.append(chunk)
+        data = read_capped(fd, max_bytes)
+        if data is None:  # it grew while being read
+            raise SpecError(f"the {what} is larger than {max_bytes // 1_000_000} MB", source)
     except OSError as exc:
         raise SpecError(f"cannot read the {what}: {exc.strerror}", source) from None
     finally:
         os.close(fd)
     try:
-        text = b"".join(chunks).decode("utf-8")
+        text = data.decode("utf-8")
     except UnicodeDecodeError:
         raise SpecError(f"the {what} is not UTF-8 text", source) from None
     return text[1:] if text.startswith("\ufeff") else text
