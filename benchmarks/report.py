@@ -4,6 +4,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from command import SECTION as COMMAND_SECTION
 from scaling import growth_exponent
 
 
@@ -317,5 +318,13 @@ def write(results, path: Path):
              "minutes on two cores) or without `--quick` for finer peer grids and larger sizes. The code: "
              "`benchmarks/common.py` (tasks, the common replay, effort), `benchmarks/peers.py` (the CasADi and "
              "python-control formulations), `benchmarks/scaling.py` (the studies), `benchmarks/report.py` "
-             "(this file).\n")
-    path.write_text("\n".join(L) + "\n")
+             "(this file). `python benchmarks/command.py` (about five minutes) measures whole commands and "
+             "rewrites only its own section, which a run of run.py keeps.\n")
+    text = "\n".join(L) + "\n"
+    old = path.read_text() if path.exists() else ""
+    if COMMAND_SECTION in old:  # the section of command.py, measured separately: kept as it was
+        start = old.index(COMMAND_SECTION)
+        end = old.find("\n## ", start + len(COMMAND_SECTION))
+        kept = old[start:] if end < 0 else old[start:end + 1]
+        text = text.rstrip("\n") + "\n\n" + kept.rstrip("\n") + "\n"
+    path.write_text(text)

@@ -22,6 +22,10 @@ __all__ = ["Stratum", "Robot", "load_robot", "build_robot", "compile_vector", "c
 
 #: a contact touches when its expression is within this of 0
 CONTACT_TOL = 1e-9
+#: what compiled code sees: numpy's own namespace (``modules="numpy"`` would star-import numpy,
+#: loading its lazy submodules, numpy.testing among them: 0.1 s of every run); the same printer, the
+#: same code and the same functions
+_NUMPY = [{"numpy": np}, np]
 
 
 def compile_vector(exprs, symbols, cse: bool = True):
@@ -40,7 +44,7 @@ def compile_vector(exprs, symbols, cse: bool = True):
             dummies = [sympy.Symbol(f"_x{i}") for i in range(len(symbols))]
             body = matrix.xreplace(dict(zip(symbols, dummies)))
             body = body if kind == "matrix" else list(body)
-            compiled[kind] = sympy.lambdify([dummies], body, modules="numpy", cse=cse, dummify=False)
+            compiled[kind] = sympy.lambdify([dummies], body, modules=_NUMPY, cse=cse, dummify=False)
         return compiled[kind]
 
     def evaluate(x):
@@ -70,7 +74,7 @@ def compile_rows(exprs, symbols):
     ``_a0, _a1, ...`` first, as in :func:`compile_vector`."""
     dummies = [sympy.Symbol(f"_a{i}") for i in range(len(symbols))]
     body = [sympy.sympify(e).xreplace(dict(zip(symbols, dummies))) for e in exprs]
-    return sympy.lambdify(dummies, body, modules="numpy", cse=True, dummify=False)
+    return sympy.lambdify(dummies, body, modules=_NUMPY, cse=True, dummify=False)
 
 
 @dataclass
