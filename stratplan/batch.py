@@ -1,6 +1,7 @@
 """Batch planning: many plans (sweeps over parameters, goals, gaits) on local processes or Dask.
 
-A jobs file is CSV (columns ``id,robot,task,start,goal,path,param,segments,order``; robot paths
+A jobs file is CSV (columns ``id,robot,task,start,goal,path,param,segments,order,tol,switching,profile,
+optimize``; robot paths
 relative to the jobs file; empty cells mean the default) or YAML with defaults and sweeps::
 
     robot: robots/hexapod.yaml          # defaults for every job
@@ -39,7 +40,8 @@ from .spec.yaml_nodes import LocatedList, LocatedMap, load_located
 __all__ = ["Job", "read_jobs", "run_batch", "run_job", "LocalExecutor", "DaskExecutor", "JOB_COLUMNS",
            "RESULT_COLUMNS"]
 
-JOB_COLUMNS = ["id", "robot", "task", "start", "goal", "path", "param", "segments", "order"]
+JOB_COLUMNS = ["id", "robot", "task", "start", "goal", "path", "param", "segments", "order", "tol", "switching",
+               "profile", "optimize"]
 RESULT_COLUMNS = ["id", "status", "error", "iterations", "moves", "seconds", "message"]
 OUTPUT_FILES = ("controls.csv", "trajectory.csv", "summary.json", "job.json")
 #: the names the batch writes beside the job folders: no job may take them
@@ -61,6 +63,10 @@ class Job:
     param: str = ""
     segments: str = ""
     order: str = ""
+    tol: str = ""
+    switching: str = ""
+    profile: str = ""
+    optimize: str = ""
     swept: dict = field(default_factory=dict)
 
     def values(self) -> dict:
@@ -95,6 +101,14 @@ def _int_cell(value: str, what: str):
     if value and not (value.isascii() and value.isdigit()):
         raise UsageError(f"{what} must be a positive integer, got {value[:40]!r}")
     return int(value) if value else None
+
+
+def _float_cell(value: str, what: str):
+    """A number cell of a job (its range is checked by the planner)."""
+    try:
+        return float(value) if value else None
+    except ValueError:
+        raise UsageError(f"{what} must be a number, got {value[:40]!r}") from None
 
 
 def read_jobs(path, allow_any_path: bool = False) -> list:
@@ -163,8 +177,8 @@ def _read_yaml_jobs(text, source, base, allow_any_path=False):
         keys = list(sweep)
         for k in keys:
             if k not in JOB_COLUMNS[2:] and not k.startswith("param."):
-                raise SpecError(f"cannot sweep {k!r} (sweep task, start, goal, path, param, segments, "
-                                "order or param.NAME)", source, *mark)
+                raise SpecError(f"cannot sweep {k!r} (sweep {', '.join(JOB_COLUMNS[2:])} or param.NAME)",
+                                source, *mark)
         size = 1
         for k in keys:
             size *= len(sweep[k])
@@ -196,7 +210,9 @@ def fingerprint(job: Job) -> str:
         h.update(Path(job.robot).read_bytes())
     except OSError:
         h.update(b"<missing>")
-    h.update(json.dumps(job.values(), sort_keys=True).encode())
+    # columns added later count only when given, so older results stay up to date
+    values = {k: v for k, v in job.values().items() if v != "" or k in JOB_COLUMNS[:9]}
+    h.update(json.dumps(values, sort_keys=True).encode())
     h.update(__version__.encode())
     return h.hexdigest()
 
@@ -268,7 +284,8 @@ def run_job(job: Job, out_dir: str, plots: bool = True) -> dict:
             order = _int_cell(order, "order (or auto)")
         result = plan(robot, job.task or None, start=parse_assignments(job.start, "start"),
                       goal=parse_assignments(job.goal, "goal"), path=parse_assignments(job.path, "path"),
-                      segments=segments, order=order)
+                      segments=segments, order=order, tol=_float_cell(job.tol, "tol"),
+                      switching=job.switching or None, profile=job.profile or None, optimize=job.optimize or None)
         robot.save_cache()
         row.update(status="ok" if result.converged else "not-converged", error=f"{result.error:.6g}",
                    iterations=result.iterations, moves=len(result.moves))

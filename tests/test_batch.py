@@ -110,3 +110,47 @@ def test_bad_jobs_files(tmp_path):
     bad.write_text("id,robot\n../escape,robots/x.yaml\n")
     with pytest.raises(SpecError, match="names a folder"):
         read_jobs(bad)
+
+
+def test_jobs_set_tol_switching_and_profile(tmp_path):
+    """The planner's options as columns: each reaches the plan (summary.json) and the plan replays
+    to the job's own tol; a bad value fails only its own job."""
+    (tmp_path / "robots").symlink_to(ROOT / "robots")
+    f = tmp_path / "jobs.csv"
+    f.write_text('id,robot,task,goal,tol,switching,profile\n'
+                 'tight,robots/unicycle.yaml,,"x=0.2,y=0.4",1e-11,,smooth\n'
+                 'rapid,robots/hexapod.yaml,straight,,,rapid:2,\n'
+                 'badtol,robots/unicycle.yaml,,y=0.3,abc,,\n'
+                 'badprofile,robots/unicycle.yaml,,y=0.3,,,wavy\n')
+    report = run_batch(read_jobs(f), tmp_path / "out", plots=False)
+    rows = {r["id"]: r for r in report["rows"]}
+    assert [rows[k]["status"] for k in ("tight", "rapid", "badtol", "badprofile")] == ["ok", "ok", "failed", "failed"]
+    assert "tol must be a number" in rows["badtol"]["message"] and "profile" in rows["badprofile"]["message"]
+    import json
+    tight = json.loads((tmp_path / "out" / "tight" / "summary.json").read_text())
+    assert tight["tol"] == 1e-11 and tight["profile"] == "smooth"
+    rapid = json.loads((tmp_path / "out" / "rapid" / "summary.json").read_text())
+    assert rapid["switching"] == "rapid:2"
+    _, err, _ = replayed_error(tmp_path / "out" / "tight", ROOT / "robots/unicycle.yaml", goal={"x": 0.2, "y": 0.4})
+    assert err < 1e-11
+    _, err, _ = replayed_error(tmp_path / "out" / "rapid", ROOT / "robots/hexapod.yaml", task="straight")
+    assert err < 1e-6
+
+
+def test_new_columns_left_empty_keep_old_fingerprints(tmp_path):
+    """Columns added to the format do not make every earlier result out of date when left empty."""
+    from stratplan.batch import Job, fingerprint
+
+    robot = tmp_path / "r.yaml"
+    robot.write_text("x")
+    plain = Job("a", str(robot), goal="x=1")
+    import hashlib
+    import json
+
+    from stratplan import __version__
+    old_columns = ["id", "robot", "task", "start", "goal", "path", "param", "segments", "order"]
+    old = hashlib.sha256(robot.read_bytes() + json.dumps({k: getattr(plain, k) for k in old_columns},
+                                                         sort_keys=True).encode() + __version__.encode())
+    assert fingerprint(plain) == old.hexdigest()
+    assert fingerprint(plain) != fingerprint(Job("a", str(robot), goal="x=1", tol="1e-9"))
+    assert fingerprint(plain) != fingerprint(Job("a", str(robot), goal="x=1", profile="smooth"))
