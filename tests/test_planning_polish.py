@@ -124,3 +124,37 @@ def test_cli_optimize_effort(tmp_path):
                         "parallel_park", "--optimize", "effort", "--profile", "smooth", "--out", tmp_path / "p"],
                        capture_output=True, text=True)
     assert p.returncode == 2 and "stratplan: error:" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_a_polish_with_more_effort_is_not_kept(monkeypatch):
+    """The rule, not the optimiser: a polished plan that would cost more effort than the exact one
+    is thrown away, whatever its replayed error."""
+    import stratplan.planning.polish as polish
+
+    exact = plan(load_robot(ROBOTS / "car.yaml"), "sideways")
+    real = polish.effort
+    monkeypatch.setattr(polish, "effort", lambda moves: real(moves) * (1.0 if moves is exact.moves else 1e3))
+    same, report = polish_effort(exact)
+    assert not report.kept and "no less effort" in report.reason, report
+    assert same is exact
+
+
+def test_the_replay_judges_the_limits_not_the_optimiser(monkeypatch):
+    """The NLP holds the limits only at its nodes; the replay on the true equations is what decides.
+    With the NLP's bound on phi widened, its optimum leaves the limit and the replay refuses it."""
+    import stratplan.planning.polish as polish
+
+    robot = load_robot(ROBOTS / "car.yaml")
+    exact = plan(robot, "sideways", limits={"phi": (-0.5, 0.5)})
+    real, i = polish._Problem.bounds, robot.state.index("phi")
+
+    def lax(self, targets):
+        lbw, ubw = real(self, targets)
+        rows = np.arange(1, self.N + 1) * self.n + i  # phi at every node but the start
+        lbw[rows], ubw[rows] = -1.2, 1.2
+        return lbw, ubw
+
+    monkeypatch.setattr(polish._Problem, "bounds", lax)
+    same, report = polish_effort(exact)
+    assert not report.kept and "leaves a limit (phi" in report.reason, report
+    assert same is exact

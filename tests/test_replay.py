@@ -1,4 +1,6 @@
 """The replay on the true stratified equations (stratplan.replay)."""
+from pathlib import Path
+
 import numpy as np
 
 from stratplan.model import build_robot
@@ -39,3 +41,23 @@ def test_an_integration_past_its_budget_stops_naming_the_move(monkeypatch):
     monkeypatch.setattr(replay, "MAX_EVALUATIONS", 200_000)
     np.testing.assert_allclose(replay_moves(robot, [1.0, 0.0, 0.0], [Move("s", "spin", 2 * np.pi)]).final,
                                [1, 0, 0], atol=1e-10)
+
+
+def test_a_move_that_begins_with_a_contact_off_the_ground_is_refused():
+    """With check_contacts (the planner's and the polish's replays) a move on a stratum whose contact
+    is lifted is not executable: refused, naming the move, the stratum and the contact; lowered
+    first, the same move replays."""
+    import pytest
+
+    from stratplan import PlanningError, load_robot
+
+    robot = load_robot(Path(__file__).resolve().parents[1] / "robots/hexapod.yaml", cache=False)
+    lift, lower, drive = Move("S2", "u3", 0.1), Move("S2", "u3", -0.1), Move("S12", "u1", 0.2)
+    start = np.zeros(robot.n)
+    with pytest.raises(PlanningError, match=r"move 2 on stratum 'S12' would begin with contact 'A' off the ground"):
+        replay_moves(robot, start, [lift, drive], check_contacts=True)
+    unchecked = replay_moves(robot, start, [lift, drive]).final  # the bare replay only integrates
+    assert unchecked[robot.state.index("h1")] == pytest.approx(0.1)
+    done = replay_moves(robot, start, [lift, lower, drive], check_contacts=True).final
+    np.testing.assert_allclose(done[robot.state.index("h1")], 0.0, atol=1e-15)
+    assert done[robot.state.index("x")] == pytest.approx(np.sin(0.5 * 0.2) / 0.5, abs=1e-14)  # theta' = l, x' = cos(theta)
