@@ -1,0 +1,51 @@
+"""Compiled numeric functions (model.robot.compile_vector): the same numbers as sympy's own
+``lambdify(modules="numpy")``, bit for bit, for every whitelisted function and its derivatives (the
+outputs of every plan depend on it: they must not change with how the code is compiled)."""
+import numpy as np
+import pytest
+import sympy
+
+from stratplan.model.robot import compile_rows, compile_vector
+from stratplan.spec.expressions import CONSTANTS, FUNCTIONS
+
+
+def _whitelist(x, y):
+    out = [c * x for c in CONSTANTS.values()] + [sympy.E ** x, x ** sympy.Rational(2, 3)]
+    for name, (fn, arity) in FUNCTIONS.items():
+        if name == "sign":
+            out.append(fn(y) * x)  # its derivative is DiracDelta, refused before compiling
+            continue
+        out.append(fn(x / 3) if arity == 1 else fn(y, x))
+    return out + [sympy.diff(e, v) for e in out for v in (x, y) if not sympy.diff(e, v).has(sympy.DiracDelta)]
+
+
+def _reference(exprs, symbols, prefix, packed):
+    """sympy's own lambdify on the numpy module, with the renaming and cse that compile_* use."""
+    dummies = [sympy.Symbol(f"{prefix}{i}") for i in range(len(symbols))]
+    body = [e.xreplace(dict(zip(symbols, dummies))) for e in exprs]
+    return sympy.lambdify([dummies] if packed else dummies, body, modules="numpy", cse=True, dummify=False)
+
+
+def test_compiled_functions_match_lambdify_bit_for_bit():
+    x, y = sympy.symbols("x y", real=True)
+    exprs = _whitelist(x, y)
+    X = np.random.default_rng(3).uniform(-2, 2, size=(300, 2))
+    with np.errstate(all="ignore"):
+        mine = compile_vector(exprs, [x, y]).many(X).reshape(len(X), -1)
+        ref = _reference(exprs, [x, y], "_x", True)(X.T)
+        rows = compile_rows(exprs, [x, y])(X[:, 0], X[:, 1])
+        ref_rows = _reference(exprs, [x, y], "_a", False)(X[:, 0], X[:, 1])
+    for j, e in enumerate(exprs):
+        def full(v):
+            return np.broadcast_to(np.asarray(v, float), (len(X),))
+        assert np.array_equal(mine[:, j], full(ref[j]), equal_nan=True), e
+        assert np.array_equal(full(rows[j]), full(ref_rows[j]), equal_nan=True), e
+
+
+def test_compiled_code_leaves_numpy_alone():
+    """The namespace handed to lambdify is copied: compiling adds nothing to the numpy module."""
+    before = set(vars(np))
+    x = sympy.Symbol("x")
+    compile_vector([sympy.sin(x) + sympy.pi], [x])(np.array([0.5]))
+    assert set(vars(np)) == before
+    assert pytest.approx(np.sin(0.5) + np.pi) == compile_vector([sympy.sin(x) + sympy.pi], [x])(np.array([0.5]))[0, 0]
