@@ -13,6 +13,8 @@ __all__ = ["path_png", "states_png", "gait_png", "convergence_png", "animation_g
            "planar_axes"]
 
 _PNG_META = {"Software": None}
+#: the animation's resolution and frame rate
+GIF_DPI, GIF_FPS = 80, 12
 
 
 def _png(fig) -> bytes:
@@ -182,11 +184,10 @@ def _feet_positions(result, drawing, x):
     return out
 
 
-def animation_gif(result, drawing=None, frames: int = 80) -> bytes:
-    """A top view of the robot moving along its path; contacts black while touching, open while lifted."""
-    from matplotlib.animation import PillowWriter
-    import tempfile
-    import os
+def animation_gif(result, drawing=None, frames: int = 80, redraw: bool = False) -> bytes:
+    """A top view of the robot moving along its path; contacts black while touching, open while lifted.
+    ``redraw=True`` draws the whole figure at every frame (the slow reference the tests compare with)."""
+    from PIL import Image
 
     robot = result.robot
     i, j = planar_axes(robot.state)
@@ -208,34 +209,49 @@ def animation_gif(result, drawing=None, frames: int = 80) -> bytes:
     picks = np.unique(np.linspace(0, len(result.times) - 1, frames).astype(int))
     names = list(robot.contacts)
     size = 0.06 * max(1e-3, np.ptp(result.states[:, i]) + np.ptp(result.states[:, j]))
-    fd, tmp = tempfile.mkstemp(suffix=".gif")
-    os.close(fd)
+    # the still parts (axes, ticks, the desired path) are drawn once; each frame puts back that
+    # picture and draws over it, in the order a full redraw uses (the moving lines, the spines above
+    # them, the title), which gives the same pixels as redrawing the whole figure at every frame
+    moving = [trail, body, heading, feet_down, feet_up]
+    above = [*ax.spines.values(), title]
+    fig.set_dpi(GIF_DPI)
+    for a in moving + above:
+        a.set_visible(False)
+    fig.canvas.draw()
+    still = fig.canvas.copy_from_bbox(fig.bbox)
+    for a in moving + above:
+        a.set_visible(True)
+    images = []
     try:
-        writer = PillowWriter(fps=12)
-        with writer.saving(fig, tmp, dpi=80):
-            for k in picks:
-                x = result.states[k]
-                trail.set_data(result.states[: k + 1, i], result.states[: k + 1, j])
-                body.set_data([x[i]], [x[j]])
-                if "theta" in robot.state:
-                    th = x[robot.state.index("theta")]
-                    heading.set_data([x[i], x[i] + size * np.cos(th)], [x[j], x[j] + size * np.sin(th)])
-                mv = result.move_of_sample[k]
-                stratum = robot.stratum(result.moves[mv].stratum) if mv >= 0 else None
-                touching = set(stratum.contacts) if stratum else set(robot.touching(x))
-                pos = _feet_positions(result, drawing, x)
-                down = [p for c, p in zip(names, pos) if c in touching]
-                up = [p for c, p in zip(names, pos) if c not in touching]
-                feet_down.set_data([p[0] for p in down], [p[1] for p in down])
-                feet_up.set_data([p[0] for p in up], [p[1] for p in up])
-                title.set_text(f"{robot.name}: t = {result.times[k]:.0f}" + (f", {stratum.name}" if stratum else ""))
-                writer.grab_frame()
-        with open(tmp, "rb") as f:
-            data = f.read()
+        for k in picks:
+            x = result.states[k]
+            trail.set_data(result.states[: k + 1, i], result.states[: k + 1, j])
+            body.set_data([x[i]], [x[j]])
+            if "theta" in robot.state:
+                th = x[robot.state.index("theta")]
+                heading.set_data([x[i], x[i] + size * np.cos(th)], [x[j], x[j] + size * np.sin(th)])
+            mv = result.move_of_sample[k]
+            stratum = robot.stratum(result.moves[mv].stratum) if mv >= 0 else None
+            touching = set(stratum.contacts) if stratum else set(robot.touching(x))
+            pos = _feet_positions(result, drawing, x)
+            down = [p for c, p in zip(names, pos) if c in touching]
+            up = [p for c, p in zip(names, pos) if c not in touching]
+            feet_down.set_data([p[0] for p in down], [p[1] for p in down])
+            feet_up.set_data([p[0] for p in up], [p[1] for p in up])
+            title.set_text(f"{robot.name}: t = {result.times[k]:.0f}" + (f", {stratum.name}" if stratum else ""))
+            if redraw:
+                fig.canvas.draw()
+            else:
+                fig.canvas.restore_region(still)
+                for a in moving + above:
+                    ax.draw_artist(a)
+            images.append(Image.frombuffer("RGBA", fig.canvas.get_width_height(), bytes(fig.canvas.buffer_rgba()),
+                                           "raw", "RGBA", 0, 1).convert("RGB"))
     finally:
-        os.unlink(tmp)
         plt.close(fig)
-    return data
+    buf = io.BytesIO()
+    images[0].save(buf, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 / GIF_FPS), loop=0)
+    return buf.getvalue()
 
 
 def batch_summary_png(rows, jobs) -> bytes:
