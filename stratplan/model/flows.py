@@ -37,6 +37,8 @@ PIECE_NODES = (17, 33, 65)
 MAX_HALVINGS = 10
 NEWTON_STEPS = 12
 PICARD_SWEEPS = 30
+#: the largest entry with axis None (NaN if any is): ndarray.max without its Python wrapper, for the inner loops
+_largest = np.maximum.reduce
 
 
 def profile_time(profile: str, s, T: float):
@@ -168,6 +170,8 @@ class FieldFlow:
         """States at the fractions ``s`` of a move of total "time" scale = u T from x0."""
         X = self._piece(x0, scale)
         if X is not None:
+            if len(s) == 1 and s[0] == 1.0:  # only the end of the move: the last node
+                return X[-1:].copy()
             out = interpolate(X, s)
             out[s == 1.0] = X[-1]  # the last node is the end of the move
             return out
@@ -249,14 +253,14 @@ class FieldFlow:
             return out
 
         Y = integral(np.repeat(y0, N, axis=1))
-        limit = 2e-15 * (1.0 + np.abs(Y).max())
+        limit = 2e-15 * (1.0 + _largest(np.abs(Y), None))
         change = np.empty_like(Y)
         for _ in range(PICARD_SWEEPS):
             new = integral(Y)
             np.subtract(new, Y, out=change)
             np.abs(change, out=change)
             Y = new
-            size = change.max()
+            size = _largest(change, None)
             if size <= limit:
                 XT[list(block)] = Y
                 return True
