@@ -120,14 +120,14 @@ def section(rows, repeats) -> str:
             "issue 13's.\n\n" + table(rows) + "\n")
 
 
-def update_report(text: str, path: Path):
-    """Replace this script's section of REPORT.md (or append it)."""
+def update_report(text: str, path: Path, heading: str = SECTION):
+    """Replace the section under ``heading`` in REPORT.md (or append it)."""
     report = path.read_text() if path.exists() else "# stratplan benchmark report\n"
-    start = report.find(SECTION)
+    start = report.find(heading)
     if start < 0:
         report = report.rstrip("\n") + "\n\n" + text
     else:
-        end = report.find("\n## ", start + len(SECTION))
+        end = report.find("\n## ", start + len(heading))
         report = report[:start] + text + ("" if end < 0 else report[end:])
     path.write_text(report)
 

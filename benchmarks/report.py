@@ -5,7 +5,12 @@ import math
 from pathlib import Path
 
 from command import SECTION as COMMAND_SECTION
+from profiles import SECTION as PROFILES_SECTION
 from scaling import growth_exponent
+
+
+#: sections that command.py and profiles.py write into REPORT.md, kept when run.py rewrites it
+KEPT_SECTIONS = (COMMAND_SECTION, PROFILES_SECTION)
 
 
 def _s(x, digits=3):
@@ -319,12 +324,17 @@ def write(results, path: Path):
              "`benchmarks/common.py` (tasks, the common replay, effort), `benchmarks/peers.py` (the CasADi and "
              "python-control formulations), `benchmarks/scaling.py` (the studies), `benchmarks/report.py` "
              "(this file). `python benchmarks/command.py` (about five minutes) measures whole commands and "
-             "rewrites only its own section, which a run of run.py keeps.\n")
-    text = "\n".join(L) + "\n"
-    old = path.read_text() if path.exists() else ""
-    if COMMAND_SECTION in old:  # the section of command.py, measured separately: kept as it was
-        start = old.index(COMMAND_SECTION)
-        end = old.find("\n## ", start + len(COMMAND_SECTION))
-        kept = old[start:] if end < 0 else old[start:end + 1]
-        text = text.rstrip("\n") + "\n\n" + kept.rstrip("\n") + "\n"
-    path.write_text(text)
+             "`python benchmarks/profiles.py` the smooth profile on every library task; each rewrites only its "
+             "own section, which a run of run.py keeps.\n")
+    path.write_text(keep_sections("\n".join(L) + "\n", path.read_text() if path.exists() else ""))
+
+
+def keep_sections(text: str, old: str) -> str:
+    """The new report ``text`` with the :data:`KEPT_SECTIONS` of the ``old`` one appended as they were."""
+    for heading in KEPT_SECTIONS:
+        if heading in old:
+            start = old.index(heading)
+            end = old.find("\n## ", start + len(heading))
+            kept = old[start:] if end < 0 else old[start:end + 1]
+            text = text.rstrip("\n") + "\n\n" + kept.rstrip("\n") + "\n"
+    return text

@@ -87,3 +87,21 @@ def test_casadi_peer_solves_the_unicycle():
     final, _ = common.replay(robot, result.problem.start, pieces)
     assert np.linalg.norm(final - result.problem.goal) < 1e-6
     assert common.effort(pieces) < common.effort(common.pieces_from_moves(robot, result.moves))
+
+
+def test_the_report_keeps_the_sections_measured_by_other_scripts(tmp_path):
+    """run.py rewrites REPORT.md; the sections of command.py and profiles.py survive it unchanged,
+    and each script replaces only its own."""
+    import command
+    import report
+
+    old = ("# stratplan benchmark report\n\nold body\n\n" + command.SECTION + "\n\n| a | 1 |\n\n"
+           "## Smooth profiles on every library task\n\n| b | 2 |\n")
+    new = report.keep_sections("# stratplan benchmark report\n\nnew body\n", old)
+    assert "new body" in new and "old body" not in new
+    assert new.endswith(command.SECTION + "\n\n| a | 1 |\n\n## Smooth profiles on every library task\n\n| b | 2 |\n")
+    path = tmp_path / "REPORT.md"
+    path.write_text(new)
+    command.update_report(command.SECTION + "\n\n| a | 3 |\n", path)
+    text = path.read_text()
+    assert "| a | 3 |" in text and "| a | 1 |" not in text and "| b | 2 |" in text and "new body" in text

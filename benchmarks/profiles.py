@@ -1,0 +1,102 @@
+"""``--profile smooth`` against ``constant`` on every task of the robot library (issue 14): the same
+plan with each profile, written to controls.csv and replayed by tests/independent_replay.py (which
+rebuilds u(s) = a (1 - cos(2 pi s / T)) from the file), from the start the task asks for.
+
+    python benchmarks/profiles.py            # a few minutes on 2 cores; rewrites its section of REPORT.md
+    python benchmarks/profiles.py --print    # only print the table
+
+Target: the two replayed final errors agree to 1e-12 on every task (a move drives one input, so its
+flow depends only on the integral of u).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from command import update_report
+from common import ROBOTS
+from independent_replay import replay_controls, requested_problem
+
+from stratplan import load_robot, plan, write_outputs
+
+HERE = Path(__file__).resolve().parent
+SECTION = "## Smooth profiles on every library task"
+AGREE = 1e-12
+
+
+def library_tasks():
+    for path in sorted(ROBOTS.glob("*.yaml")):
+        for task in (yaml.safe_load(path.read_text()).get("tasks") or {}):
+            yield path, task
+
+
+def measure():
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for path, task in library_tasks():
+            robot = load_robot(path)
+            text = path.read_text()
+            _, x0, x1 = requested_problem(text, task=task)
+            finals, errors, moves, resolution = {}, {}, 0, 0.0
+            for profile in ("constant", "smooth"):
+                result = plan(robot, task, profile=profile)
+                out = Path(tmp) / f"{path.stem}-{task}-{profile}"
+                write_outputs(result, out, plots=False)
+                finals[profile], _ = replay_controls((out / "controls.csv").read_text(), text, x0)
+                errors[profile] = float(np.linalg.norm(finals[profile] - x1))
+                moves = len(result.moves)
+                if profile == "constant":  # the two replays of one plan: how finely they can see
+                    resolution = float(np.abs(finals[profile] - result.final).max())
+            gap = float(np.abs(finals["smooth"] - finals["constant"]).max())
+            same = abs(errors["smooth"] - errors["constant"])
+            rows.append({"robot": path.name, "task": task, "moves": moves, "constant": errors["constant"],
+                         "smooth": errors["smooth"], "same": same, "gap": gap, "resolution": resolution,
+                         "met": same <= AGREE})
+            print(f"{path.name} {task}: gap {gap:.1e}", file=sys.stderr, flush=True)
+    return rows
+
+
+def section(rows) -> str:
+    met = sum(r["met"] for r in rows)
+    lines = [f"{SECTION}\n",
+             f"Written by `python benchmarks/profiles.py` ({time.strftime('%Y-%m-%d')}). Each task planned "
+             "with `--profile constant` and `--profile smooth`, both controls.csv replayed by the independent "
+             "replay from the task's start: *error* is each one's distance to the task's goal, *difference* "
+             "between the two errors, *gap* the largest difference of the two replayed final states, and "
+             "*resolution* how far the independent replay and stratplan's own replay of the constant plan end "
+             "apart (what two replays of one plan can tell apart). Target (issue 14): the same replayed error "
+             f"to {AGREE:g} on every task: **{met} of {len(rows)} met**.\n",
+             "| robot | task | moves | error, constant | error, smooth | difference | gap | resolution | met |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---|"]
+    misses = [r for r in rows if not r["met"]]
+    if misses:
+        said = [f"{r['robot']} {r['task']} ({r['moves']} moves: difference {r['same']:.1e}, "
+                + ("within what two replays of the same plan tell apart, " if r["gap"] <= 2 * r["resolution"]
+                   else "more than two replays of the same plan differ, ") + f"{r['resolution']:.1e})" for r in misses]
+        lines.insert(2, "Not met: " + "; ".join(said) + ".\n")
+    for r in rows:
+        lines.append(f"| {r['robot']} | {r['task']} | {r['moves']} | {r['constant']:.1e} | {r['smooth']:.1e} | "
+                     f"{r['same']:.1e} | {r['gap']:.1e} | {r['resolution']:.1e} | {'yes' if r['met'] else '**no**'} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--print", action="store_true", help="print the table, do not touch REPORT.md")
+    ap.add_argument("--report", default=str(HERE / "REPORT.md"))
+    args = ap.parse_args(argv)
+    text = section(measure())
+    print(text)
+    if not args.print:
+        update_report(text, Path(args.report), SECTION)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
