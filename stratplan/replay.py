@@ -117,7 +117,7 @@ def replay_moves(robot, start, moves, samples_per_move: int = 0, t0: float = 0.0
                                         f"{MAX_EVALUATIONS} field evaluations: the field is stiff or blows up there. "
                                         "Try more --segments or another path") from None
                 xs = sol.y.T if sol.success else np.full((len(ts), len(x)), np.nan)
-            if not np.all(np.isfinite(xs)):
+            if not np.isfinite(xs).all():
                 raise PlanningError(f"replay of move {k + 1} ({_label(mv, pairs)}) gives NaN or overflow; the "
                                     "field is not defined along the move. Try more --segments or another path")
             x = xs[-1].copy()

@@ -153,13 +153,15 @@ class FieldFlow:
         self.rows = rows
         self.block_rates = dict(zip(structure.blocks, block_rates))
         self.block_jacobians = dict(zip(structure.blocks, block_jacobians))
+        self._straight = structure.depth == 0 and not structure.blocks  # constant along its own flow
+        self._cascade = structure.is_cascade
 
     def flow(self, x0, u: float, duration: float, ts):
         """States at the times ``ts`` (in [0, duration]) of the move, an array (len(ts), n); None
         when the flow cannot be resolved (the replay then integrates adaptively)."""
         x0 = np.asarray(x0, dtype=float)
         ts = np.asarray(ts, dtype=float)
-        if self.structure.depth == 0 and not self.structure.blocks:  # constant along its own flow
+        if self._straight:
             g = self.field(x0[None, :])[0].ravel()
             return x0[None, :] + (u * ts)[:, None] * g[None, :]
         if duration <= 0:
@@ -190,7 +192,7 @@ class FieldFlow:
 
     def _piece(self, x0, scale):
         """The states at the nodes of one piece (nodes x n), or None (unresolved, no convergence)."""
-        if self.structure.is_cascade:
+        if self._cascade:
             return self._sweeps(x0, scale)
         for N in PIECE_NODES:
             with np.errstate(all="ignore"):
