@@ -259,6 +259,15 @@ def _robot(path: str, params: dict):
     return robot
 
 
+def _as_column(message: str) -> str:
+    """A planner's message about an option (``--tol inf is out of range``) named as the jobs file
+    names it: the column (``tol inf is out of range``)."""
+    for column in JOB_COLUMNS[2:]:
+        if message.startswith(f"--{column} "):
+            return message[2:]
+    return message
+
+
 def _short(message: str, limit: int = 300) -> str:
     """A message for results.csv: one line, at most ``limit`` characters."""
     line = " ".join(message.split())
@@ -296,7 +305,7 @@ def run_job(job: Job, out_dir: str, plots: bool = True) -> dict:
         record = {"job": job.values(), "swept": job.swept, "fingerprint": fingerprint(job), "row": row}
         write_outputs(result, out, plots=plots, extra={"job.json": (json.dumps(record, indent=2) + "\n").encode()})
     except StratplanError as exc:
-        row["message"] = _short(str(exc))
+        row["message"] = _short(_as_column(str(exc)))
     except Exception as exc:  # a job must never stop the batch
         row["message"] = _short(f"internal error: {type(exc).__name__}: {exc}")
         row["traceback"] = traceback.format_exc(limit=3)

@@ -125,7 +125,8 @@ def test_jobs_set_tol_switching_and_profile(tmp_path):
     report = run_batch(read_jobs(f), tmp_path / "out", plots=False)
     rows = {r["id"]: r for r in report["rows"]}
     assert [rows[k]["status"] for k in ("tight", "rapid", "badtol", "badprofile")] == ["ok", "ok", "failed", "failed"]
-    assert "tol must be a number" in rows["badtol"]["message"] and "profile" in rows["badprofile"]["message"]
+    assert "tol must be a number" in rows["badtol"]["message"]
+    assert rows["badprofile"]["message"].startswith("profile 'wavy' is out of range")  # the column, not --profile
     import json
     tight = json.loads((tmp_path / "out" / "tight" / "summary.json").read_text())
     assert tight["tol"] == 1e-11 and tight["profile"] == "smooth"
