@@ -49,3 +49,14 @@ def test_compiled_code_leaves_numpy_alone():
     compile_vector([sympy.sin(x) + sympy.pi], [x])(np.array([0.5]))
     assert set(vars(np)) == before
     assert pytest.approx(np.sin(0.5) + np.pi) == compile_vector([sympy.sin(x) + sympy.pi], [x])(np.array([0.5]))[0, 0]
+
+
+def test_compiling_refuses_strings():
+    """Only sympy objects and numbers are compiled: a string (which sympy would parse as code) is
+    refused, in a list as in a row."""
+    x = sympy.Symbol("x")
+    with pytest.raises(sympy.SympifyError):
+        compile_vector(["__import__('os').getpid()"], [x])
+    with pytest.raises(sympy.SympifyError):
+        compile_rows(["__import__('os').getpid()"], [x])
+    assert compile_rows([x ** 2, 0, 1.5], [x])(3.0) == [9.0, 0, 1.5]

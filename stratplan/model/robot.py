@@ -35,6 +35,8 @@ def compile_vector(exprs, symbols, cse: bool = True):
     ``_x0, _x1, ...`` first: the names of a robot file cannot begin with an underscore, so the
     generated code never meets a user's name. ``f.many(X)`` evaluates at the rows of X at once.
     ``cse=False`` compiles faster and evaluates slower: for functions called a few times."""
+    if not isinstance(exprs, sympy.MatrixBase):  # strict: never a string (Matrix would parse it as code)
+        exprs = [sympy.sympify(e, strict=True) for e in exprs]
     matrix = sympy.Matrix(exprs)
     shape = matrix.shape
     compiled = {}
@@ -73,7 +75,8 @@ def compile_rows(exprs, symbols):
     per expression: the cheapest call, for the inner loops of :mod:`.flows`. Symbols are renamed
     ``_a0, _a1, ...`` first, as in :func:`compile_vector`."""
     dummies = [sympy.Symbol(f"_a{i}") for i in range(len(symbols))]
-    body = [sympy.sympify(e).xreplace(dict(zip(symbols, dummies))) for e in exprs]
+    # strict: sympy objects and numbers only, never a string (a string would be parsed as code)
+    body = [sympy.sympify(e, strict=True).xreplace(dict(zip(symbols, dummies))) for e in exprs]
     return sympy.lambdify(dummies, body, modules=_NUMPY, cse=True, dummify=False)
 
 
