@@ -195,8 +195,7 @@ def main(argv=None):
     fine = scaling._measure(load_robot(common.ROBOTS / "hexapod.yaml", cache=False), settings["repeats"],
                             task="ellipse_fine")
     log("far goals with the defaults")
-    with tempfile.TemporaryDirectory() as folder:
-        far = scaling.far_goals_study(3, folder)
+    far = scaling.far_goals_study(3)
     log("effort polish against CasADi")
     polish = polish_study.polish_study(settings["repeats"]) if peers.available("casadi") else []
     log("scaling: segments")

@@ -93,17 +93,8 @@ def legs_study(counts, repeats):
 
 
 #: the car with a trailer as a new user writes it: no limits, nothing but the goal (issue 12)
-PLAIN_TRAILER = """name: car_trailer
-parameters: {L: 1, d: 1}
-state: [x, y, theta, phi, theta1]
-order: 4
-strata:
-  - name: smooth
-    fields:
-      drive: [cos(theta), sin(theta), tan(phi)/L, 0, sin(theta - theta1)/d]
-      steer: [0, 0, 0, 1, 0]
-"""
-#: (name, robot file or text, goal): reached with nothing but the goal, to tol 1e-9, in under 1 s
+PLAIN_TRAILER = ROBOTS.parent / "tests/robots/car_trailer_plain.yaml"
+#: (name, a library robot file or a path, goal): reached with nothing but the goal, to tol 1e-9, in under 1 s
 FAR_GOALS = [
     ("trailer sideways (y = 0.5)", PLAIN_TRAILER, {"y": 0.5}),
     ("trailer at y = 2", PLAIN_TRAILER, {"y": 2}),
@@ -116,16 +107,12 @@ FAR_GOAL_TOL = 1e-9
 FAR_GOAL_SECONDS = 1.0
 
 
-def far_goals_study(repeats, folder):
+def far_goals_study(repeats):
     """Each of :data:`FAR_GOALS` with the defaults (only the goal given): planning time (median, the
     robot loaded and prepared), the replayed error and whether it converged."""
     rows = []
     for name, source, goal in FAR_GOALS:
-        if source.endswith(".yaml"):
-            path = ROBOTS / source
-        else:
-            path = Path(folder) / "car_trailer.yaml"
-            path.write_text(source)
+        path = source if isinstance(source, Path) else ROBOTS / source
         robot = load_robot(path, cache=False)
         r = _measure(robot, repeats, goal=goal, tol=FAR_GOAL_TOL)
         rows.append({"case": name, "robot": path.name, "goal": goal, **r})

@@ -21,18 +21,7 @@ from stratplan.spec import parse_spec
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ROOT / "robots"
 #: the issue's robot, word for word: no limits, nothing but the goal
-TRAILER = """name: car_trailer
-parameters: {L: 1, d: 1}
-state: [x, y, theta, phi, theta1]
-order: 4
-strata:
-  - name: smooth
-    fields:
-      drive: [cos(theta), sin(theta), tan(phi)/L, 0, sin(theta - theta1)/d]
-      steer: [0, 0, 0, 1, 0]
-tasks:
-  sideways: {goal: {y: 0.5}}
-"""
+TRAILER = ROOT / "tests/robots/car_trailer_plain.yaml"
 
 
 def cli(*args):
@@ -50,10 +39,8 @@ def dense_replay(out, robot_path, samples=16, **request):
 
 
 @pytest.fixture(scope="module")
-def trailer_file(tmp_path_factory):
-    path = tmp_path_factory.mktemp("trailer") / "car_trailer.yaml"
-    path.write_text(TRAILER)
-    return path
+def trailer_file():
+    return TRAILER
 
 
 def test_the_trailer_reaches_the_sideways_goal_with_the_defaults(tmp_path, trailer_file):
