@@ -158,6 +158,7 @@ def convergence_png(result) -> bytes:
     ax.set_xlim(0.5, longest + 0.5)
     ax.set_ylim(every.min() / 3, every.max() * 3)
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    _powers_of_ten(ax.yaxis)
     ax.axhline(result.problem.tol, color="C3", ls="--", lw=1, label="tol")
     ax.set_xlabel("pass (kept passes of a segment)")
     ax.set_ylabel("error to the segment's goal")
@@ -166,6 +167,20 @@ def convergence_png(result) -> bytes:
     ax.legend(fontsize=7, loc="upper right")
     fig.tight_layout()
     return _png(fig)
+
+
+_SUPERSCRIPT = str.maketrans("-0123456789", "\u207b\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079")
+
+
+def _powers_of_ten(axis):
+    """Label a log axis at whole decades as plain text (10 with a superscript), not mathtext: each
+    mathtext label is parsed again for every figure (about 20 ms a label)."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    axis.set_major_locator(LogLocator(base=10, numticks=12))
+    axis.set_major_formatter(FuncFormatter(lambda v, _: "10" + str(int(round(np.log10(v)))).translate(_SUPERSCRIPT)
+                                           if v > 0 else ""))
+    axis.set_minor_formatter(NullFormatter())
 
 
 def _feet_positions(result, drawing, x):
