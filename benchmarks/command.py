@@ -55,6 +55,10 @@ def stratplan_argv(args):
     return [exe, *args] if exe else [sys.executable, "-c", "from stratplan.cli.main import main; main()", *args]
 
 
+#: the batches timed: (options, the issue's jobs per second, or None for a row that only informs)
+BATCHES = [([], 10.0), (["--plots", "path"], None), (["--no-plots"], 80.0)]
+
+
 def batch_jobs(folder: Path, count: int) -> Path:
     """``count`` hexapod goals on a grid, as a CSV jobs file next to a copy of the robot file."""
     shutil.copy(ROBOTS / "hexapod.yaml", folder / "hexapod.yaml")
@@ -91,15 +95,15 @@ def measure(repeats: int, batch_count: int):
                                                     "--out", str(tmp / "out")]), cold_env, tmp))
         rows.append({"row": "plan, four plots (cold: empty cache)", "cpu": median(cold), "target": None, "met": None})
         jobs = batch_jobs(tmp, batch_count)
-        for plots, need in ((True, 10.0), (False, 80.0)):
-            out = tmp / ("batch-plots" if plots else "batch")
-            argv = stratplan_argv(["batch", str(jobs), "--jobs", "2", "--out", str(out)] + ([] if plots else ["--no-plots"]))
+        for k, (options, need) in enumerate(BATCHES):
+            argv = stratplan_argv(["batch", str(jobs), "--jobs", "2", "--out", str(tmp / f"batch{k}")] + options)
             started = time.perf_counter()
             cpu = cpu_seconds(argv, env, tmp)
             wall = time.perf_counter() - started
             rate = batch_count / wall
-            rows.append({"row": f"batch of {batch_count} hexapod goals, --jobs 2{'' if plots else ', --no-plots'}",
-                         "cpu": cpu, "rate": rate, "target": need, "met": rate >= need, "rule": f"{need:g} jobs/s"})
+            rows.append({"row": " ".join([f"batch of {batch_count} hexapod goals, --jobs 2"] + options), "cpu": cpu,
+                         "rate": rate, "target": need, "met": None if need is None else rate >= need,
+                         "rule": "" if need is None else f"{need:g} jobs/s"})
     return rows
 
 

@@ -18,7 +18,7 @@ from stratplan import __version__
 from stratplan.analysis import check_controllability, check_decoupling
 from stratplan.errors import StratplanError, UsageError
 from stratplan.model import load_robot
-from stratplan.outputs import check_output_folder, write_outputs
+from stratplan.outputs import check_output_folder, plot_names, write_outputs
 from stratplan.planning.planner import plan as run_plan
 from stratplan.batch import terminal_progress
 from stratplan.planning.problem import parse_assignments, parse_numbers
@@ -73,6 +73,13 @@ def _limits(text):
             sides.append(float(parse_numbers(f"{k}={part}", "--limit")[k]))
         out[k] = tuple(sides)
     return out
+
+
+def _plots(no_plots, names):
+    """--no-plots and --plots NAMES as the names of the plots to write."""
+    if no_plots and names is not None:
+        raise UsageError("give --plots or --no-plots, not both")
+    return () if no_plots else plot_names(True if names is None else names)
 
 
 def _numbers(text, what):
@@ -169,11 +176,13 @@ def check_decoupling_cmd(robot, param, as_json):
 @PARAM
 @click.option("--out", "out", type=click.Path(file_okay=False), help="Output folder (default outputs/<robot>/<task>).")
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
+@click.option("--plots", "plots", metavar="NAMES", help="Only these plots, comma-separated from path, states, gait, "
+              "convergence (default: all).")
 @click.option("--animate", is_flag=True, help="Also write animation.gif, a top view of the robot moving.")
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors.")
 def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, tol, iterations, switching, clearance,
              limit, tube, max_moves, time_limit, profile, max_input, move_duration, rate, optimize, param, out, no_plots,
-             animate, quiet):
+             plots, animate, quiet):
     """Plan controls, replay them on the true equations and write CSV, JSON and PNG outputs.
 
     Exit 0 when the goal is reached within --tol, 1 when not (outputs are still written).
@@ -190,6 +199,7 @@ def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, to
         raise UsageError("--rate must be a positive number of samples per second, at most 100000")
     if iterations is not None and iterations < 1:
         raise UsageError("--iterations must be at least 1")
+    plots = _plots(no_plots, plots)
     with _robot_file(robot, param) as model:
         out_dir = Path(out) if out is not None else Path("outputs") / model.name / (task or "custom")
         check_output_folder(out_dir)  # before the planning, not after it
@@ -201,7 +211,7 @@ def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, to
                           input_limits=_numbers(max_input, "--max-input"), move_duration=move_duration,
                           optimize=optimize,
                           progress=None if quiet else terminal_progress(unit="segments"))
-    write_outputs(result, out_dir, plots=not no_plots, animate=animate, rate=rate)
+    write_outputs(result, out_dir, plots=plots, animate=animate, rate=rate)
     if not quiet:
         status = "converged" if result.converged else "NOT converged"
         timed = "" if result.problem.profile == "constant" and not result.problem.input_limits and \
@@ -255,8 +265,10 @@ def info_cmd(robot, param, as_json):
 @click.option("--dask-scheduler", metavar="ADDRESS", help="Run on an existing Dask cluster (tcp://host:port).")
 @click.option("--dask-local", is_flag=True, help="Start a local Dask cluster for the batch.")
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots of every job.")
+@click.option("--plots", "plots", metavar="NAMES", help="Only these plots per job, comma-separated from path, "
+              "states, gait, convergence (default: all).")
 @click.option("--allow-any-path", is_flag=True, help="Let jobs name robot files outside the jobs file's folder.")
-def batch_cmd(jobs_file, workers, out, dask_scheduler, dask_local, no_plots, allow_any_path):
+def batch_cmd(jobs_file, workers, out, dask_scheduler, dask_local, no_plots, plots, allow_any_path):
     """Run a CSV or YAML jobs file; each job's outputs go to OUT/<id>/, OUT/results.csv lists them.
 
     Failing jobs are recorded and do not stop the others; jobs whose outputs are up to date are
@@ -265,10 +277,11 @@ def batch_cmd(jobs_file, workers, out, dask_scheduler, dask_local, no_plots, all
 
     if dask_scheduler and dask_local:
         raise UsageError("give --dask-scheduler or --dask-local, not both")
+    plots = _plots(no_plots, plots)
     jobs = read_jobs(jobs_file, allow_any_path=allow_any_path)
     executor = DaskExecutor(dask_scheduler, workers) if (dask_scheduler or dask_local) else LocalExecutor(workers)
     try:
-        report = run_batch(jobs, out, executor, plots=not no_plots, progress=terminal_progress())
+        report = run_batch(jobs, out, executor, plots=plots, progress=terminal_progress())
     finally:
         if hasattr(executor, "close"):
             executor.close()

@@ -217,10 +217,11 @@ def fingerprint(job: Job) -> str:
     return h.hexdigest()
 
 
-def saved_row(job: Job, out: Path) -> dict | None:
+def saved_row(job: Job, out: Path, plots=()) -> dict | None:
     """The result row of a job whose outputs are complete and were made from this very job (robot
     file, values, version): its folder holds job.json with the same fingerprint (the folder is written
-    as one whole, so a job killed midway left none)."""
+    as one whole, so a job killed midway left none) and it was written with the ``plots`` asked for
+    now (names; a job first run with --no-plots is run again when plots are asked for)."""
     try:
         saved = json.loads((out / "job.json").read_text())
     except (OSError, ValueError):
@@ -228,11 +229,14 @@ def saved_row(job: Job, out: Path) -> dict | None:
     if not isinstance(saved, dict) or saved.get("fingerprint") != fingerprint(job) or \
             not all((out / f).exists() for f in OUTPUT_FILES) or not isinstance(saved.get("row"), dict):
         return None
+    written = saved.get("plots")
+    if plots and not (isinstance(written, list) and set(plots) <= set(written)):
+        return None
     return {k: saved["row"].get(k, "") for k in RESULT_COLUMNS}
 
 
-def is_up_to_date(job: Job, out: Path) -> bool:
-    return saved_row(job, out) is not None
+def is_up_to_date(job: Job, out: Path, plots=()) -> bool:
+    return saved_row(job, out, plots) is not None
 
 
 #: robots a worker process keeps loaded between jobs: (file, its size and time, parameters) -> Robot
@@ -274,9 +278,10 @@ def _short(message: str, limit: int = 300) -> str:
     return line if len(line) <= limit else line[:limit] + "..."
 
 
-def run_job(job: Job, out_dir: str, plots: bool = True) -> dict:
-    """Plan one job and write its outputs; never raises: failures become a result row."""
-    from .outputs.files import write_outputs
+def run_job(job: Job, out_dir: str, plots=True) -> dict:
+    """Plan one job and write its outputs (``plots``: True, False or names, as write_outputs takes);
+    never raises: failures become a result row."""
+    from .outputs.files import plot_names, write_outputs
     from .planning.planner import plan
     from .planning.problem import parse_assignments, parse_numbers
 
@@ -302,7 +307,8 @@ def run_job(job: Job, out_dir: str, plots: bool = True) -> dict:
             why = f": {result.stop['reason']}" if result.stop else ""
             row["message"] = f"error {result.error:.3g} above tol {result.problem.tol:g}{why}"
         row["seconds"] = f"{time.perf_counter() - t0:.3f}"
-        record = {"job": job.values(), "swept": job.swept, "fingerprint": fingerprint(job), "row": row}
+        record = {"job": job.values(), "swept": job.swept, "fingerprint": fingerprint(job), "row": row,
+                  "plots": list(plot_names(plots))}
         write_outputs(result, out, plots=plots, extra={"job.json": (json.dumps(record, indent=2) + "\n").encode()})
     except StratplanError as exc:
         row["message"] = _short(_as_column(str(exc)))
@@ -363,12 +369,14 @@ class DaskExecutor:
             self._cluster.close()
 
 
-def run_batch(jobs, out_dir, executor=None, plots: bool = True, progress=None) -> dict:
+def run_batch(jobs, out_dir, executor=None, plots=True, progress=None) -> dict:
     """Run the jobs (skipping those whose outputs are complete and up to date), recording each in
     ``results.csv`` as it finishes (so a batch killed midway resumes where it stopped), and write
-    ``summary.png`` at the end. Returns {"rows": [...], "skipped": [...ids]}. ``progress(done, total)``
-    is called per job."""
-    from .outputs.files import atomic_write
+    ``summary.png`` at the end (unless ``plots`` is False or empty; names choose each job's plots).
+    Returns {"rows": [...], "skipped": [...ids]}. ``progress(done, total)`` is called per job."""
+    from .outputs.files import atomic_write, plot_names
+
+    plots = plot_names(plots)
 
     out = Path(out_dir)
     try:
@@ -377,7 +385,7 @@ def run_batch(jobs, out_dir, executor=None, plots: bool = True, progress=None) -
         raise UsageError(f"cannot create the output folder {out}: {exc.strerror}") from None
     rows, skipped, todo = {}, [], []
     for job in jobs:
-        row = saved_row(job, out / job.id)
+        row = saved_row(job, out / job.id, plots)
         if row is not None:
             rows[job.id] = row
             skipped.append(job.id)

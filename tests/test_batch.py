@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 from stratplan.batch import DaskExecutor, read_jobs, run_batch
+from stratplan.errors import UsageError
 
 from conftest import replayed_error
 
@@ -155,3 +156,27 @@ def test_new_columns_left_empty_keep_old_fingerprints(tmp_path):
     assert fingerprint(plain) == old.hexdigest()
     assert fingerprint(plain) != fingerprint(Job("a", str(robot), goal="x=1", tol="1e-9"))
     assert fingerprint(plain) != fingerprint(Job("a", str(robot), goal="x=1", profile="smooth"))
+
+
+def test_chosen_plots_and_a_rerun_that_asks_for_more_plots(tmp_path):
+    """--plots names each job's pictures; a job first run without plots is run again (not skipped as
+    up to date) when plots are asked for, and its plans replay to the goal."""
+    (tmp_path / "robots").symlink_to(ROOT / "robots")
+    f = tmp_path / "jobs.csv"
+    f.write_text('id,robot,task,goal\nhex,robots/hexapod.yaml,straight,\nuni,robots/unicycle.yaml,,"x=0.2,y=0.4"\n')
+    out = tmp_path / "out"
+    run_batch(read_jobs(f), out, plots=False)
+    assert not list(out.glob("*/*.png")) and not (out / "summary.png").exists()
+    report = run_batch(read_jobs(f), out, plots="path")
+    assert report["skipped"] == []  # it asked for a picture the first run did not make
+    assert {p.relative_to(out).as_posix() for p in out.glob("*/*.png")} == {"hex/path.png", "uni/path.png"}
+    assert (out / "summary.png").exists()
+    assert run_batch(read_jobs(f), out, plots=["path"])["skipped"] == ["hex", "uni"]
+    assert run_batch(read_jobs(f), out, plots=False)["skipped"] == ["hex", "uni"]  # fewer plots: up to date
+    report = run_batch(read_jobs(f), out, plots=True)
+    assert report["skipped"] == []
+    assert {p.name for p in (out / "hex").glob("*.png")} == {"path.png", "states.png", "gait.png", "convergence.png"}
+    _, err, _ = replayed_error(out / "uni", ROOT / "robots/unicycle.yaml", goal={"x": 0.2, "y": 0.4})
+    assert err < 1e-6
+    with pytest.raises(UsageError, match="no plot named 'paths'"):
+        run_batch(read_jobs(f), out, plots="paths")

@@ -98,6 +98,9 @@ BAD_ARGS = [
     (["plan", "robots/nope.yaml", "--goal", "x=1"], "no such file"),
     (["check-controllability", "robots/hexapod.yaml", "--at", "x=1,x=2"], "given twice"),
     (["plan", "robots/hexapod.yaml", "--bogus"], "No such option"),
+    (["plan", "robots/hexapod.yaml", "--task", "straight", "--plots", "path,gaits"], "no plot named 'gaits'"),
+    (["plan", "robots/hexapod.yaml", "--task", "straight", "--plots", "path", "--no-plots"], "not both"),
+    (["batch", "jobs.csv", "--plots", "all"], "no plot named 'all'"),
 ]
 
 
@@ -107,6 +110,14 @@ def test_bad_arguments_give_one_line_and_exit_2(args, message):
     assert p.returncode == 2, (p.stdout, p.stderr)
     assert message in p.stderr and "Traceback" not in p.stderr
     assert len(p.stderr.strip().splitlines()) == 1
+
+
+def test_plan_writes_only_the_plots_named(tmp_path):
+    p = run("plan", "robots/hexapod.yaml", "--task", "straight", "--plots", "gait, path", "--quiet", "--out", tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert {f.name for f in tmp_path.iterdir()} == {"controls.csv", "trajectory.csv", "summary.json", "path.png",
+                                                   "gait.png"}
+    assert replayed_error(tmp_path, ROOT / "robots/hexapod.yaml", task="straight")[1] < 1e-6  # the task's tol
 
 
 def test_order_too_low_to_span_is_refused(tmp_path):

@@ -154,13 +154,34 @@ def default_out_dir(result, root="outputs") -> Path:
     return Path(root) / result.robot.name / result.problem.task
 
 
-def write_outputs(result, out_dir=None, plots: bool = True, animate: bool = False, extra: dict | None = None,
+#: the plots a plan may write (each as <name>.png)
+PLOTS = ("path", "states", "gait", "convergence")
+
+
+def plot_names(plots, what: str = "--plots") -> tuple:
+    """The plots asked for: True (all of :data:`PLOTS`), False or None (none), or names, as a
+    comma-separated string or a sequence; a UsageError naming ``what`` for any other name."""
+    if plots is True:
+        return PLOTS
+    if plots is False or plots is None:
+        return ()
+    names = [p.strip() for p in plots.split(",")] if isinstance(plots, str) else [str(p).strip() for p in plots]
+    names = [n for n in names if n]
+    unknown = [n for n in names if n not in PLOTS]
+    if unknown:
+        raise UsageError(f"{what}: no plot named {unknown[0]!r}; choose from {', '.join(PLOTS)}")
+    return tuple(p for p in PLOTS if p in names)
+
+
+def write_outputs(result, out_dir=None, plots=True, animate: bool = False, extra: dict | None = None,
                   rate: float | None = None) -> dict:
     """Render and write every output of a plan into ``out_dir``, replacing what a previous run left
     there as one whole (:mod:`.folder`); returns {file name: path}.
 
-    Plots: path.png, states.png, convergence.png, and gait.png for stratified robots; with
-    ``animate`` also animation.gif; with ``rate`` (Hz) inputs.csv; ``extra``: more {name: bytes}."""
+    Plots (``plots``: True for all, False for none, or names from :data:`PLOTS`): path.png,
+    states.png, convergence.png, and gait.png for stratified robots; with ``animate`` also
+    animation.gif; with ``rate`` (Hz) inputs.csv; ``extra``: more {name: bytes}."""
+    plots = plot_names(plots)
     out = Path(out_dir) if out_dir is not None else default_out_dir(result)
     files = {
         "controls.csv": controls_csv(result).encode(),
@@ -171,11 +192,13 @@ def write_outputs(result, out_dir=None, plots: bool = True, animate: bool = Fals
     if plots:
         from .plots import convergence_png, gait_png, path_png, states_png
 
-        files["path.png"] = path_png(result)
-        files["states.png"] = states_png(result)
-        if result.passes:
+        if "path" in plots:
+            files["path.png"] = path_png(result)
+        if "states" in plots:
+            files["states.png"] = states_png(result)
+        if "convergence" in plots and result.passes:
             files["convergence.png"] = convergence_png(result)
-        if result.robot.contacts and result.moves:
+        if "gait" in plots and result.robot.contacts and result.moves:
             files["gait.png"] = gait_png(result)
     if animate and result.moves:
         from .plots import animation_gif
