@@ -15,13 +15,10 @@ from pathlib import Path
 import click
 
 from stratplan import __version__
-from stratplan.analysis import check_controllability, check_decoupling
 from stratplan.errors import StratplanError, UsageError
-from stratplan.model import load_robot
-from stratplan.outputs import check_output_folder, plot_names, write_outputs
-from stratplan.planning.planner import plan as run_plan
-from stratplan.batch import terminal_progress
-from stratplan.planning.problem import parse_assignments, parse_numbers
+
+# The stages are imported inside the commands: a check answered from its memo (stratplan.reports)
+# then never imports sympy, numpy or matplotlib.
 
 ROBOT = click.argument("robot", type=click.Path(dir_okay=False))
 PARAM = click.option("--param", "param", metavar="K=V,...", help="Override parameters of the robot file.")
@@ -43,24 +40,34 @@ class _about:
         return False
 
 
+def _warn(message):
+    click.echo(f"stratplan: warning: {message}", err=True)
+
+
 @contextlib.contextmanager
 def _robot_file(path, param):
     """The robot file loaded (with --param), errors inside naming it; the symbolic work done inside
     is saved to the disk cache when it succeeds."""
+    from stratplan.model import load_robot
+
     with _about(path):
         model = load_robot(path, _params(param))
         if model.cache.refused:
-            click.echo(f"stratplan: warning: {model.cache.refused}", err=True)
+            _warn(model.cache.refused)
         yield model
     model.save_cache()
 
 
 def _params(text):
+    from stratplan.planning.problem import parse_numbers
+
     return parse_numbers(text, "--param")
 
 
 def _limits(text):
     """``phi=-1.2:1.2, h1=0:`` -> {"phi": (-1.2, 1.2), "h1": (0.0, None)}."""
+    from stratplan.planning.problem import parse_assignments, parse_numbers
+
     out = {}
     for k, v in parse_assignments(text, "--limit").items():
         if v.count(":") != 1:
@@ -77,12 +84,16 @@ def _limits(text):
 
 def _plots(no_plots, names):
     """--no-plots and --plots NAMES as the names of the plots to write."""
+    from stratplan.outputs import plot_names
+
     if no_plots and names is not None:
         raise UsageError("give --plots or --no-plots, not both")
     return () if no_plots else plot_names(True if names is None else names)
 
 
 def _numbers(text, what):
+    from stratplan.planning.problem import parse_numbers
+
     return {k: float(v) for k, v in parse_numbers(text, what).items()}
 
 
@@ -100,24 +111,26 @@ def cli():
 @JSON
 def check_controllability_cmd(robot, at, param, depth, as_json):
     """Rank of each stratum's involutive closure and of their sum (Eq. 9). Exit 0 if controllable."""
-    with _robot_file(robot, param) as model:
-        rep = check_controllability(model, parse_numbers(at, "--at"), depth)
+    from stratplan.reports import controllability_report
+
+    with _about(robot):
+        rep = controllability_report(robot, param, at, depth, warn=_warn)
     if as_json:
-        click.echo(json.dumps(rep.to_dict(), indent=2))
+        click.echo(json.dumps(rep, indent=2))
     else:
-        point = ", ".join(f"{k}={v:g}" for k, v in rep.point.items())
-        click.echo(f"{model.name}: involutive closures at ({point})")
+        point = ", ".join(f"{k}={v:g}" for k, v in rep["point"].items())
+        click.echo(f"{rep['robot']}: involutive closures at ({point})")
         click.echo(f"  {'stratum':<14}{'contacts':<18}{'rank':>5}{'depth':>7}  note")
-        for s in rep.strata:
-            note = "complete" if s.complete else f"cut at depth {s.degree}"
-            click.echo(f"  {s.stratum:<14}{','.join(s.contacts) or '-':<18}{s.rank:>5}{s.degree:>7}  {note}")
-        click.echo(f"  {'sum (Eq. 9)':<32}{rep.rank:>5}  of dimension {rep.dimension}; margin {rep.margin:.2g} "
+        for s in rep["strata"]:
+            note = "complete" if s["complete"] else f"cut at depth {s['depth']}"
+            click.echo(f"  {s['stratum']:<14}{','.join(s['contacts']) or '-':<18}{s['rank']:>5}{s['depth']:>7}  {note}")
+        click.echo(f"  {'sum (Eq. 9)':<32}{rep['rank']:>5}  of dimension {rep['dimension']}; margin {rep['margin']:.2g} "
                    "(the smallest singular value of the unit directions: near 0, nearly rank-deficient)")
-        if rep.controllable:
+        if rep["controllable"]:
             click.echo("controllable")
         else:
-            click.echo(f"NOT controllable: missing directions: {'; '.join(rep.missing)}")
-    sys.exit(0 if rep.controllable else 1)
+            click.echo(f"NOT controllable: missing directions: {'; '.join(rep['missing'])}")
+    sys.exit(0 if rep["controllable"] else 1)
 
 
 @cli.command("check-decoupling", short_help="Are the strata decoupled?")
@@ -126,18 +139,19 @@ def check_controllability_cmd(robot, at, param, depth, as_json):
 @JSON
 def check_decoupling_cmd(robot, param, as_json):
     """Brackets between fields of different strata, after merging equal fields. Exit 0 if decoupled."""
-    with _robot_file(robot, param) as model:
-        rep = check_decoupling(model)
+    from stratplan.reports import decoupling_report
+
+    with _about(robot):
+        rep = decoupling_report(robot, param, warn=_warn)
     if as_json:
-        click.echo(json.dumps(rep.to_dict(), indent=2))
+        click.echo(json.dumps(rep, indent=2))
     else:
-        merged = [(f"{s}.{i}", f"{o}.{oi}") for (s, i), (o, oi) in rep.owners.items() if (s, i) != (o, oi)]
-        for a, b in merged:
-            click.echo(f"merged {a} = {b}")
-        for a, ia, b, ib, expr in rep.couplings:
-            click.echo(f"[{a}.{ia}, {b}.{ib}] = ({', '.join(expr)})")
-        click.echo("decoupled" if rep.decoupled else f"NOT decoupled: {len(rep.couplings)} non-zero bracket(s)")
-    sys.exit(0 if rep.decoupled else 1)
+        for m in rep["merged"]:
+            click.echo(f"merged {m['field']} = {m['owner']}")
+        for c in rep["couplings"]:
+            click.echo(f"[{c['a']}, {c['b']}] = ({', '.join(c['bracket'])})")
+        click.echo("decoupled" if rep["decoupled"] else f"NOT decoupled: {len(rep['couplings'])} non-zero bracket(s)")
+    sys.exit(0 if rep["decoupled"] else 1)
 
 
 @cli.command("plan", short_help="Plan controls, replay them, write the outputs.")
@@ -199,6 +213,11 @@ def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, to
         raise UsageError("--rate must be a positive number of samples per second, at most 100000")
     if iterations is not None and iterations < 1:
         raise UsageError("--iterations must be at least 1")
+    from stratplan.batch import terminal_progress
+    from stratplan.outputs import check_output_folder, write_outputs
+    from stratplan.planning.planner import plan as run_plan
+    from stratplan.planning.problem import parse_assignments
+
     plots = _plots(no_plots, plots)
     with _robot_file(robot, param) as model:
         out_dir = Path(out) if out is not None else Path("outputs") / model.name / (task or "custom")
@@ -233,6 +252,7 @@ def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, to
 def info_cmd(robot, param, as_json):
     """Strata, contacts, inputs, and the P. Hall basis elements with their fields per stratum."""
     from stratplan.info import robot_info
+    from stratplan.model import load_robot
 
     with _about(robot):
         info = robot_info(load_robot(robot, _params(param)))
@@ -273,7 +293,7 @@ def batch_cmd(jobs_file, workers, out, dask_scheduler, dask_local, no_plots, plo
 
     Failing jobs are recorded and do not stop the others; jobs whose outputs are up to date are
     skipped. Exit 0 when every job converged, 1 otherwise."""
-    from stratplan.batch import DaskExecutor, LocalExecutor, read_jobs, run_batch
+    from stratplan.batch import DaskExecutor, LocalExecutor, read_jobs, run_batch, terminal_progress
 
     if dask_scheduler and dask_local:
         raise UsageError("give --dask-scheduler or --dask-local, not both")

@@ -10,16 +10,27 @@ The Python API that the command line is thin over::
     result = stratplan.plan(robot, goal={"x": 1, "y": 1}, segments=4)
     stratplan.write_outputs(result, "outputs/hexapod/straight")
 """
-from .analysis import check_controllability, check_decoupling
-from .errors import PlanningError, SpecError, StratplanError, UsageError
-from .lie import free_nilpotent_algebra, hall_basis
-from .model import Robot, load_robot
-from .outputs import write_outputs
-from .planning import PlanResult, plan
-from .replay import replay_moves
+from importlib import import_module
 
 __version__ = "0.1.0"
 
-__all__ = ["load_robot", "Robot", "check_controllability", "check_decoupling", "plan", "PlanResult",
-           "replay_moves", "write_outputs", "hall_basis", "free_nilpotent_algebra",
-           "StratplanError", "SpecError", "UsageError", "PlanningError", "__version__"]
+#: the public API, imported when first used (``import stratplan`` alone costs nothing: a command
+#: answered from a memo never imports sympy)
+_API = {"load_robot": ".model", "Robot": ".model", "check_controllability": ".analysis",
+        "check_decoupling": ".analysis", "plan": ".planning", "PlanResult": ".planning", "replay_moves": ".replay",
+        "write_outputs": ".outputs", "hall_basis": ".lie", "free_nilpotent_algebra": ".lie",
+        "StratplanError": ".errors", "SpecError": ".errors", "UsageError": ".errors", "PlanningError": ".errors"}
+
+__all__ = list(_API) + ["__version__"]
+
+
+def __getattr__(name):
+    if name not in _API:
+        raise AttributeError(f"module 'stratplan' has no attribute {name!r}")
+    value = getattr(import_module(_API[name], __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_API))

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .errors import SpecError, StratplanError, UsageError
-from .spec.files import read_text_file
+from .files import read_text_file
 from .spec.yaml_nodes import LocatedList, LocatedMap, load_located
 
 __all__ = ["Job", "read_jobs", "run_batch", "run_job", "LocalExecutor", "DaskExecutor", "JOB_COLUMNS",

@@ -164,11 +164,12 @@ def test_progress_bar_for_a_tracking_plan(monkeypatch, capsys):
 def test_an_internal_error_is_one_line_and_exit_3(monkeypatch, capsys):
     """A bug (not bad input) ends with exit 3 and one line; STRATPLAN_DEBUG=1 shows the traceback."""
     import stratplan.cli.main as cli_main
+    import stratplan.planning.planner as planner
 
     def broken(*a, **kw):
         raise RuntimeError("planted")
 
-    monkeypatch.setattr(cli_main, "run_plan", broken)
+    monkeypatch.setattr(planner, "plan", broken)  # the command imports it when it runs
     monkeypatch.delenv("STRATPLAN_DEBUG", raising=False)
     with pytest.raises(SystemExit) as exc:
         cli_main.main(["plan", str(ROOT / "robots/unicycle.yaml"), "--goal", "y=1"])

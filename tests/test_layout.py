@@ -9,7 +9,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "stratplan"
-SHARED = {"errors", "chebyshev"}  # may be imported by every stage
+SHARED = {"errors", "chebyshev", "files"}  # may be imported by every stage
 #: stage -> the stages it may import (besides itself and SHARED)
 ALLOWED = {
     "spec": set(),
@@ -20,10 +20,12 @@ ALLOWED = {
     "planning": {"spec", "model", "lie", "analysis", "replay"},
     "outputs": {"spec", "model", "lie", "analysis", "replay", "planning"},
     "info": {"spec", "model", "lie", "analysis", "replay", "planning"},
+    "reports": {"spec", "model", "lie", "analysis", "replay", "planning"},
     "batch": {"spec", "model", "lie", "analysis", "replay", "planning", "outputs", "info", "package"},
     "errors": set(),
     "chebyshev": set(),
-    "cli": {"spec", "model", "lie", "analysis", "replay", "planning", "outputs", "info", "batch", "package"},
+    "files": set(),
+    "cli": {"spec", "model", "lie", "analysis", "replay", "planning", "outputs", "info", "batch", "reports", "package"},
 }
 
 
@@ -70,7 +72,7 @@ def test_the_stage_folders_exist():
         doc = ast.get_docstring(ast.parse(init.read_text()))
         assert doc and len(doc.splitlines()) == 2, folder  # which part of the paper it is, in two lines
     top = {p.stem for p in PACKAGE.glob("*.py")}
-    assert top == {"__init__", "analysis", "replay", "info", "batch", "errors", "chebyshev"}
+    assert top == {"__init__", "analysis", "replay", "info", "batch", "reports", "errors", "chebyshev", "files"}
 
 
 @pytest.mark.parametrize("path, dotted", modules(), ids=lambda v: ".".join(v) if isinstance(v, tuple) else "")

@@ -22,17 +22,15 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import stat
 import sys
-import tempfile
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 import sympy
 
-from ..spec.files import read_capped
+from ..files import cache_directory, folder_problem, read_private, write_private
+from ..files import code_digest as _code_digest
+from ..files import package_version as _package_version
 
 __all__ = ["SymbolicCache", "cache_directory", "CACHE_FORMAT", "encode", "decode", "NotStorable"]
 
@@ -43,38 +41,6 @@ MAX_CACHE_BYTES = 64_000_000
 _FUNCTIONS = {f.__name__: f for f in (sympy.sin, sympy.cos, sympy.tan, sympy.asin, sympy.acos, sympy.atan,
                                       sympy.atan2, sympy.sinh, sympy.cosh, sympy.tanh, sympy.exp, sympy.log,
                                       sympy.Abs, sympy.sign)}
-
-
-def cache_directory() -> Path | None:
-    """Where robot caches live, or None when caching is switched off."""
-    env = os.environ.get("STRATPLAN_CACHE")
-    if env is not None:
-        return None if env.strip().lower() in ("", "0", "off", "no", "false") else Path(env).expanduser()
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "stratplan"
-
-
-@lru_cache(maxsize=1)
-def _code_digest() -> str:
-    """SHA-256 of stratplan's own source: any change to the code that computes the entries (even
-    without a new version number) starts a new cache."""
-    h = hashlib.sha256()
-    package = Path(__file__).resolve().parents[1]
-    for path in sorted(package.rglob("*.py")):
-        h.update(path.relative_to(package).as_posix().encode())
-        h.update(path.read_bytes())
-    return h.hexdigest()
-
-
-def _package_version() -> str:
-    """stratplan's installed version (read from the package metadata, so the cache imports nothing
-    of the stages above it)."""
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("stratplan")
-    except PackageNotFoundError:
-        return "unknown"
 
 
 # ---- the data-only encoding ---------------------------------------------------------------------
@@ -197,13 +163,6 @@ def _same(a, b) -> bool:
     return type(a) is type(b) and a == b
 
 
-def _private(info) -> bool:
-    """Owned by this user and not writable by others."""
-    if not hasattr(os, "getuid"):
-        return True
-    return info.st_uid == os.getuid() and not info.st_mode & (stat.S_IWGRP | stat.S_IWOTH)
-
-
 class SymbolicCache:
     """Memo of symbolic results, ``get(kind, key, compute)``, optionally backed by a file."""
 
@@ -247,43 +206,11 @@ class SymbolicCache:
         return value
 
     # ---- disk ---------------------------------------------------------------------------------
-    @staticmethod
-    def _folder_problem(folder: Path) -> str | None:
-        try:
-            info = os.stat(folder)
-        except FileNotFoundError:
-            return None  # created private when first saved
-        except OSError as exc:
-            return f"the cache folder {folder} cannot be read ({exc.strerror})"
-        if not stat.S_ISDIR(info.st_mode):
-            return f"the cache location {folder} is not a folder"
-        if not _private(info):
-            return f"the cache folder {folder} is writable by others or not yours; it is not used"
-        return None
-
-    def _read(self) -> bytes | None:
-        """The file's bytes, opened once (no links followed, no blocking), checked by fstat on the
-        open descriptor: a regular file of this user's that others cannot write; else None."""
-        flags = os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
-        try:
-            fd = os.open(self.path, flags)
-        except OSError:
-            return None  # missing, a link, or not readable
-        try:
-            info = os.fstat(fd)  # the file that was opened, whatever the path points at now
-            if not stat.S_ISREG(info.st_mode) or not _private(info) or info.st_size > MAX_CACHE_BYTES:
-                return None
-            return read_capped(fd, MAX_CACHE_BYTES)
-        except OSError:
-            return None
-        finally:
-            os.close(fd)
-
     def _load(self):
-        self.refused = self._folder_problem(self.path.parent)
+        self.refused = folder_problem(self.path.parent)
         if self.refused is not None:
             return
-        raw = self._read()
+        raw = read_private(self.path, MAX_CACHE_BYTES)
         if raw is None:
             return
         try:
@@ -316,20 +243,11 @@ class SymbolicCache:
         if self.path is None or self.misses == 0 or self.refused is not None:
             return False
         try:
-            self.path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
-            if self._folder_problem(self.path.parent) is not None:
-                return False
             text = json.dumps({"format": CACHE_FORMAT, "entries": self._encoded()}, separators=(",", ":"),
                               allow_nan=False)
-            fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=".tmp-", suffix=".json")
-            try:
-                with os.fdopen(fd, "w", encoding="utf-8") as f:
-                    f.write(text)
-                os.replace(tmp, self.path)
-            except BaseException:
-                Path(tmp).unlink(missing_ok=True)
-                raise
-        except (OSError, ValueError, RecursionError, TypeError):
+        except (ValueError, RecursionError, TypeError):
+            return False
+        if not write_private(self.path, text):
             return False
         self.misses = 0
         return True

@@ -13,7 +13,7 @@ import sympy
 from ..errors import SpecError
 from .drawing import read_drawing
 from .expressions import to_number
-from .files import read_text_file
+from ..files import read_text_file
 from .legs import read_legs
 from .limits import read_limits
 from .strata import read_strata

@@ -1,0 +1,169 @@
+"""The files stratplan reads and the cache it keeps, safely (no sympy, no numpy: a command that
+only needs a memo starts fast).
+
+* A user's file (a robot file, a jobs file): only regular files, capped in bytes before anything
+  parses them, UTF-8 (a leading byte-order mark is dropped); every failure is one SpecError.
+* The disk cache's folder: ``$STRATPLAN_CACHE`` if set (``off`` or ``0`` disables the cache), else
+  ``$XDG_CACHE_HOME/stratplan`` or ``~/.cache/stratplan``, created private (0700). A cache file is
+  opened once, without following links and without blocking, and used only when it is a regular file
+  of this user's that others cannot write, in a folder others cannot write; it is written whole (a
+  temporary file, then a rename).
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import stat
+import tempfile
+from functools import lru_cache
+from pathlib import Path
+
+from .errors import SpecError
+
+__all__ = ["read_text_file", "read_capped", "MAX_FILE_BYTES", "cache_directory", "code_digest", "package_version",
+           "is_private", "folder_problem", "read_private", "write_private"]
+
+#: the largest file read (robot and jobs files are a few kB)
+MAX_FILE_BYTES = 5_000_000
+
+
+def read_capped(fd: int, max_bytes: int) -> bytes | None:
+    """All bytes of an open descriptor, or None as soon as there are more than ``max_bytes``."""
+    chunks, total = [], 0
+    while True:
+        chunk = os.read(fd, 1 << 20)
+        if not chunk:
+            return b"".join(chunks)
+        total += len(chunk)
+        if total > max_bytes:
+            return None
+        chunks.append(chunk)
+
+
+def read_text_file(path, what: str = "file", max_bytes: int = MAX_FILE_BYTES) -> str:
+    """The text of ``path``. Refused with one line: a missing file, a folder, anything that is not a
+    regular file (a FIFO or a device would block or never end), more than ``max_bytes``, not UTF-8."""
+    source = str(path)
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
+    try:
+        fd = os.open(Path(path), flags)
+    except FileNotFoundError:
+        raise SpecError(f"no such file; check the path of the {what}", source) from None
+    except IsADirectoryError:
+        raise SpecError(f"is a directory, not a {what}", source) from None
+    except OSError as exc:
+        raise SpecError(f"cannot read the {what}: {exc.strerror}", source) from None
+    try:
+        info = os.fstat(fd)  # the file opened, not the path (it may have been swapped since)
+        if stat.S_ISDIR(info.st_mode):
+            raise SpecError(f"is a directory, not a {what}", source)
+        if not stat.S_ISREG(info.st_mode):
+            raise SpecError(f"is not a regular file (a pipe or a device?); give the path of a {what}", source)
+        if info.st_size > max_bytes:
+            raise SpecError(f"the {what} is larger than {max_bytes // 1_000_000} MB", source)
+        data = read_capped(fd, max_bytes)
+        if data is None:  # it grew while being read
+            raise SpecError(f"the {what} is larger than {max_bytes // 1_000_000} MB", source)
+    except OSError as exc:
+        raise SpecError(f"cannot read the {what}: {exc.strerror}", source) from None
+    finally:
+        os.close(fd)
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise SpecError(f"the {what} is not UTF-8 text", source) from None
+    return text[1:] if text.startswith("\ufeff") else text
+
+
+# ---- the cache folder ----------------------------------------------------------------------------
+def cache_directory() -> Path | None:
+    """Where robot caches live, or None when caching is switched off."""
+    env = os.environ.get("STRATPLAN_CACHE")
+    if env is not None:
+        return None if env.strip().lower() in ("", "0", "off", "no", "false") else Path(env).expanduser()
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "stratplan"
+
+
+@lru_cache(maxsize=1)
+def code_digest() -> str:
+    """SHA-256 of stratplan's own source: any change to the code that computes a cached value (even
+    without a new version number) starts a new cache."""
+    h = hashlib.sha256()
+    package = Path(__file__).resolve().parent
+    for path in sorted(package.rglob("*.py")):
+        h.update(path.relative_to(package).as_posix().encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def package_version(name: str = "stratplan") -> str:
+    """An installed distribution's version, from its metadata (without importing it)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(name)
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def is_private(info) -> bool:
+    """Owned by this user and not writable by others (an os.stat result)."""
+    if not hasattr(os, "getuid"):
+        return True
+    return info.st_uid == os.getuid() and not info.st_mode & (stat.S_IWGRP | stat.S_IWOTH)
+
+
+def folder_problem(folder: Path) -> str | None:
+    """Why a cache folder may not be used (not a folder, not yours, writable by others), or None
+    (also when it does not exist yet: it is created private when first written)."""
+    try:
+        info = os.stat(folder)
+    except FileNotFoundError:
+        return None
+    except OSError as exc:
+        return f"the cache folder {folder} cannot be read ({exc.strerror})"
+    if not stat.S_ISDIR(info.st_mode):
+        return f"the cache location {folder} is not a folder"
+    if not is_private(info):
+        return f"the cache folder {folder} is writable by others or not yours; it is not used"
+    return None
+
+
+def read_private(path: Path, max_bytes: int) -> bytes | None:
+    """A cache file's bytes, opened once (no links followed, no blocking), checked by fstat on the open
+    descriptor: a regular file of this user's that others cannot write, at most ``max_bytes``; else None."""
+    flags = os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
+    try:
+        fd = os.open(path, flags)
+    except OSError:
+        return None  # missing, a link, or not readable
+    try:
+        info = os.fstat(fd)  # the file that was opened, whatever the path points at now
+        if not stat.S_ISREG(info.st_mode) or not is_private(info) or info.st_size > max_bytes:
+            return None
+        return read_capped(fd, max_bytes)
+    except OSError:
+        return None
+    finally:
+        os.close(fd)
+
+
+def write_private(path: Path, text: str) -> bool:
+    """Write a cache file whole into its private folder (created 0700); False when the folder may not
+    be used or the write fails (a full disk leaves the previous file as it was)."""
+    try:
+        path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+        if folder_problem(path.parent) is not None:
+            return False
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".json")
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as f:
+                f.write(text)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+    except OSError:
+        return False
+    return True
