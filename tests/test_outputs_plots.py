@@ -34,3 +34,58 @@ def test_log_axis_decades_are_plain_text_labels_at_every_decade():
     assert all(s.startswith("10") for s in labels)
     exponents = sorted(int(s[2:].translate(plain)) for s in labels)
     assert exponents == list(range(exponents[0], exponents[-1] + 1)) and exponents[0] <= -12 and exponents[-1] >= -2
+
+
+def decoded(gif: bytes):
+    import io
+
+    from PIL import Image, ImageSequence
+
+    return [np.asarray(f.convert("RGB"), dtype=int) for f in ImageSequence.Iterator(Image.open(io.BytesIO(gif)))]
+
+
+def test_a_gif_of_few_colours_is_lossless_and_of_many_maps_each_to_its_nearest():
+    from stratplan.outputs.plots import gif_bytes
+
+    rng = np.random.default_rng(3)
+    flat = [(255, 255, 255), (31, 119, 180), (214, 39, 40), (0, 0, 0)]
+    few = [np.array(flat, np.uint8)[rng.integers(0, 4, size=(30, 40))] for _ in range(5)]
+    assert [np.array_equal(a, f) for a, f in zip(decoded(gif_bytes(few, 80)), few)] == [True] * 5
+    many = [rng.integers(0, 256, size=(24, 32, 3)).astype(np.uint8) for _ in range(4)]  # ~3000 colours
+    many[2][:12, :, :] = (214, 39, 40)  # a flat colour must stay exact
+    gif = gif_bytes(many, 80)
+    assert gif == gif_bytes(many, 80)  # the same bytes from run to run
+    frames = decoded(gif)
+    palette = np.unique(np.concatenate([f.reshape(-1, 3) for f in frames]), axis=0)
+    assert len(palette) <= 256 and np.all(frames[2][:12] == (214, 39, 40))
+    for got, want in zip(frames, many):
+        d = ((want.reshape(-1, 1, 3).astype(int) - palette[None]) ** 2).sum(axis=-1)
+        assert np.array_equal(((got.reshape(-1, 3) - want.reshape(-1, 3)) ** 2).sum(axis=1), d.min(axis=1))
+
+
+@pytest.mark.parametrize("name,task", [("hexapod", "straight"), ("car_trailer", "sideways")])
+def test_the_animation_is_faithful_and_smaller_than_a_palette_per_frame(name, task, monkeypatch):
+    import io
+
+    import stratplan.outputs.plots as plots
+    from PIL import Image
+
+    rendered = {}
+    real = plots.gif_bytes
+
+    def spy(frames, duration):
+        rendered["frames"] = frames
+        return real(frames, duration)
+
+    monkeypatch.setattr(plots, "gif_bytes", spy)
+    robot = load_robot(ROBOTS / f"{name}.yaml")
+    gif = animation_gif(plan(robot, task), drawing_functions(robot))
+    frames = rendered["frames"]
+    got = decoded(gif)
+    assert len(got) == len(frames)
+    worst = max(int(np.abs(g - f.astype(int)).max()) for g, f in zip(got, frames))
+    assert worst <= 16  # measured: at most 10 on the library's tasks (PIL's median cut per frame: up to 73)
+    pil = [Image.fromarray(f) for f in frames]  # what the animation was before: PIL's palette per frame
+    buf = io.BytesIO()
+    pil[0].save(buf, format="GIF", save_all=True, append_images=pil[1:], duration=83, loop=0)
+    assert len(gif) <= len(buf.getvalue())

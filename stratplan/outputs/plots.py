@@ -202,8 +202,6 @@ def _feet_positions(result, drawing, x):
 def animation_gif(result, drawing=None, frames: int = 80, redraw: bool = False) -> bytes:
     """A top view of the robot moving along its path; contacts black while touching, open while lifted.
     ``redraw=True`` draws the whole figure at every frame (the slow reference the tests compare with)."""
-    from PIL import Image
-
     robot = result.robot
     i, j = planar_axes(robot.state)
     want = _desired(result)
@@ -260,12 +258,61 @@ def animation_gif(result, drawing=None, frames: int = 80, redraw: bool = False) 
                 fig.canvas.restore_region(still)
                 for a in moving + above:
                     ax.draw_artist(a)
-            images.append(Image.frombuffer("RGBA", fig.canvas.get_width_height(), bytes(fig.canvas.buffer_rgba()),
-                                           "raw", "RGBA", 0, 1).convert("RGB"))
+            images.append(np.asarray(fig.canvas.buffer_rgba())[:, :, :3].copy())
     finally:
         plt.close(fig)
+    return gif_bytes(images, int(1000 / GIF_FPS))
+
+
+def gif_bytes(frames, duration_ms: int) -> bytes:
+    """Frames (H x W x 3 uint8 arrays) as a looping GIF on one palette: every colour of the frames
+    when there are at most 256, else 192 frequent ones and 64 spread out, every other colour mapped to
+    its nearest palette colour. The mapping is exact, by a table of all 2^24 colours (PIL's
+    own mapping to a palette rounds colours: white becomes 252). One palette for all frames is ten
+    times faster than PIL's median cut of each frame, and the file is smaller."""
+    from PIL import Image
+
+    codes = [(f[:, :, 0].astype(np.uint32) << 16) | (f[:, :, 1].astype(np.uint32) << 8) | f[:, :, 2] for f in frames]
+    seen = np.zeros(1 << 24, bool)
+    for c in codes:
+        seen[c] = True
+    colours = np.flatnonzero(seen)
+    def rgb(c):
+        return np.stack([(c >> 16) & 255, (c >> 8) & 255, c & 255], axis=-1).astype(np.int64)
+
+    theirs = rgb(colours)
+    if len(colours) <= 256:
+        palette = colours
+    else:
+        # the 192 colours with the most pixels in some frame (the flat colours and their commonest
+        # edges), then, one at a time, the colour farthest from those chosen (so that a colour with
+        # few pixels, the red of a lifted foot's edge, still has a palette colour near it)
+        index = np.zeros(1 << 24, np.int32)
+        index[colours] = np.arange(len(colours), dtype=np.int32)
+        counts = np.zeros(len(colours), np.int64)
+        for c in codes:
+            np.maximum(counts, np.bincount(index[c].ravel(), minlength=len(colours)), out=counts)
+        chosen = list(np.argsort(-counts, kind="stable")[:192])
+        far = np.min([((theirs - theirs[k]) ** 2).sum(axis=1) for k in chosen], axis=0)
+        while len(chosen) < 256:
+            k = int(np.argmax(far))
+            chosen.append(k)
+            np.minimum(far, ((theirs - theirs[k]) ** 2).sum(axis=1), out=far)
+        palette = np.sort(colours[chosen])
+    ours = rgb(palette)
+    nearest = np.empty(len(colours), np.uint8)
+    for k in range(0, len(colours), 2048):  # squared distances, ties to the lower palette index
+        nearest[k:k + 2048] = ((theirs[k:k + 2048, None, :] - ours[None]) ** 2).sum(axis=-1).argmin(axis=1)
+    table = np.zeros(1 << 24, np.uint8)
+    table[colours] = nearest
+    flat = ours.astype(np.uint8).ravel().tolist()
+    images = []
+    for c in codes:
+        im = Image.frombytes("P", (c.shape[1], c.shape[0]), table[c].tobytes())
+        im.putpalette(flat)
+        images.append(im)
     buf = io.BytesIO()
-    images[0].save(buf, format="GIF", save_all=True, append_images=images[1:], duration=int(1000 / GIF_FPS), loop=0)
+    images[0].save(buf, format="GIF", save_all=True, append_images=images[1:], duration=duration_ms, loop=0)
     return buf.getvalue()
 
 
