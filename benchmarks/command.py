@@ -7,7 +7,9 @@
 CPU time is user + system time of the process and every process it waited for (``RUSAGE_CHILDREN``),
 the median of ``--repeats`` runs; a batch is timed on the wall clock (jobs per second). Each command runs
 in a fresh temporary folder with its own disk cache (``STRATPLAN_CACHE``), warmed by one run first
-unless the row says *cold*.
+unless the row says *cold*. Python's bytecode cache is on, as on any installed package: the
+environment's ``PYTHONDONTWRITEBYTECODE`` (set on some build machines) is dropped, else every run
+would compile stratplan's own modules again (0.15 s a process here).
 """
 from __future__ import annotations
 
@@ -77,6 +79,7 @@ def measure(repeats: int, batch_count: int):
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         env = dict(os.environ, STRATPLAN_CACHE=str(tmp / "cache"), MPLBACKEND="Agg")
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
         floor = median([cpu_seconds([sys.executable, "-c", "import numpy"], env, tmp) for _ in range(repeats)])
         rows.append({"row": 'python -c "import numpy" (the floor)', "cpu": floor, "target": None, "met": None})
         robot = str(ROBOTS / "hexapod.yaml")
@@ -120,8 +123,8 @@ def table(rows) -> str:
 def section(rows, repeats) -> str:
     return (f"{SECTION}\n\nWritten by `python benchmarks/command.py` ({time.strftime('%Y-%m-%d')}): CPU time "
             f"(user + system, children included) of whole processes, median of {repeats}, each in a fresh "
-            "folder with a warmed disk cache unless marked cold; a batch on the wall clock. The targets are "
-            "issue 13's.\n\n" + table(rows) + "\n")
+            "folder with a warmed disk cache unless marked cold, Python's bytecode cache on; a batch on the "
+            "wall clock. The targets are issue 13's.\n\n" + table(rows) + "\n")
 
 
 def update_report(text: str, path: Path, heading: str = SECTION):
