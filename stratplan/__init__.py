@@ -24,7 +24,14 @@ _API = {"load_robot": ".model", "Robot": ".model", "check_controllability": ".an
 __all__ = list(_API) + ["__version__"]
 
 
+#: the stages, reachable as attributes too (``stratplan.lie.hall_basis``), as when they were imported eagerly
+_MODULES = {"spec", "model", "lie", "analysis", "planning", "replay", "outputs", "info", "reports", "batch",
+            "errors", "chebyshev", "files"}
+
+
 def __getattr__(name):
+    if name in _MODULES:
+        return import_module(f".{name}", __name__)
     if name not in _API:
         raise AttributeError(f"module 'stratplan' has no attribute {name!r}")
     value = getattr(import_module(_API[name], __name__), name)

@@ -90,3 +90,20 @@ def test_imports_follow_the_data_flow(path, dotted):
 @pytest.mark.parametrize("path, dotted", modules(), ids=lambda v: ".".join(v) if isinstance(v, tuple) else "")
 def test_no_module_over_450_lines(path, dotted):
     assert len(path.read_text().splitlines()) <= 450, path
+
+
+def test_the_package_imports_its_api_on_first_use():
+    """``import stratplan`` costs nothing (no sympy: a check answered from its memo starts fast);
+    every public name and every stage is still there when asked for."""
+    import subprocess
+    import sys
+
+    code = ("import sys, stratplan; assert 'sympy' not in sys.modules and 'numpy' not in sys.modules; "
+            "[getattr(stratplan, n) for n in stratplan.__all__]; "
+            "assert stratplan.lie.hall_basis and stratplan.planning.plan is stratplan.plan; "
+            "from stratplan import load_robot, SpecError; "
+            "assert set(stratplan.__all__) <= set(dir(stratplan)); print('ok')")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr
+    p = subprocess.run([sys.executable, "-c", "import stratplan; stratplan.nope"], capture_output=True, text=True)
+    assert "has no attribute 'nope'" in p.stderr

@@ -112,3 +112,34 @@ def test_no_memo_when_the_cache_is_off_or_the_folder_is_not_private(tmp_path, mo
     warnings = []
     assert controllability_report(ROOT / "robots/unicycle.yaml", warn=warnings.append)["controllable"]
     assert not list(folder.iterdir()) and warnings and "writable by others" in warnings[0]
+
+
+def test_a_memo_that_is_a_fifo_a_folder_huge_or_deep_is_ignored_and_a_full_disk_keeps_the_answer(tmp_path,
+                                                                                                  monkeypatch):
+    import stratplan.files as files
+
+    monkeypatch.setenv("STRATPLAN_CACHE", str(tmp_path))
+    robot = ROOT / "robots/unicycle.yaml"
+    truth = decoupling_report(robot)
+    memo, = memo_files(tmp_path, "decoupling")
+    memo.unlink()
+    os.mkfifo(memo)  # opened without blocking, and not a regular file
+    assert decoupling_report(robot) == truth
+    memo.unlink()
+    memo.mkdir()
+    assert decoupling_report(robot) == truth
+    memo.rmdir()
+    memo.write_text("[" * 100_000 + "]" * 100_000)  # too deep for the parser
+    assert decoupling_report(robot) == truth
+    monkeypatch.setattr("stratplan.reports.MAX_MEMO_BYTES", 100)
+    memo.write_text(json.dumps({"format": MEMO_FORMAT, "kind": "decoupling", "report": dict(truth, robot="x" * 200)}))
+    memo.chmod(0o600)
+    assert decoupling_report(robot) == truth  # larger than the cap: not read
+    memo.unlink()
+
+    def full(*a, **kw):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(files.tempfile, "mkstemp", full)
+    assert decoupling_report(robot) == truth  # answered; nothing half-written left behind
+    assert not memo_files(tmp_path, "decoupling") and not list(tmp_path.glob(".tmp-*"))
