@@ -7,7 +7,8 @@ only needs a memo starts fast).
   ``$XDG_CACHE_HOME/stratplan`` or ``~/.cache/stratplan``, created private (0700). A cache file is
   opened once, without following links and without blocking, and used only when it is a regular file
   of this user's that others cannot write, in a folder others cannot write; it is written whole (a
-  temporary file, then a rename).
+  temporary file, then a rename), and the folder is kept to :data:`MAX_CACHE_FILES` files and
+  :data:`MAX_CACHE_FOLDER_BYTES` bytes, the least recently used removed first.
 """
 from __future__ import annotations
 
@@ -21,7 +22,7 @@ from pathlib import Path
 from .errors import SpecError
 
 __all__ = ["read_text_file", "read_capped", "MAX_FILE_BYTES", "cache_directory", "code_digest", "package_version",
-           "is_private", "folder_problem", "read_private", "write_private"]
+           "is_private", "folder_problem", "read_private", "write_private", "prune"]
 
 #: the largest file read (robot and jobs files are a few kB)
 MAX_FILE_BYTES = 5_000_000
@@ -142,7 +143,10 @@ def read_private(path: Path, max_bytes: int) -> bytes | None:
         info = os.fstat(fd)  # the file that was opened, whatever the path points at now
         if not stat.S_ISREG(info.st_mode) or not is_private(info) or info.st_size > max_bytes:
             return None
-        return read_capped(fd, max_bytes)
+        data = read_capped(fd, max_bytes)
+        if data is not None and os.utime in os.supports_fd:
+            os.utime(fd)  # used now: the last to be pruned (its time, not its contents)
+        return data
     except OSError:
         return None
     finally:
@@ -166,4 +170,56 @@ def write_private(path: Path, text: str) -> bool:
             raise
     except OSError:
         return False
+    prune(path.parent)
     return True
+
+
+#: the cache folder keeps at most this many files and bytes; the least recently used go first
+MAX_CACHE_FILES = 400
+MAX_CACHE_FOLDER_BYTES = 256_000_000
+#: a temporary file this old was left by a process killed while writing
+STALE_SECONDS = 600
+
+
+def prune(folder: Path, max_files: int = MAX_CACHE_FILES, max_bytes: int = MAX_CACHE_FOLDER_BYTES,
+          now: float | None = None) -> list:
+    """Keep the cache folder bounded: remove the temporary files of killed writes, then the least
+    recently used cache files (``*.json`` regular files of this user's, by modification time, which a
+    read renews) until at most ``max_files`` and ``max_bytes`` remain. Nothing else in the folder is
+    touched. Returns the names removed; never raises."""
+    import time
+
+    now = time.time() if now is None else now
+    removed, kept = [], []
+    try:
+        with os.scandir(folder) as entries:
+            for e in entries:
+                if not e.name.endswith(".json"):
+                    continue
+                try:
+                    info = e.stat(follow_symlinks=False)
+                except OSError:
+                    continue
+                if not stat.S_ISREG(info.st_mode) or not is_private(info):
+                    continue
+                if e.name.startswith(".tmp-"):
+                    if now - info.st_mtime > STALE_SECONDS:
+                        removed.append(e.name)
+                    continue
+                kept.append((info.st_mtime, e.name, info.st_size))
+    except OSError:
+        return []
+    kept.sort(reverse=True)  # the newest first
+    total = 0
+    for k, (_, name, size) in enumerate(kept):
+        total += size
+        if k > 0 and (k >= max_files or total > max_bytes):  # the newest (just written) always stays
+            removed.append(name)
+    gone = []
+    for name in removed:
+        try:
+            os.unlink(Path(folder) / name)
+            gone.append(name)
+        except OSError:
+            pass
+    return gone

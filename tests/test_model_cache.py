@@ -88,8 +88,8 @@ def test_the_cli_writes_the_cache_once(tmp_path):
         assert replayed_error(tmp_path / f"o{k}", QUADRUPED, task="turn")[1] < 1e-6
         files = list((tmp_path / "cache").iterdir())
         assert len(files) == 1
-        outs.append((files[0].stat().st_mtime_ns, (tmp_path / f"o{k}" / "controls.csv").read_text()))
-    assert outs[0] == outs[1]  # not rewritten, and the same controls
+        outs.append((files[0].stat().st_ino, files[0].read_bytes(), (tmp_path / f"o{k}" / "controls.csv").read_text()))
+    assert outs[0] == outs[1]  # not rewritten (a rewrite is a new file renamed in), and the same controls
     assert oct((tmp_path / "cache").stat().st_mode & 0o777) == oct(0o700)
 
 
@@ -209,3 +209,36 @@ def test_the_key_covers_the_source_and_the_versions(tmp_path, monkeypatch):
     assert name() != base
     monkeypatch.setattr(cache.sys, "version_info", (2, 7, 0))
     assert name() != base
+
+
+def test_the_cache_folder_is_pruned_least_recently_used_first(tmp_path):
+    """A folder of many robots, edits and options stays bounded: the files least recently used go,
+    a read renews a file, a killed write's temporary file goes once stale, and nothing that is not a
+    cache file of this user's is touched."""
+    import time
+
+    from stratplan.files import prune, read_private, write_private
+
+    folder = tmp_path / "cache"
+    folder.mkdir(mode=0o700)
+    now = time.time()
+    for k in range(10):
+        f = folder / f"robot{k}-x.json"
+        f.write_text("{}" + " " * 100)
+        os.utime(f, (now - 1000 + k, now - 1000 + k))  # robot0 the oldest
+    (folder / "notes.txt").write_text("mine")
+    stale, fresh = folder / ".tmp-dead.json", folder / ".tmp-live.json"
+    for f, age in ((stale, 3600), (fresh, 5)):
+        f.write_text("{")
+        os.utime(f, (now - age, now - age))
+    assert read_private(folder / "robot0-x.json", 1000) is not None  # used now: the newest
+    removed = prune(folder, max_files=5, now=now)
+    left = sorted(p.name for p in folder.iterdir())
+    assert set(removed) == {".tmp-dead.json", "robot1-x.json", "robot2-x.json", "robot3-x.json", "robot4-x.json",
+                            "robot5-x.json"}
+    assert left == [".tmp-live.json", "notes.txt", "robot0-x.json", "robot6-x.json", "robot7-x.json",
+                    "robot8-x.json", "robot9-x.json"]
+    assert prune(folder, max_bytes=250, now=now) == ["robot8-x.json", "robot7-x.json", "robot6-x.json"]  # 102 B each
+    assert sorted(p.name for p in folder.glob("robot*")) == ["robot0-x.json", "robot9-x.json"]
+    assert write_private(folder / "new-x.json", "{}")  # every write prunes (with the defaults: nothing here)
+    assert (folder / "new-x.json").exists() and (folder / "notes.txt").exists()
