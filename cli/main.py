@@ -251,11 +251,10 @@ def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, to
 @JSON
 def info_cmd(robot, param, as_json):
     """Strata, contacts, inputs, and the P. Hall basis elements with their fields per stratum."""
-    from stratplan.info import robot_info
-    from stratplan.model import load_robot
+    from stratplan.reports import info_report
 
     with _about(robot):
-        info = robot_info(load_robot(robot, _params(param)))
+        info = info_report(robot, param, warn=_warn)
     if as_json:
         click.echo(json.dumps(info, indent=2))
         return

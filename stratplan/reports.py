@@ -1,4 +1,4 @@
-"""The checks of a robot file (Eq. 9's controllability, the strata's decoupling) memoised on disk.
+"""The checks of a robot file (Eq. 9's controllability, the decoupling, ``info``) memoised on disk.
 
 A check is a pure function of the robot file's text, the options given (``--param``, ``--at``,
 ``--depth``, as written) and stratplan's code, so its report (``to_dict()``: data only) is kept in the
@@ -18,7 +18,7 @@ from pathlib import Path
 from .files import cache_directory, code_digest, folder_problem, package_version, read_private, read_text_file, \
     write_private
 
-__all__ = ["controllability_report", "decoupling_report", "MEMO_FORMAT"]
+__all__ = ["controllability_report", "decoupling_report", "info_report", "MEMO_FORMAT"]
 
 #: bumped whenever a report's shape or meaning changes
 MEMO_FORMAT = 1
@@ -50,6 +50,17 @@ def decoupling_report(path, param: str | None = None, warn=None) -> dict:
         return check_decoupling(robot).to_dict()
 
     return _report("decoupling", path, {"param": param}, compute, warn)
+
+
+def info_report(path, param: str | None = None, warn=None) -> dict:
+    """:func:`stratplan.info.robot_info` of the robot file at ``path`` (strata, inputs, the P. Hall
+    elements with their fields), memoised like :func:`controllability_report`."""
+    def compute(robot):
+        from .info import robot_info
+
+        return robot_info(robot)
+
+    return _report("info", path, {"param": param}, compute, warn)
 
 
 def _report(kind, path, options, compute, warn):
@@ -142,4 +153,22 @@ def _decoupling_shape(r) -> bool:
         "couplings": lambda v: isinstance(v, list) and all(_fields(c, coupling) for c in v)})
 
 
-SHAPES = {"controllability": _controllability_shape, "decoupling": _decoupling_shape}
+def _info_shape(r) -> bool:
+    def element(e):
+        spec = {"element": lambda v: _is(v, str), "degree": lambda v: _is(v, int), "field": _strings}
+        if isinstance(e, dict) and "merged_into" in e:
+            spec["merged_into"] = lambda v: v is None or _is(v, str)
+        return _fields(e, spec)
+
+    stratum = {"name": lambda v: _is(v, str), "contacts": _strings, "inputs": _strings, "order": lambda v: _is(v, int),
+               "hall_elements": lambda v: isinstance(v, list) and all(element(e) for e in v),
+               "zero_elements": lambda v: _is(v, int)}
+    return _fields(r, {
+        "robot": lambda v: _is(v, str), "description": lambda v: v is None or _is(v, str), "state": _strings,
+        "parameters": lambda v: isinstance(v, dict) and all(_is(k, str) and _number(x) for k, x in v.items()),
+        "contacts": lambda v: isinstance(v, dict) and all(_is(k, str) and _is(x, str) for k, x in v.items()),
+        "inputs": _strings, "strata_total": lambda v: _is(v, int),
+        "strata": lambda v: isinstance(v, list) and all(_fields(s, stratum) for s in v)})
+
+
+SHAPES = {"controllability": _controllability_shape, "decoupling": _decoupling_shape, "info": _info_shape}

@@ -20,7 +20,7 @@ ALLOWED = {
     "planning": {"spec", "model", "lie", "analysis", "replay"},
     "outputs": {"spec", "model", "lie", "analysis", "replay", "planning"},
     "info": {"spec", "model", "lie", "analysis", "replay", "planning"},
-    "reports": {"spec", "model", "lie", "analysis", "replay", "planning"},
+    "reports": {"spec", "model", "lie", "analysis", "replay", "planning", "info"},
     "batch": {"spec", "model", "lie", "analysis", "replay", "planning", "outputs", "info", "package"},
     "errors": set(),
     "chebyshev": set(),

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from stratplan.reports import MEMO_FORMAT, controllability_report, decoupling_report
+from stratplan.reports import MEMO_FORMAT, controllability_report, decoupling_report, info_report
 
 ROOT = Path(__file__).resolve().parents[1]
 #: prints on stderr, when the command ends, whether sympy was imported
@@ -28,7 +28,8 @@ CASES = [("check-controllability", "robots/hexapod.yaml"),
          ("check-controllability", "robots/heisenberg.yaml", "--depth", "1", "--json"),  # not controllable: exit 1
          ("check-controllability", "robots/car.yaml", "--at", "theta=0.3,phi=-0.2"),
          ("check-decoupling", "robots/fingers.yaml"),  # coupled: exit 1
-         ("check-decoupling", "robots/hexapod.yaml", "--param", "l=0.7", "--json")]
+         ("check-decoupling", "robots/hexapod.yaml", "--param", "l=0.7", "--json"),
+         ("info", "robots/car.yaml"), ("info", "robots/octopod.yaml", "--json")]
 
 
 @pytest.mark.parametrize("args", CASES, ids=lambda a: " ".join(a))
@@ -65,11 +66,11 @@ def memo_files(cache, kind):
 def test_every_library_report_has_the_memo_shape(robot, tmp_path, monkeypatch):
     """A report that failed its own shape test would silently never be memoised."""
     monkeypatch.setenv("STRATPLAN_CACHE", str(tmp_path))
-    a = controllability_report(robot)
-    b = decoupling_report(robot)
-    assert len(memo_files(tmp_path, "controllability")) == 1 and len(memo_files(tmp_path, "decoupling")) == 1
-    assert controllability_report(robot) == json.loads(json.dumps(a))  # recalled: the same data
-    assert decoupling_report(robot) == json.loads(json.dumps(b))
+    for kind, report in (("controllability", controllability_report), ("decoupling", decoupling_report),
+                         ("info", info_report)):
+        first = report(robot)
+        assert len(memo_files(tmp_path, kind)) == 1, kind
+        assert report(robot) == json.loads(json.dumps(first))  # recalled: the same data
 
 
 def test_a_memo_that_does_not_fit_or_is_not_private_is_not_used(tmp_path, monkeypatch):
