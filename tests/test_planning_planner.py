@@ -254,6 +254,27 @@ def test_auto_order_and_refusal():
     assert "missing directions: x5" in msg and "smallest order that spans along the path is 4" in msg
 
 
+def test_a_file_without_an_order_is_planned_at_the_smallest_that_spans(tmp_path):
+    """The default order 2 is only a default: a file that sets none (here chained5, which needs 4)
+    is planned at the smallest order that spans, with a note; an order the file, the task or the call
+    sets is kept, and refused with the hint when it cannot span."""
+    text = (ROOT / "robots/chained5.yaml").read_text()
+    assert "\norder: 4" in text
+    implicit = tmp_path / "chained5_no_order.yaml"
+    implicit.write_text(text.replace("\norder: 4", "\n"))
+    result, err = plan_and_replay(tmp_path / "a", implicit, task="reach", tol=1e-12)
+    assert result.orders == {"smooth": 4} and err < 1e-12 and result.converged
+    assert any("sets no order" in n and "order 4" in n for n in result.notes)
+    explicit = tmp_path / "chained5_order_2.yaml"
+    explicit.write_text(text.replace("\norder: 4", "\norder: 2"))
+    with pytest.raises(PlanningError, match="smallest order that spans along the path is 4"):
+        plan(load_robot(explicit), task="reach")
+    with pytest.raises(PlanningError, match="smallest order that spans along the path is 4"):
+        plan(load_robot(implicit), task="reach", order=3)
+    unicycle = plan(load_robot(ROOT / "robots/unicycle.yaml"), task="parallel_park")  # order 2 spans: no note
+    assert not any("sets no order" in n for n in unicycle.notes)
+
+
 def test_cli_refuses_too_low_an_order_and_unicycle_reaches_tol(tmp_path):
     cmd = [sys.executable, "-m", "stratplan.cli.main", "plan"]
     p = subprocess.run(cmd + ["robots/chained4.yaml", "--task", "park", "--order", "2", "--out", tmp_path / "a"],

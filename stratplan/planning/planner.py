@@ -202,7 +202,7 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
     strata = choose_strata(robot, bottom, bottom_problem)
     top = problem.order if isinstance(problem.order, int) else max(s.order for s in strata)
     scheme, rapid = resolve_switching(robot, strata, switching, top, notes)
-    ext = choose_extended_system(robot, strata, bottom_problem, "exact" if scheme == "exact" else "blocks")
+    ext = choose_extended_system(robot, strata, bottom_problem, "exact" if scheme == "exact" else "blocks", notes)
     input_degree = ext.spanning_degree(path)
     tube_check = _tube(robot, problem, path)
     seconds["analysis"] += time.perf_counter() - t

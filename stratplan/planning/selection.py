@@ -40,10 +40,13 @@ def extended_system(robot: Robot, strata, orders: dict, switching: str = "blocks
     return cache[key]
 
 
-def choose_extended_system(robot: Robot, strata, problem: PlanningProblem, switching: str = "blocks"):
+def choose_extended_system(robot: Robot, strata, problem: PlanningProblem, switching: str = "blocks",
+                           notes: set | None = None):
     """The extended system at the problem's order (``"auto"``: the smallest uniform order up to
     :data:`MAX_AUTO_ORDER` that spans along the path). PlanningError when the order cannot span,
-    naming the missing directions and the smallest order that would."""
+    naming the missing directions and the smallest order that would. When no order was chosen at all
+    (none in the robot file, its task or the call) and the default 2 does not span, the smallest
+    order that does is taken, and ``notes`` says so."""
     if problem.order == "auto":
         candidates = range(1, MAX_AUTO_ORDER + 1)
     else:
@@ -64,6 +67,11 @@ def choose_extended_system(robot: Robot, strata, problem: PlanningProblem, switc
             break
         if higher.rank_failure(problem.path) is None:
             if problem.order == "auto":
+                return higher
+            if problem.order is None and not robot.spec.order_given:
+                if notes is not None:
+                    notes.add(f"the robot file sets no order and the default 2 does not span along the path: "
+                              f"planned at order {k}, the smallest that does (order: {k} in the file says so)")
                 return higher
             t, x = failure
             raise PlanningError(f"at the chosen order {_order_text(orders)} {ext.rank_message(x, t, hint=False)}; the "

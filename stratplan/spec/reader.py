@@ -48,6 +48,7 @@ class RobotSpec:
     limits: dict = field(default_factory=dict)  # state name -> (low, high) expressions or None
     input_limits: dict = field(default_factory=dict)  # input name -> the largest |u|
     move_duration: float = 1.0  # the shortest duration of a move, seconds
+    order_given: bool = True  # the file sets order: (at the top or for a stratum); else 2 is a default
 
     @property
     def symbols(self) -> dict:
@@ -108,7 +109,8 @@ def parse_spec(text: str, source: str = "<robot>") -> RobotSpec:
 
     return RobotSpec(source, name, description, parameters, tuple(state), contacts, order, strata,
                      tasks, tuple(inputs), tuple(state_symbols), parameter_symbols, template, drawing,
-                     hashlib.sha256(text.encode("utf-8")).hexdigest(), limits, input_limits, move_duration)
+                     hashlib.sha256(text.encode("utf-8")).hexdigest(), limits, input_limits, move_duration,
+                     "order" in doc or any(st.order is not None for st in strata))
 
 
 def _read_name(r: Validator, doc) -> tuple[str, str]:
