@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 import stat
 import tempfile
 from functools import lru_cache
@@ -181,12 +182,18 @@ MAX_CACHE_FOLDER_BYTES = 256_000_000
 STALE_SECONDS = 600
 
 
+#: the names stratplan gives its cache files (SymbolicCache, the reports' memos) and their temporary files:
+#: only these are ever pruned, whatever else the folder holds
+_CACHE_NAME = re.compile(r"^(?:[A-Za-z0-9_-]{1,40}-(?:(?:controllability|decoupling|info)-)?[0-9a-f]{20,24}"
+                         r"|\.tmp-[A-Za-z0-9_]+)\.json$")
+
+
 def prune(folder: Path, max_files: int = MAX_CACHE_FILES, max_bytes: int = MAX_CACHE_FOLDER_BYTES,
           now: float | None = None) -> list:
     """Keep the cache folder bounded: remove the temporary files of killed writes, then the least
-    recently used cache files (``*.json`` regular files of this user's, by modification time, which a
-    read renews) until at most ``max_files`` and ``max_bytes`` remain. Nothing else in the folder is
-    touched. Returns the names removed; never raises."""
+    recently used cache files (regular files of this user's named as stratplan names them, by
+    modification time, which a read renews) until at most ``max_files`` and ``max_bytes`` remain.
+    Nothing else in the folder is touched. Returns the names removed; never raises."""
     import time
 
     now = time.time() if now is None else now
@@ -194,7 +201,7 @@ def prune(folder: Path, max_files: int = MAX_CACHE_FILES, max_bytes: int = MAX_C
     try:
         with os.scandir(folder) as entries:
             for e in entries:
-                if not e.name.endswith(".json"):
+                if not _CACHE_NAME.match(e.name):
                     continue
                 try:
                     info = e.stat(follow_symlinks=False)

@@ -97,7 +97,7 @@ def _memo_path(kind, path: Path, text: str, options: dict) -> Path | None:
                  package_version("numpy"), sys.version_info[:2], hashlib.sha256(text.encode()).hexdigest(),
                  sorted(options.items())):
         h.update(repr(part).encode())
-    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in path.stem)[:40] or "robot"
+    safe = "".join(c if (c.isascii() and c.isalnum()) or c in "-_" else "_" for c in path.stem)[:40] or "robot"
     return folder / f"{safe}-{kind}-{h.hexdigest()[:24]}.json"
 
 

@@ -223,22 +223,34 @@ def test_the_cache_folder_is_pruned_least_recently_used_first(tmp_path):
     folder.mkdir(mode=0o700)
     now = time.time()
     for k in range(10):
-        f = folder / f"robot{k}-x.json"
+        f = folder / f"robot{k}-{k:020x}.json"
         f.write_text("{}" + " " * 100)
         os.utime(f, (now - 1000 + k, now - 1000 + k))  # robot0 the oldest
     (folder / "notes.txt").write_text("mine")
+    for name in ("settings.json", "robot-mine.json", "a-0123456789abcdef0123.json.bak"):  # the user's, not ours
+        (folder / name).write_text("{}")
+        os.utime(folder / name, (now - 10 ** 6, now - 10 ** 6))
     stale, fresh = folder / ".tmp-dead.json", folder / ".tmp-live.json"
     for f, age in ((stale, 3600), (fresh, 5)):
         f.write_text("{")
         os.utime(f, (now - age, now - age))
-    assert read_private(folder / "robot0-x.json", 1000) is not None  # used now: the newest
+    assert read_private(folder / f"robot0-{0:020x}.json", 1000) is not None  # used now: the newest
     removed = prune(folder, max_files=5, now=now)
     left = sorted(p.name for p in folder.iterdir())
-    assert set(removed) == {".tmp-dead.json", "robot1-x.json", "robot2-x.json", "robot3-x.json", "robot4-x.json",
-                            "robot5-x.json"}
-    assert left == [".tmp-live.json", "notes.txt", "robot0-x.json", "robot6-x.json", "robot7-x.json",
-                    "robot8-x.json", "robot9-x.json"]
-    assert prune(folder, max_bytes=250, now=now) == ["robot8-x.json", "robot7-x.json", "robot6-x.json"]  # 102 B each
-    assert sorted(p.name for p in folder.glob("robot*")) == ["robot0-x.json", "robot9-x.json"]
-    assert write_private(folder / "new-x.json", "{}")  # every write prunes (with the defaults: nothing here)
-    assert (folder / "new-x.json").exists() and (folder / "notes.txt").exists()
+    name = [f"robot{k}-{k:020x}.json" for k in range(10)]
+    assert set(removed) == {".tmp-dead.json", *name[1:6]}
+    assert left == sorted([".tmp-live.json", "notes.txt", "settings.json", "robot-mine.json",
+                           "a-0123456789abcdef0123.json.bak", name[0], *name[6:]])
+    assert prune(folder, max_bytes=250, now=now) == [name[8], name[7], name[6]]  # 102 bytes each
+    assert sorted(p.name for p in folder.glob("robot?-*")) == [name[0], name[9]]
+    assert write_private(folder / f"new-{1:024x}.json", "{}")  # every write prunes (the defaults: nothing here)
+    assert (folder / f"new-{1:024x}.json").exists() and (folder / "settings.json").exists()
+
+
+def test_cache_file_names_are_ones_the_pruning_knows(tmp_path):
+    from stratplan.files import _CACHE_NAME
+
+    for name in ("hexapod", "röbot with spaces", "x" * 80, ""):
+        path = SymbolicCache.for_robot("0" * 64, name, {"l": 0.5}, tmp_path).path
+        assert _CACHE_NAME.match(path.name), path.name
+    assert _CACHE_NAME.match(_saved(tmp_path / "c").name)

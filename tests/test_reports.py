@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from stratplan.files import _CACHE_NAME
 from stratplan.reports import MEMO_FORMAT, controllability_report, decoupling_report, info_report
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -70,6 +71,7 @@ def test_every_library_report_has_the_memo_shape(robot, tmp_path, monkeypatch):
                          ("info", info_report)):
         first = report(robot)
         assert len(memo_files(tmp_path, kind)) == 1, kind
+        assert _CACHE_NAME.match(memo_files(tmp_path, kind)[0].name)  # a name the pruning knows as its own
         assert report(robot) == json.loads(json.dumps(first))  # recalled: the same data
 
 

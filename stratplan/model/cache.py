@@ -191,7 +191,7 @@ class SymbolicCache:
         for part in (CACHE_FORMAT, _package_version(), _code_digest(), sympy.__version__, np.__version__,
                      sys.version_info[:2], text_digest, sorted((k, str(v)) for k, v in parameters.items())):
             h.update(repr(part).encode())
-        safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in name)[:40] or "robot"
+        safe = "".join(c if (c.isascii() and c.isalnum()) or c in "-_" else "_" for c in name)[:40] or "robot"
         return cls(Path(directory) / f"{safe}-{h.hexdigest()[:20]}.json", symbols)
 
     def get(self, kind: str, key, compute):
