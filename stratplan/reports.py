@@ -79,11 +79,12 @@ def _report(kind, path, options, compute, warn):
         warn(robot.cache.refused)
     data = compute(robot)
     robot.save_cache()
+    try:  # as data (numpy's numbers as Python's), so that a computed and a recalled report are equal
+        body = json.dumps({"format": MEMO_FORMAT, "kind": kind, "report": data}, allow_nan=False)
+    except (ValueError, TypeError):
+        return data  # a margin of inf, say: not stored
+    data = json.loads(body)["report"]
     if memo is not None and SHAPES[kind](data):
-        try:
-            body = json.dumps({"format": MEMO_FORMAT, "kind": kind, "report": data}, allow_nan=False)
-        except (ValueError, TypeError):
-            return data  # a margin of inf, say: not stored
         write_private(memo, body)
     return data
 
