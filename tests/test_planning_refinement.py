@@ -161,6 +161,19 @@ def test_budgets_end_with_the_best_plan(tmp_path, robot, goal, option, value, re
     start_err = float(np.linalg.norm(np.subtract(*requested(path, goal=goal))))
     assert err == pytest.approx(summary["error"], abs=1e-9) and err < start_err  # some progress, and it is kept
     assert reason in summary["stopped"]["reason"] and summary["stopped"]["hint"]
+    assert "spans here" not in summary["stopped"]["hint"]  # planned at the smallest order that spans
+
+
+def test_a_stop_at_a_higher_order_than_spans_says_so(tmp_path):
+    """The trailer at order 5 (4 spans) stalls on its degree-5 corrections: the hint names the order
+    that spans, and the best plan found replays to the error it reports."""
+    p = cli("plan", TRAILER, "--goal", "y=0.5", "--order", "5", "--time-limit", "1", "--out", tmp_path, "--no-plots")
+    assert p.returncode == 1
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert "time limit" in summary["stopped"]["reason"]
+    assert "a lower --order: 4 spans here" in summary["stopped"]["hint"] and "lower --order: 4" in p.stdout
+    _, err, _ = replayed_error(tmp_path, TRAILER, goal={"y": 0.5})
+    assert err == pytest.approx(summary["error"], abs=1e-9) and err < 0.5
 
 
 def test_fixed_segments_keep_the_papers_scheme():

@@ -23,7 +23,8 @@ from .polish import polish_effort
 from .paths import PathPiece, ShiftedPath, StraightPath, Tube
 from .problem import PlanningProblem, resolve_problem
 from .refinement import DEFAULT_TUBE_FRACTION, Options, PassRecord, Refinement
-from .selection import choose_extended_system, choose_strata, extended_system, resolve_switching
+from .selection import choose_extended_system, choose_strata, extended_system, resolve_switching, \
+    smallest_spanning_order
 from .timing import effort, time_moves
 from .transitions import DEFAULT_CLEARANCE, add_clearance, lift_to, lower_contacts
 
@@ -245,6 +246,12 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
     result.rejected = [p for p in walk.passes if not p.accepted]
     result.trials = walk.trials
     result.stop = walk.stop
+    if walk.stop is not None:
+        used = max(ext.orders.values())
+        lower = smallest_spanning_order(robot, strata, bottom_problem, used, "exact" if scheme == "exact" else "blocks")
+        if lower is not None:
+            walk.stop["hint"] += (f"; or a lower --order: {lower} spans here, and on a system that is not nilpotent "
+                                  f"the bracket moves of order {used} are larger (|c|^(1/{used})) and converge worse")
     result.tube = tube_check.radius if tube_check is not None else None
     if walk.stop is not None:
         notes.add(f"stopped: {walk.stop['reason']}; {walk.stop['hint']}")

@@ -9,7 +9,7 @@ from ..model.robot import Robot
 from .extended import ExtendedSystem, merged_block, stratum_block
 from .problem import PlanningProblem
 
-__all__ = ["extended_system", "choose_extended_system", "choose_strata", "resolve_switching", "MAX_AUTO_ORDER",
+__all__ = ["extended_system", "choose_extended_system", "choose_strata", "smallest_spanning_order", "resolve_switching", "MAX_AUTO_ORDER",
            "MAX_ALGEBRA_DIM", "MAX_EXACT_DIM", "FALLBACK_RAPID"]
 
 #: the largest order ``--order auto`` tries, and that a failing order's message searches up to
@@ -89,6 +89,18 @@ def choose_extended_system(robot: Robot, strata, problem: PlanningProblem, switc
     raise PlanningError(f"{ext.rank_message(x, t, hint=False)}; no order up to {searched} spans along the path; "
                         f"check-controllability at that state: {verdict}. Choose another path, one that "
                         "avoids this state")
+
+
+def smallest_spanning_order(robot: Robot, strata, problem: PlanningProblem, below: int, switching: str = "blocks"):
+    """The smallest uniform order under ``below`` whose extended system spans along the problem's
+    path, or None (the hint of a plan that stopped at a higher order than it needs)."""
+    for k in range(1, below):
+        try:
+            if extended_system(robot, strata, {s.name: k for s in strata}, switching).rank_failure(problem.path) is None:
+                return k
+        except PlanningError:
+            return None
+    return None
 
 
 def choose_strata(robot: Robot, bottom, problem: PlanningProblem):
