@@ -13,8 +13,9 @@ that grows faster than the step for the others). Around it:
   with a line search). At a segment's end this also replaces a slowly converging iteration.
 * **A trust region on the step.** Each segment (``--segments`` of them at least) is walked in steps
   of at most the trust radius along its arc; a rejected step halves the radius, an accepted plain
-  pass doubles it. Below :data:`MIN_STEP` of the path's length, or past the budgets, the planner
-  stops and says why.
+  pass doubles it, and so does a pass kept on its carried aim that lands within :data:`LAND` of its
+  target, though not past :data:`GROW_CAP` of the last step rejected. Below :data:`MIN_STEP` of the
+  path's length, or past the budgets, the planner stops and says why.
 * **Fixed segments** (``fixed_segments``, the paper's Figures 3-7): exactly the given segments, each
   iterated from the reached state (a pass that makes the error worse is not kept).
 """
@@ -30,8 +31,8 @@ from ..replay import replay_moves
 from .aiming import correct_aim
 from .paths import PathPiece, ShiftedPath, StraightPath, arc_length
 
-__all__ = ["PassRecord", "Refinement", "Options", "CONTRACTION", "STRONG", "AIM_RATIO", "MIN_STEP",
-           "DEFAULT_MAX_MOVES", "DEFAULT_TIME_LIMIT", "DEFAULT_TUBE_FRACTION"]
+__all__ = ["PassRecord", "Refinement", "Options", "CONTRACTION", "STRONG", "AIM_RATIO", "MIN_STEP", "AIM_GROW",
+           "GROW_CAP", "DEFAULT_MAX_MOVES", "DEFAULT_TIME_LIMIT", "DEFAULT_TUBE_FRACTION"]
 
 #: an accepted pass ends at most this many times as far from its target as it began
 CONTRACTION = 0.5
@@ -45,6 +46,10 @@ AIM_FIRST = 3.0
 CHORD = 0.5
 #: an intermediate point is aimed at until the pass lands within this fraction of its step
 LAND = 0.05
+#: a pass kept on its carried aim that lands within LAND of its target grows the trust radius this much ...
+AIM_GROW = 2.0
+#: ... but not past this fraction of the last step that was rejected (growing into it again costs a trial)
+GROW_CAP = 0.9
 #: the trust radius may not fall below this fraction of the path's length (or 1e-9)
 MIN_STEP = 1e-7
 DEFAULT_MAX_MOVES = 100_000
@@ -110,6 +115,7 @@ class Refinement:
         self._sampling = {}
         self.jacobian = None
         self.correction = None  # (aim - target, step length) of the last corrected pass
+        self.rejected_step = np.inf  # the length of the last step thrown away
         self.stop = None
         self.violation = None  # with fixed segments: the first limit or tube a kept pass left
         self.length = max(arc_length(path, samples=257), 1e-12)
@@ -297,6 +303,7 @@ class Refinement:
                 self.reject(att, target, seg, it, step, reason)
                 reasons.append(reason)
                 radius = step / 2
+                self.rejected_step = step
                 if radius < self.floor:
                     raise _Stop(self._stalled(seg, x, reasons), self._hint(reasons))
                 continue
@@ -306,6 +313,8 @@ class Refinement:
                 self._check_pace(seg, step, len(kept.moves), arc_length(PathPiece(base, t_f, t_b, x)), reasons)
             if not final and not aimed:
                 radius = 2 * step
+            elif not final and kept is att and att.error <= LAND * e0:
+                radius = min(AIM_GROW * step, max(step, GROW_CAP * self.rejected_step))
             if final:
                 traversed = True
                 refinements += 1
