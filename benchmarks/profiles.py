@@ -51,8 +51,9 @@ def measure():
                 finals[profile], _ = replay_controls((out / "controls.csv").read_text(), text, x0)
                 errors[profile] = float(np.linalg.norm(finals[profile] - x1))
                 moves = len(result.moves)
-                if profile == "constant":  # the two replays of one plan: how finely they can see
-                    resolution = float(np.abs(finals[profile] - result.final).max())
+                # the two replays of one plan (the independent one and stratplan's own): how finely they
+                # can see, for the plan of either profile (DOP853 meets a smooth input with other steps)
+                resolution = max(resolution, float(np.abs(finals[profile] - result.final).max()))
             gap = float(np.abs(finals["smooth"] - finals["constant"]).max())
             same = abs(errors["smooth"] - errors["constant"])
             rows.append({"robot": path.name, "task": task, "moves": moves, "constant": errors["constant"],
@@ -69,8 +70,8 @@ def section(rows) -> str:
              "with `--profile constant` and `--profile smooth`, both controls.csv replayed by the independent "
              "replay from the task's start: *error* is each one's distance to the task's goal, *difference* "
              "between the two errors, *gap* the largest difference of the two replayed final states, and "
-             "*resolution* how far the independent replay and stratplan's own replay of the constant plan end "
-             "apart (what two replays of one plan can tell apart). Target (issue 14): the same replayed error "
+             "*resolution* how far the independent replay and stratplan's own replay of one plan end apart, the "
+             "larger of the two profiles' plans (what two replays of one plan can tell apart). Target (issue 14): the same replayed error "
              f"to {AGREE:g} on every task: **{met} of {len(rows)} met**.\n",
              "| robot | task | moves | error, constant | error, smooth | difference | gap | resolution | met |",
              "|---|---|---:|---:|---:|---:|---:|---:|---|"]
