@@ -218,6 +218,7 @@ def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, to
     from stratplan.planning.planner import plan as run_plan
     from stratplan.planning.problem import parse_assignments
 
+    named_plots = plots is not None
     plots = _plots(no_plots, plots)
     with _robot_file(robot, param) as model:
         out_dir = Path(out) if out is not None else Path("outputs") / model.name / (task or "custom")
@@ -230,7 +231,7 @@ def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, to
                           input_limits=_numbers(max_input, "--max-input"), move_duration=move_duration,
                           optimize=optimize,
                           progress=None if quiet else terminal_progress(unit="segments"))
-    write_outputs(result, out_dir, plots=plots, animate=animate, rate=rate)
+    written = write_outputs(result, out_dir, plots=plots, animate=animate, rate=rate)
     if not quiet:
         status = "converged" if result.converged else "NOT converged"
         timed = "" if result.problem.profile == "constant" and not result.problem.input_limits and \
@@ -240,6 +241,12 @@ def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, to
                    f"segment(s), {result.switching} switching; outputs in {out_dir}")
         for note in result.notes:
             click.echo(f"note: {note}")
+        if named_plots:  # asked for by name: say why one was not drawn
+            for name in plots:
+                if f"{name}.png" not in written:
+                    why = "the robot has no contacts" if name == "gait" and not model.contacts else \
+                        "the plan has no moves" if name == "gait" else "no pass was planned (the start is the goal)"
+                    click.echo(f"note: no {name}.png: {why}")
     if result.stop is not None and quiet:
         click.echo(f"stratplan: not converged: {result.stop['reason']}; {result.stop['hint']}", err=True)
     sys.exit(0 if result.converged else 1)

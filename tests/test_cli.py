@@ -120,6 +120,14 @@ def test_plan_writes_only_the_plots_named(tmp_path):
     assert replayed_error(tmp_path, ROOT / "robots/hexapod.yaml", task="straight")[1] < 1e-6  # the task's tol
 
 
+def test_a_plot_asked_for_by_name_and_not_drawn_is_explained(tmp_path):
+    p = run("plan", "robots/unicycle.yaml", "--task", "parallel_park", "--plots", "gait,path", "--out", tmp_path)
+    assert p.returncode == 0 and "note: no gait.png: the robot has no contacts" in p.stdout
+    assert (tmp_path / "path.png").exists() and not (tmp_path / "gait.png").exists()
+    p = run("plan", "robots/unicycle.yaml", "--task", "parallel_park", "--out", tmp_path / "all")
+    assert p.returncode == 0 and "no gait.png" not in p.stdout  # not asked for by name: nothing to explain
+
+
 def test_order_too_low_to_span_is_refused(tmp_path):
     p = run("plan", "robots/heisenberg.yaml", "--goal", "x3=1", "--order", "1", "--out", tmp_path)
     assert p.returncode == 2 and "loses rank" in p.stderr and "x3" in p.stderr
