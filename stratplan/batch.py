@@ -29,7 +29,6 @@ import os
 import sys
 import time
 import traceback
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -331,6 +330,8 @@ class LocalExecutor:
             for item in items:
                 yield fn(*item)
             return
+        from concurrent.futures import ProcessPoolExecutor, as_completed  # here: a single plan needs neither
+
         with ProcessPoolExecutor(max_workers=self.workers) as pool:
             futures = [pool.submit(fn, *item) for item in items]
             for f in as_completed(futures):
