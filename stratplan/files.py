@@ -146,7 +146,10 @@ def read_private(path: Path, max_bytes: int) -> bytes | None:
             return None
         data = read_capped(fd, max_bytes)
         if data is not None and os.utime in os.supports_fd:
-            os.utime(fd)  # used now: the last to be pruned (its time, not its contents)
+            try:
+                os.utime(fd)  # used now: the last to be pruned (its time, not its contents)
+            except OSError:
+                pass  # a read-only folder: read it all the same
         return data
     except OSError:
         return None

@@ -254,3 +254,20 @@ def test_cache_file_names_are_ones_the_pruning_knows(tmp_path):
         path = SymbolicCache.for_robot("0" * 64, name, {"l": 0.5}, tmp_path).path
         assert _CACHE_NAME.match(path.name), path.name
     assert _CACHE_NAME.match(_saved(tmp_path / "c").name)
+
+
+def test_a_cache_file_that_cannot_be_touched_is_still_read(tmp_path, monkeypatch):
+    """Renewing a file's time is a courtesy to the pruning: a folder where it fails (read-only) is
+    still read."""
+    import stratplan.files as files
+
+    f = tmp_path / "robot-0123456789abcdef0123.json"
+    f.write_text('{"format": 0}')
+    f.chmod(0o600)
+
+    def refuse(*a, **kw):
+        raise OSError(30, "Read-only file system")
+
+    monkeypatch.setattr(files.os, "utime", refuse)
+    monkeypatch.setattr(files.os, "supports_fd", files.os.supports_fd | {refuse})
+    assert files.read_private(f, 1000) == b'{"format": 0}'
