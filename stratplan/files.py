@@ -23,7 +23,7 @@ from pathlib import Path
 from .errors import SpecError
 
 __all__ = ["read_text_file", "read_capped", "MAX_FILE_BYTES", "cache_directory", "code_digest", "package_version",
-           "is_private", "folder_problem", "read_private", "write_private", "prune"]
+           "is_private", "folder_problem", "read_private", "write_private", "cache_file", "prune"]
 
 #: the largest file read (robot and jobs files are a few kB)
 MAX_FILE_BYTES = 5_000_000
@@ -176,6 +176,16 @@ def write_private(path: Path, text: str) -> bool:
         return False
     prune(path.parent)
     return True
+
+
+def cache_file(folder: Path, name: str, parts, kind: str | None = None, digits: int = 20) -> Path:
+    """The cache file ``<name>-[<kind>-]<digest>.json`` in ``folder``, the digest a SHA-256 of the
+    ``parts`` (each by its repr), the name made ASCII: the names :func:`prune` knows as its own."""
+    h = hashlib.sha256()
+    for part in parts:
+        h.update(repr(part).encode())
+    safe = "".join(c if (c.isascii() and c.isalnum()) or c in "-_" else "_" for c in name)[:40] or "robot"
+    return Path(folder) / f"{safe}-{kind + '-' if kind else ''}{h.hexdigest()[:digits]}.json"
 
 
 #: the cache folder keeps at most this many files and bytes; the least recently used go first

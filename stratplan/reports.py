@@ -15,8 +15,8 @@ import json
 import sys
 from pathlib import Path
 
-from .files import cache_directory, code_digest, folder_problem, package_version, read_private, read_text_file, \
-    write_private
+from .files import (cache_directory, cache_file, code_digest, folder_problem, package_version, read_private,
+                    read_text_file, write_private)
 
 __all__ = ["controllability_report", "decoupling_report", "info_report", "MEMO_FORMAT"]
 
@@ -93,13 +93,9 @@ def _memo_path(kind, path: Path, text: str, options: dict) -> Path | None:
     folder = cache_directory()
     if folder is None or folder_problem(folder) is not None:
         return None
-    h = hashlib.sha256()
-    for part in (MEMO_FORMAT, kind, package_version(), code_digest(), package_version("sympy"),
-                 package_version("numpy"), sys.version_info[:2], hashlib.sha256(text.encode()).hexdigest(),
-                 sorted(options.items())):
-        h.update(repr(part).encode())
-    safe = "".join(c if (c.isascii() and c.isalnum()) or c in "-_" else "_" for c in path.stem)[:40] or "robot"
-    return folder / f"{safe}-{kind}-{h.hexdigest()[:24]}.json"
+    parts = (MEMO_FORMAT, kind, package_version(), code_digest(), package_version("sympy"), package_version("numpy"),
+             sys.version_info[:2], hashlib.sha256(text.encode()).hexdigest(), sorted(options.items()))
+    return cache_file(folder, path.stem, parts, kind, digits=24)
 
 
 def _recall(memo: Path, kind: str) -> dict | None:

@@ -20,7 +20,6 @@ Location: ``$STRATPLAN_CACHE`` if set (``off`` or ``0`` disables the cache), els
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import sys
 from pathlib import Path
@@ -28,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import sympy
 
-from ..files import cache_directory, folder_problem, read_private, write_private
+from ..files import cache_directory, cache_file, folder_problem, read_private, write_private
 from ..files import code_digest as _code_digest
 from ..files import package_version as _package_version
 
@@ -187,12 +186,9 @@ class SymbolicCache:
         directory = cache_directory() if directory is None and enabled else directory
         if not enabled or directory is None:
             return cls(None, symbols)
-        h = hashlib.sha256()
-        for part in (CACHE_FORMAT, _package_version(), _code_digest(), sympy.__version__, np.__version__,
-                     sys.version_info[:2], text_digest, sorted((k, str(v)) for k, v in parameters.items())):
-            h.update(repr(part).encode())
-        safe = "".join(c if (c.isascii() and c.isalnum()) or c in "-_" else "_" for c in name)[:40] or "robot"
-        return cls(Path(directory) / f"{safe}-{h.hexdigest()[:20]}.json", symbols)
+        parts = (CACHE_FORMAT, _package_version(), _code_digest(), sympy.__version__, np.__version__,
+                 sys.version_info[:2], text_digest, sorted((k, str(v)) for k, v in parameters.items()))
+        return cls(cache_file(directory, name, parts), symbols)
 
     def get(self, kind: str, key, compute):
         k = (kind, key)
