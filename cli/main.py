@@ -215,6 +215,7 @@ def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, to
         raise UsageError("--iterations must be at least 1")
     from stratplan.batch import terminal_progress
     from stratplan.outputs import check_output_folder, write_outputs
+    from stratplan.outputs.files import not_drawn
     from stratplan.planning.planner import plan as run_plan
     from stratplan.planning.problem import parse_assignments
 
@@ -231,7 +232,7 @@ def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, to
                           input_limits=_numbers(max_input, "--max-input"), move_duration=move_duration,
                           optimize=optimize,
                           progress=None if quiet else terminal_progress(unit="segments"))
-    written = write_outputs(result, out_dir, plots=plots, animate=animate, rate=rate)
+    write_outputs(result, out_dir, plots=plots, animate=animate, rate=rate)
     if not quiet:
         status = "converged" if result.converged else "NOT converged"
         timed = "" if result.problem.profile == "constant" and not result.problem.input_limits and \
@@ -243,10 +244,8 @@ def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, to
             click.echo(f"note: {note}")
         if named_plots:  # asked for by name: say why one was not drawn
             for name in plots:
-                if f"{name}.png" not in written:
-                    why = "the robot has no contacts" if name == "gait" and not model.contacts else \
-                        "the plan has no moves" if name == "gait" else "no pass was planned (the start is the goal)"
-                    click.echo(f"note: no {name}.png: {why}")
+                if not_drawn(result, name) is not None:
+                    click.echo(f"note: no {name}.png: {not_drawn(result, name)}")
     if result.stop is not None and quiet:
         click.echo(f"stratplan: not converged: {result.stop['reason']}; {result.stop['hint']}", err=True)
     sys.exit(0 if result.converged else 1)

@@ -18,7 +18,7 @@ from ..errors import UsageError
 from ..replay import move_inputs
 from .folder import check_output_folder, replace_folder
 
-__all__ = ["controls_csv", "trajectory_csv", "summary", "write_outputs", "atomic_write", "default_out_dir",
+__all__ = ["not_drawn", "controls_csv", "trajectory_csv", "summary", "write_outputs", "atomic_write", "default_out_dir",
            "check_output_folder"]
 
 
@@ -173,6 +173,17 @@ def plot_names(plots, what: str = "--plots") -> tuple:
     return tuple(p for p in PLOTS if p in names)
 
 
+def not_drawn(result, name: str) -> str | None:
+    """Why the plot ``name`` has nothing to show for this plan, or None when it is drawn."""
+    if name == "gait" and not result.robot.contacts:
+        return "the robot has no contacts"
+    if name == "gait" and not result.moves:
+        return "the plan has no moves"
+    if name == "convergence" and not result.passes:
+        return "no pass was planned (the start is the goal)"
+    return None
+
+
 def write_outputs(result, out_dir=None, plots=True, animate: bool = False, extra: dict | None = None,
                   rate: float | None = None) -> dict:
     """Render and write every output of a plan into ``out_dir``, replacing what a previous run left
@@ -190,16 +201,11 @@ def write_outputs(result, out_dir=None, plots=True, animate: bool = False, extra
     if rate is not None:
         files["inputs.csv"] = inputs_csv(result, rate).encode()
     if plots:
-        from .plots import convergence_png, gait_png, path_png, states_png
+        from . import plots as drawings
 
-        if "path" in plots:
-            files["path.png"] = path_png(result)
-        if "states" in plots:
-            files["states.png"] = states_png(result)
-        if "convergence" in plots and result.passes:
-            files["convergence.png"] = convergence_png(result)
-        if "gait" in plots and result.robot.contacts and result.moves:
-            files["gait.png"] = gait_png(result)
+        for name in ("path", "states", "convergence", "gait"):
+            if name in plots and not_drawn(result, name) is None:
+                files[f"{name}.png"] = getattr(drawings, f"{name}_png")(result)
     if animate and result.moves:
         from .plots import animation_gif
 
