@@ -16,6 +16,7 @@ import hashlib
 import os
 import re
 import stat
+import sys
 import tempfile
 from functools import lru_cache
 from pathlib import Path
@@ -99,8 +100,23 @@ def code_digest() -> str:
     return h.hexdigest()
 
 
+@lru_cache(maxsize=None)
 def package_version(name: str = "stratplan") -> str:
-    """An installed distribution's version, from its metadata (without importing it)."""
+    """An installed distribution's version, without importing it: from the name of its
+    ``<name>-<version>.dist-info`` folder (the wheel and PEP 660 rule for that name) on the first
+    entry of sys.path that has one, as importlib.metadata finds it; importlib.metadata itself (15 to
+    20 ms to import, a tenth of a warm check) only when no such folder is found."""
+    wanted = re.sub(r"[-_.]+", "_", name).lower()
+    for entry in sys.path:
+        try:
+            names = os.listdir(entry or ".")
+        except OSError:
+            continue
+        for folder in names:
+            if folder.endswith(".dist-info") and "-" in folder:
+                dist, version = folder[:-len(".dist-info")].split("-", 1)
+                if re.sub(r"[-_.]+", "_", dist).lower() == wanted and version:
+                    return version
     from importlib.metadata import PackageNotFoundError, version
 
     try:

@@ -146,3 +146,15 @@ def test_a_memo_that_is_a_fifo_a_folder_huge_or_deep_is_ignored_and_a_full_disk_
     monkeypatch.setattr(files.tempfile, "mkstemp", full)
     assert decoupling_report(robot) == truth  # answered; nothing half-written left behind
     assert not memo_files(tmp_path, "decoupling") and not list(tmp_path.glob(".tmp-*"))
+
+
+def test_package_versions_match_importlib_metadata():
+    """The memo keys read versions from the dist-info folders' names (no importlib.metadata on a
+    warm check); they must be what importlib.metadata reports, and "unknown" for no distribution."""
+    from importlib.metadata import version
+
+    from stratplan.files import package_version
+
+    for name in ("stratplan", "sympy", "numpy", "PyYAML", "pyyaml", "click"):
+        assert package_version(name) == version(name)
+    assert package_version("no_such_distribution_here") == "unknown"
