@@ -82,6 +82,8 @@ def test_a_parameter_that_makes_a_field_undefined(tmp_path, capsys):
     (["--segments", "99999999999999999999"], "--segments"), (["--switching", "rapid:99999999999"], "--switching"),
     (["--time-limit", "inf"], "--time-limit"), (["--max-moves", "0"], "--max-moves"), (["--tube", "nan"], "--tube"),
     (["--limit", "theta=1:nan"], "--limit"), (["--start", "x=1e308*10"], "larger than 1e300"),
+    # 1e-300 s made the inputs ~1e300 and |u|^2 an OverflowError (an internal error), not a refusal
+    (["--move-duration", "1e-300"], "from 1e-06 to 1e+06 seconds"), (["--move-duration", "1e-7"], "--move-duration"),
 ])
 def test_hostile_command_line_values(tmp_path, capsys, args, needle):
     code, _, err = cli(capsys, "plan", ROBOTS / "unicycle.yaml", "--goal", "y=1", "--out", tmp_path / "o", *args)

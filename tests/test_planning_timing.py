@@ -111,7 +111,8 @@ def test_the_robot_file_and_the_command_line(tmp_path):
     assert np.linalg.norm(final - [0, 0.3, 0]) < 1e-6
     for bad, needle in [("input_limits: {drive: 0.25}", "input_limits: {dive: 0.25}"),
                         ("input_limits: {drive: 0.25}", "input_limits: {drive: -1}"),
-                        ("move_duration: 2", "move_duration: 0")]:
+                        ("move_duration: 2", "move_duration: 0"),
+                        ("move_duration: 2", "move_duration: 1e-9")]:  # below the shortest: refused, the file named
         path.write_text(text.replace(*(bad, needle)))
         p = subprocess.run([sys.executable, "-m", "stratplan.cli.main", "plan", path, "--task", "soft", "--out", out],
                            capture_output=True, text=True)

@@ -21,6 +21,9 @@ DEFAULTS = {"segments": 1, "tol": 1e-6, "iterations": 10}
 MAX_PATH_VALUE = 1e10
 #: the most segments a plan may ask for
 MAX_SEGMENTS = 100_000
+#: the shortest and longest move_duration accepted, seconds (a shorter move's inputs grow past what a
+#: robot or a CSV reader can use: 1e-300 s made |u|^2 overflow)
+MOVE_DURATIONS = (1e-6, 1e6)
 
 
 @dataclass
@@ -190,10 +193,11 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
         gamma = StraightPath(x0, x1)
         path_text = {}
 
-    def pick(explicit, from_task, default, name, check):
+    def pick(explicit, from_task, default, name, check, allowed=""):
         v = explicit if explicit is not None else (from_task if from_task is not None else default)
         if v is not None and not check(v):
-            raise UsageError(f"--{name} {v!r} is out of range")
+            where = " (the robot file's value)" if explicit is None and from_task is not None else ""
+            raise UsageError(f"--{name} {v!r} is out of range{where}" + (f": give {allowed}" if allowed else ""))
         return v
 
     def integer(lo, hi):
@@ -218,7 +222,8 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
     profile = pick(profile, spec_task.profile if spec_task else None, "constant", "profile",
                    lambda v: v in ("constant", "smooth"))
     move_duration = pick(move_duration, robot.spec.move_duration, 1.0, "move-duration",
-                         lambda v: positive(v) and v <= 1e6)
+                         lambda v: positive(v) and MOVE_DURATIONS[0] <= v <= MOVE_DURATIONS[1],
+                         "a duration from {:g} to {:g} seconds".format(*MOVE_DURATIONS))
     input_caps = dict(robot.spec.input_limits)
     for k, v in (input_limits or {}).items():
         if k not in robot.inputs:

@@ -81,5 +81,5 @@ def sample_inputs(moves, inputs, rate: float):
 
 def effort(moves) -> float:
     """The integral of |u|^2 over the plan."""
-    return float(sum(SQUARE[getattr(m, "profile", "constant")] * sum(v ** 2 for _, v in move_inputs(m)) * m.duration
+    return float(sum(SQUARE[getattr(m, "profile", "constant")] * sum(v * v for _, v in move_inputs(m)) * m.duration
                      for m in moves))
