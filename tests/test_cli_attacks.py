@@ -91,6 +91,16 @@ def test_hostile_command_line_values(tmp_path, capsys, args, needle):
     assert not (tmp_path / "o").exists()
 
 
+def test_a_rate_that_would_fill_the_disk_is_refused(tmp_path, capsys):
+    """--rate 100000 on the hexapod's 88 s wrote 390 MB of inputs.csv with 1.2 GB of memory (a long
+    plan would have filled the disk): the samples are capped, the rate to give is named, and nothing
+    is written."""
+    code, _, err = cli(capsys, "plan", ROBOTS / "hexapod.yaml", "--task", "straight", "--no-plots",
+                       "--out", tmp_path / "o", "--rate", "100000")
+    one_line_error(code, err, "--rate 100000 Hz", "samples", "give --rate 1.13e+04 or less")
+    assert not (tmp_path / "o").exists()
+
+
 def test_at_values_are_checked(capsys):
     code, _, err = cli(capsys, "check-controllability", ROBOTS / "unicycle.yaml", "--at", "x=1e308*10")
     one_line_error(code, err, "--at x")

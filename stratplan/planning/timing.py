@@ -22,10 +22,16 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..errors import UsageError
 from ..model.flows import profile_time
 from ..replay import move_inputs
 
-__all__ = ["PROFILES", "PEAK", "time_moves", "profile_time", "input_value", "sample_inputs", "effort"]
+__all__ = ["PROFILES", "PEAK", "time_moves", "profile_time", "input_value", "sample_inputs", "effort",
+           "MAX_INPUT_SAMPLES"]
+
+#: the most rows of a sampled input signal (inputs.csv): 1 kHz for 1000 s, about 50 MB (the hexapod's
+#: 88 s at 100 kHz had written 390 MB with 1.2 GB of memory, a long plan would fill the disk)
+MAX_INPUT_SAMPLES = 1_000_000
 
 PROFILES = ("constant", "smooth")
 #: the largest |u| of a move over its mean input
@@ -67,16 +73,27 @@ def sample_inputs(moves, inputs, rate: float):
     for the inputs a move does not drive, and all 0 at and after the end."""
     starts = np.cumsum([0.0] + [m.duration for m in moves])
     total = starts[-1]
-    t = np.arange(0, int(math.floor(total * rate + 1e-9)) + 1) / rate
+    count = math.floor(total * rate + 1e-9) + 1
+    if count > MAX_INPUT_SAMPLES:
+        raise UsageError(f"--rate {rate:g} Hz over the plan's {total:g} s is {count} samples, more than "
+                         f"{MAX_INPUT_SAMPLES}; give --rate {_round_down(MAX_INPUT_SAMPLES / total)} or less")
+    t = np.arange(0, count) / rate
     U = np.zeros((len(t), len(inputs)))
-    which = np.searchsorted(starts, t, side="right") - 1
+    # the samples of move k, starts[k] <= t < starts[k + 1], are one run of rows (t ascends)
+    first = np.searchsorted(t, starts, side="left")
     for k, mv in enumerate(moves):
-        rows = np.flatnonzero(which == k)
+        rows = np.arange(first[k], first[k + 1])
         if len(rows):
             for name, value in move_inputs(mv):
                 U[rows, inputs.index(name)] = input_value(getattr(mv, "profile", "constant"), value,
                                                           t[rows] - starts[k], mv.duration)
     return t, U
+
+
+def _round_down(value: float) -> str:
+    """value rounded down to 3 significant digits (a rate that surely fits), as text."""
+    step = 10.0 ** (math.floor(math.log10(value)) - 2)
+    return f"{math.floor(value / step) * step:.3g}"
 
 
 def effort(moves) -> float:
