@@ -304,7 +304,8 @@ def batch_cmd(jobs_file, workers, out, dask_scheduler, dask_local, no_plots, plo
         raise UsageError("give --dask-scheduler or --dask-local, not both")
     plots = _plots(no_plots, plots)
     jobs = read_jobs(jobs_file, allow_any_path=allow_any_path)
-    executor = DaskExecutor(dask_scheduler, workers) if (dask_scheduler or dask_local) else LocalExecutor(workers)
+    use_dask = dask_scheduler is not None or dask_local
+    executor = DaskExecutor(dask_scheduler, workers) if use_dask else LocalExecutor(workers)
     try:
         report = run_batch(jobs, out, executor, plots=plots, progress=terminal_progress())
     finally:

@@ -352,10 +352,15 @@ class DaskExecutor:
                                          processes=processes, dashboard_address=None)
             self.client = Client(self._cluster)
         else:
+            if not isinstance(address, str) or not address.strip():
+                raise UsageError("--dask-scheduler needs the scheduler's address, e.g. tcp://host:8786")
             try:
                 self.client = Client(address, timeout="10s")
             except (OSError, TimeoutError) as exc:
                 raise UsageError(f"cannot reach the Dask scheduler {address}: {exc}") from None
+            except (ValueError, TypeError) as exc:  # a malformed address or an unknown scheme
+                raise UsageError(f"--dask-scheduler {address!r} is not a scheduler address ({exc}); give one "
+                                 "like tcp://host:8786") from None
 
     def run(self, fn, items):
         from dask.distributed import as_completed as dask_completed

@@ -101,6 +101,17 @@ def test_batch_on_a_local_dask_cluster(tmp_path):
     assert err < 1e-6
 
 
+@pytest.mark.parametrize("address, needle", [
+    ("", "needs the scheduler's address"), ("   ", "needs the scheduler's address"),
+    ("http://[::1", "is not a scheduler address"),  # was an internal error (ValueError: unknown scheme)
+    ("tcp://localhost:notaport", "is not a scheduler address"), ("tcp://", "is not a scheduler address"),
+])
+def test_malformed_dask_scheduler_addresses_are_refused(address, needle):
+    pytest.importorskip("dask.distributed")
+    with pytest.raises(UsageError, match=needle):
+        DaskExecutor(address)
+
+
 def test_bad_jobs_files(tmp_path):
     from stratplan import SpecError
 
