@@ -248,6 +248,35 @@ def test_messages_quote_short_excerpts(tmp_path, capsys):
 
 
 # ---- an output folder is one whole run ------------------------------------------------------------
+def test_a_folder_under_a_run_files_name_is_never_removed(tmp_path, capsys):
+    """A folder named summary.json passed the names-only check, and the swap then removed the old
+    run as a tree: the user's files inside it went with it."""
+    from stratplan.outputs.folder import _remove_run
+
+    out = tmp_path / "o"
+    (out / "summary.json").mkdir(parents=True)
+    (out / "summary.json" / "thesis.tex").write_text("precious")
+    code, _, err = cli(capsys, "plan", ROBOTS / "unicycle.yaml", "--task", "parallel_park", "--no-plots",
+                       "--out", out)
+    one_line_error(code, err, "summary.json/", "give a new or empty folder")
+    assert (out / "summary.json" / "thesis.tex").read_text() == "precious"
+    # a staging folder a killed run seems to have left, holding a folder under a run file's name
+    stale = tmp_path / ".p.stratplan-x"
+    (stale / "controls.csv").mkdir(parents=True)
+    (stale / "controls.csv" / "notes.txt").write_text("mine")
+    assert cli(capsys, "plan", ROBOTS / "unicycle.yaml", "--task", "parallel_park", "--no-plots",
+               "--out", tmp_path / "p")[0] == 0
+    assert (stale / "controls.csv" / "notes.txt").read_text() == "mine"
+    # a previous run is removed file by file: what appeared there since the check stays
+    run = tmp_path / "run"
+    run.mkdir()
+    for name in ("controls.csv", "summary.json"):
+        (run / name).write_text("x")
+    (run / "arrived-meanwhile.txt").write_text("keep")
+    _remove_run(run)
+    assert sorted(q.name for q in run.iterdir()) == ["arrived-meanwhile.txt"]
+
+
 def test_a_rerun_without_plots_leaves_no_old_plots_and_the_umask_applies(tmp_path, capsys):
     out = tmp_path / "o"
     old = os.umask(0o022)

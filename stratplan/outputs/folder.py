@@ -5,7 +5,8 @@ target in one rename (``renameat2(RENAME_EXCHANGE)`` on Linux; elsewhere two ren
 the target is briefly absent but never mixed) and the old run is removed. A write that fails midway
 (a full disk) or a process killed mid-write leaves the previous run as it was; the half-written
 folder (``.NAME.stratplan-*``) is removed by the next run. Files get the user's umask. A folder that
-holds files stratplan did not write is refused, so a run never deletes anything else.
+holds files stratplan did not write (or a folder under a run file's name) is refused, and a previous
+run is removed file by file, never as a tree, so a run never deletes anything else.
 """
 from __future__ import annotations
 
@@ -38,15 +39,35 @@ def check_output_folder(out) -> Path:
         if out.is_symlink() or not out.is_dir():
             raise UsageError(f"the output folder {out} is not a folder; choose another --out")
         try:
-            names = sorted(p.name for p in out.iterdir())
+            foreign = sorted(_foreign(out))
         except OSError as exc:
             raise UsageError(f"cannot read the output folder {out}: {exc.strerror}; choose another --out") from None
-        foreign = [n for n in names if n not in RUN_FILES]
         if foreign:
             more = f" and {len(foreign) - 1} more" if len(foreign) > 1 else ""
             raise UsageError(f"the output folder {out} holds files stratplan did not write ({foreign[0][:60]}"
                              f"{more}); give a new or empty folder with --out")
     return out
+
+
+def _foreign(folder: Path) -> list:
+    """The names in ``folder`` that a run did not write: any other name, and a run file's name held
+    by a folder (a folder named summary.json, with a user's files in it, would be removed whole)."""
+    with os.scandir(folder) as entries:
+        return [e.name + ("/" if e.is_dir(follow_symlinks=False) else "") for e in entries
+                if e.name not in RUN_FILES or e.is_dir(follow_symlinks=False)]
+
+
+def _remove_run(folder: Path):
+    """Remove a previous run's folder: its run files one by one, then the folder if that empties it
+    (anything else that appeared there in the meantime is left where it is, never removed)."""
+    try:
+        with os.scandir(folder) as entries:
+            for e in entries:
+                if e.name in RUN_FILES and not e.is_dir(follow_symlinks=False):
+                    os.unlink(e.path)
+        os.rmdir(folder)
+    except OSError:
+        pass
 
 
 def _umask() -> int:
@@ -82,8 +103,8 @@ def _clean_stale(out: Path):
     for p in siblings:
         if p.name.startswith(prefix) and p.is_dir() and not p.is_symlink():
             try:
-                if all(q.name in RUN_FILES for q in p.iterdir()):
-                    shutil.rmtree(p)
+                if not _foreign(p):
+                    _remove_run(p)
             except OSError:
                 pass
 
@@ -112,13 +133,13 @@ def replace_folder(out, files: dict) -> dict:
         if not out.exists():
             os.rename(staging, out)
         elif _exchange(staging, out):
-            shutil.rmtree(staging, ignore_errors=True)  # it now holds the previous run
+            _remove_run(staging)  # it now holds the previous run
         else:
             old = Path(tempfile.mkdtemp(prefix=_staging_prefix(out), dir=out.parent))
             os.rmdir(old)
             os.rename(out, old)
             os.rename(staging, out)
-            shutil.rmtree(old, ignore_errors=True)
+            _remove_run(old)
     except OSError as exc:
         shutil.rmtree(staging, ignore_errors=True)
         raise UsageError(f"cannot write the outputs into {out}: {exc.strerror}; the previous outputs are kept; "
