@@ -309,9 +309,11 @@ def run_job(job: Job, out_dir: str, plots=True) -> dict:
         record = {"job": job.values(), "swept": job.swept, "fingerprint": fingerprint(job), "row": row,
                   "plots": list(plot_names(plots))}
         write_outputs(result, out, plots=plots, extra={"job.json": (json.dumps(record, indent=2) + "\n").encode()})
-    except StratplanError as exc:
+    except StratplanError as exc:  # also after planning: outputs that could not be written fail the job
+        row["status"] = "failed"
         row["message"] = _short(_as_column(str(exc)))
     except Exception as exc:  # a job must never stop the batch
+        row["status"] = "failed"
         row["message"] = _short(f"internal error: {type(exc).__name__}: {exc}")
         row["traceback"] = traceback.format_exc(limit=3)
     if not row["seconds"] or row["status"] == "failed":
@@ -389,6 +391,18 @@ def run_batch(jobs, out_dir, executor=None, plots=True, progress=None) -> dict:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise UsageError(f"cannot create the output folder {out}: {exc.strerror}") from None
+    for name in BATCH_FILES:
+        if (out / name).is_dir() and not (out / name).is_symlink():
+            raise UsageError(f"the batch output folder {out} has a folder named {name}, where the batch writes "
+                             "that file; move it away or choose another --out")
+
+    def write(name, data):
+        try:
+            atomic_write(out / name, data)
+        except OSError as exc:
+            raise UsageError(f"cannot write {out / name}: {exc.strerror}; the jobs finished so far are kept in "
+                             "their folders and a rerun resumes; free some space or choose another --out") from None
+
     rows, skipped, todo = {}, [], []
     for job in jobs:
         row = saved_row(job, out / job.id, plots)
@@ -406,7 +420,7 @@ def run_batch(jobs, out_dir, executor=None, plots=True, progress=None) -> dict:
         w = csv.DictWriter(buf, fieldnames=RESULT_COLUMNS, lineterminator="\n", extrasaction="ignore")
         w.writeheader()
         w.writerows(ordered)
-        atomic_write(out / "results.csv", buf.getvalue().encode())
+        write("results.csv", buf.getvalue().encode())
         return ordered
 
     if progress:
@@ -424,7 +438,7 @@ def run_batch(jobs, out_dir, executor=None, plots=True, progress=None) -> dict:
     if plots:
         from .outputs.plots import batch_summary_png
 
-        atomic_write(out / "summary.png", batch_summary_png(ordered, jobs))
+        write("summary.png", batch_summary_png(ordered, jobs))
     return {"rows": ordered, "skipped": skipped}
 
 

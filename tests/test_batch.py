@@ -112,6 +112,24 @@ def test_malformed_dask_scheduler_addresses_are_refused(address, needle):
         DaskExecutor(address)
 
 
+def test_folders_where_the_batch_writes_files(tmp_path):
+    """A folder named results.csv in the batch's folder was an internal error after every job had
+    run; a job whose folder could not take its outputs was reported "ok"."""
+    f = jobs_file(tmp_path)
+    jobs = [j for j in read_jobs(f) if j.id in ("uni", "heis_l")]
+    out = tmp_path / "b"
+    (out / "results.csv").mkdir(parents=True)
+    with pytest.raises(UsageError, match="has a folder named results.csv"):
+        run_batch(jobs, out, plots=False)
+    assert sorted(p.name for p in out.iterdir()) == ["results.csv"]  # no job ran
+    (out / "results.csv").rmdir()
+    (out / "uni" / "summary.json").mkdir(parents=True)
+    (out / "uni" / "summary.json" / "notes").write_text("mine")
+    rows = {r["id"]: r for r in run_batch(jobs, out, plots=False)["rows"]}
+    assert rows["uni"]["status"] == "failed" and "did not write" in rows["uni"]["message"]
+    assert rows["heis_l"]["status"] == "ok" and (out / "uni" / "summary.json" / "notes").read_text() == "mine"
+
+
 def test_bad_jobs_files(tmp_path):
     from stratplan import SpecError
 
