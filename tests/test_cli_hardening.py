@@ -212,9 +212,11 @@ def test_fuzzed_robot_files(tmp_path_factory, capsys, name, data):
 
 HOSTILE_VALUES = ["0", "-1", "1e3", "x", "99999999999999999999", "²", "nan", "inf", "-inf", "1e-300", "", " ",
                   "1e308*10", "__import__('os')", "pi/2", "2", "0.5", "auto", "rapid:0", "rapid:3", "exact",
-                  "theta=-1:1", "y=0:", "x=1:0", "q=1:2", "y=0.3", "x=cos(2*pi*t),y=t", "theta=t*1e300"]
+                  "theta=-1:1", "y=0:", "x=1:0", "q=1:2", "y=0.3", "x=cos(2*pi*t),y=t", "theta=t*1e300",
+                  "smooth", "drive=0.5", "drive=1e-300", "1e5"]
 OPTIONS = ["--segments", "--order", "--tol", "--iterations", "--switching", "--clearance", "--limit", "--tube",
-           "--max-moves", "--time-limit", "--start", "--goal", "--path", "--param", "--fixed-segments"]
+           "--max-moves", "--time-limit", "--start", "--goal", "--path", "--param", "--fixed-segments",
+           "--move-duration", "--rate", "--max-input", "--profile"]
 
 
 @settings(max_examples=int(os.environ.get("FUZZ_EXAMPLES", 30)), deadline=None,

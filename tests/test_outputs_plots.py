@@ -89,3 +89,24 @@ def test_the_animation_is_faithful_and_smaller_than_a_palette_per_frame(name, ta
     buf = io.BytesIO()
     pil[0].save(buf, format="GIF", save_all=True, append_images=pil[1:], duration=83, loop=0)
     assert len(gif) <= len(buf.getvalue())
+
+
+@pytest.mark.parametrize("passes, segments", [(1, 1), (3, 1), (57, 1), (2, 80)])
+def test_the_convergence_pass_axis_has_whole_passes_only(passes, segments):
+    """One pass showed ticks at 0.5, 0.6, ... 1.5 (MaxNLocator's fallback with one integer in view)."""
+    from types import SimpleNamespace
+
+    from stratplan.outputs.plots import convergence_figure
+
+    records = [SimpleNamespace(segment=s, error=10.0 ** -(k + s % 3)) for s in range(1, segments + 1)
+               for k in range(passes)]
+    result = SimpleNamespace(passes=records, problem=SimpleNamespace(tol=1e-6, task="t"), robot=SimpleNamespace(name="r"))
+    fig = convergence_figure(result)
+    ax = fig.axes[0]
+    lo, hi = ax.get_xlim()
+    ticks = [t for t in ax.get_xticks() if lo <= t <= hi]
+    plt.close(fig)
+    assert ticks and all(float(t).is_integer() and 1 <= t <= passes for t in ticks), ticks
+    if passes <= 12:
+        assert ticks == list(range(1, passes + 1))
+    assert ax.get_title().endswith(f"({segments} segment{'s' if segments > 1 else ''})")

@@ -130,6 +130,11 @@ def _time_unit(result) -> str:
 def convergence_png(result) -> bytes:
     """The error after each kept pass against the pass number, a thin line per segment coloured by
     the segment's index (a colour bar when there are several), the tolerance dashed."""
+    return _png(convergence_figure(result))
+
+
+def convergence_figure(result):
+    """The figure of :func:`convergence_png` (its axes first in ``fig.axes``)."""
     from matplotlib.collections import LineCollection
     from matplotlib.ticker import MaxNLocator
 
@@ -157,16 +162,19 @@ def convergence_png(result) -> bytes:
     every = np.concatenate([line[:, 1] for line in lines] + [[result.problem.tol]])
     ax.set_xlim(0.5, longest + 0.5)
     ax.set_ylim(every.min() / 3, every.max() * 3)
-    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    if longest <= 12:  # every pass (MaxNLocator falls back to fractions when few integers are in view)
+        ax.set_xticks(range(1, longest + 1))
+    else:
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     _powers_of_ten(ax.yaxis)
     ax.axhline(result.problem.tol, color="C3", ls="--", lw=1, label="tol")
     ax.set_xlabel("pass (kept passes of a segment)")
     ax.set_ylabel("error to the segment's goal")
-    ax.grid(alpha=0.3, which="both")
-    ax.set_title(f"{result.robot.name} / {result.problem.task}: convergence ({len(segments)} segments)")
+    ax.grid(alpha=0.3)
+    ax.set_title(f"{result.robot.name} / {result.problem.task}: convergence ({len(segments)} segment{'s' if len(segments) != 1 else ''})")
     ax.legend(fontsize=7, loc="upper right")
     fig.tight_layout()
-    return _png(fig)
+    return fig
 
 
 _SUPERSCRIPT = str.maketrans("-0123456789", "\u207b\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079")
@@ -174,13 +182,14 @@ _SUPERSCRIPT = str.maketrans("-0123456789", "\u207b\u2070\u00b9\u00b2\u00b3\u207
 
 def _powers_of_ten(axis):
     """Label a log axis at whole decades as plain text (10 with a superscript), not mathtext: each
-    mathtext label is parsed again for every figure (about 20 ms a label)."""
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+    mathtext label is parsed again for every figure (about 20 ms a label). No minor ticks: over the
+    15 decades of a convergence they are a grey blur, and making them was a third of the figure's time."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullLocator
 
     axis.set_major_locator(LogLocator(base=10, numticks=12))
     axis.set_major_formatter(FuncFormatter(lambda v, _: "10" + str(int(round(np.log10(v)))).translate(_SUPERSCRIPT)
                                            if v > 0 else ""))
-    axis.set_minor_formatter(NullFormatter())
+    axis.set_minor_locator(NullLocator())
 
 
 def _feet_positions(result, drawing, x):
