@@ -319,6 +319,27 @@ def test_a_full_disk_midway_keeps_the_previous_run_whole(tmp_path, capsys, monke
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
 
+def test_another_run_swapping_the_folder_meanwhile_is_named(tmp_path, capsys, monkeypatch):
+    """Eight plans into one folder at once: a loser of the race was told to free some space."""
+    import errno
+
+    from stratplan.outputs import folder
+
+    out = tmp_path / "o"
+    assert cli(capsys, "plan", ROBOTS / "heisenberg.yaml", "--task", "corner", "--out", out, "--no-plots")[0] == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+
+    def raced(a, b):
+        raise OSError(errno.ENOENT, "No such file or directory", str(b))
+
+    monkeypatch.setattr(folder, "_exchange", raced)
+    code, _, err = cli(capsys, "plan", ROBOTS / "heisenberg.yaml", "--task", "lift", "--out", out, "--no-plots")
+    one_line_error(code, err, "changed while this run wrote it", "another run")
+    assert "free some space" not in err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
 def test_a_run_killed_while_writing_leaves_the_previous_run(tmp_path):
     out = tmp_path / "o"
     run = [sys.executable, "-m", "stratplan.cli.main", "plan", str(ROBOTS / "heisenberg.yaml"), "--out", str(out)]

@@ -142,6 +142,10 @@ def replace_folder(out, files: dict) -> dict:
             _remove_run(old)
     except OSError as exc:
         shutil.rmtree(staging, ignore_errors=True)
+        if exc.errno in (errno.ENOENT, errno.EEXIST, errno.ENOTEMPTY):  # the folder moved under us
+            raise UsageError(f"cannot write the outputs into {out}: it changed while this run wrote it (another run "
+                             "writing the same folder?); it holds one whole run; run again or choose another --out") \
+                from None
         raise UsageError(f"cannot write the outputs into {out}: {exc.strerror}; the previous outputs are kept; "
                          "free some space or choose another --out") from None
     except BaseException:
