@@ -9,6 +9,7 @@ import subprocess
 import sys
 import textwrap
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -24,9 +25,12 @@ UNICYCLE = (ROBOTS / "unicycle.yaml").read_text()
 
 def cli(capsys, *args):
     started = time.perf_counter()
-    with pytest.raises(SystemExit) as exc:
+    with warnings.catch_warnings(record=True) as caught, pytest.raises(SystemExit) as exc:
+        warnings.simplefilter("always")
         main([str(a) for a in args])
     out, err = capsys.readouterr()
+    # what a user's terminal shows: pytest records warnings instead (numpy's RuntimeWarning once leaked)
+    err += "".join(f"{w.category.__name__}: {w.message}\n" for w in caught if issubclass(w.category, RuntimeWarning))
     assert time.perf_counter() - started < 60, args  # every case ends within a minute
     return exc.value.code, out, err
 
@@ -99,6 +103,20 @@ def test_a_rate_that_would_fill_the_disk_is_refused(tmp_path, capsys):
                        "--out", tmp_path / "o", "--rate", "100000")
     one_line_error(code, err, "--rate 100000 Hz", "samples", "give --rate 1.13e+04 or less")
     assert not (tmp_path / "o").exists()
+
+
+def test_a_drawing_undefined_along_the_way_draws_quietly(tmp_path, capsys):
+    """A foot drawn at log(x - 0.5) is undefined for part of the walk: that foot is left out of those
+    frames; numpy's RuntimeWarning (two lines of generated code) went to stderr."""
+    text = (ROBOTS / "hexapod.yaml").read_text().replace(
+        "A: [x - 0.3*sin(theta) + 0.1*cos(theta + phi1)", "A: [log(x - 0.5)", 1)
+    assert "log(x - 0.5)" in text
+    robot = tmp_path / "drawn.yaml"
+    robot.write_text(text)
+    code, _, err = cli(capsys, "plan", robot, "--task", "straight", "--plots", "path", "--animate", "--quiet",
+                       "--out", tmp_path / "o")
+    assert code == 0 and err == "", err
+    assert (tmp_path / "o" / "animation.gif").read_bytes()[:6] == b"GIF89a"
 
 
 def test_at_values_are_checked(capsys):

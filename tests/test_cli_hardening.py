@@ -2,6 +2,7 @@
 import json
 import os
 import time
+import warnings
 from pathlib import Path
 
 import pytest
@@ -15,9 +16,12 @@ ROBOTS = ROOT / "robots"
 
 
 def cli(capsys, *args):
-    with pytest.raises(SystemExit) as exc:
+    with warnings.catch_warnings(record=True) as caught, pytest.raises(SystemExit) as exc:
+        warnings.simplefilter("always")
         main([str(a) for a in args])
     out, err = capsys.readouterr()
+    # what a user's terminal shows: pytest records warnings instead (numpy's RuntimeWarning once leaked)
+    err += "".join(f"{w.category.__name__}: {w.message}\n" for w in caught if issubclass(w.category, RuntimeWarning))
     return exc.value.code, out, err
 
 
@@ -173,6 +177,7 @@ def _judge(code, err, robot, folder, request, elapsed):
     assert elapsed < CASE_SECONDS, elapsed
     assert code in (0, 1, 2), err
     assert "Traceback" not in err and "internal error" not in err and "DLASCL" not in err, err
+    assert "Warning" not in err, err  # numpy's RuntimeWarnings (a drawing's log of a negative) once leaked
     if code == 2:
         assert len(err.strip().splitlines()) == 1 and err.startswith("stratplan: error:"), err
     if code == 0:

@@ -225,5 +225,12 @@ def drawing_functions(robot):
     out = {}
     for c, (ex, ey) in feet.items():
         f = compile_vector([ex.subs(robot.subs), ey.subs(robot.subs)], robot.x)
-        out[c] = lambda x, f=f: tuple(f(x).ravel())
+        out[c] = lambda x, f=f: _quietly(f, x)
     return out
+
+
+def _quietly(f, x) -> tuple:
+    """A drawing's point at x; NaN where its expression is undefined there (log of a negative: that
+    foot is not drawn in that frame), without numpy's warning on stderr."""
+    with np.errstate(all="ignore"):
+        return tuple(f(x).ravel())
