@@ -104,3 +104,21 @@ def test_coupled_strata_fall_back_to_rapid_switching_above_the_exact_limit(monke
     result = plan(load_robot(walker), "reach")
     assert result.switching == "rapid:4" and any("rapid:4 is used" in n for n in result.notes)
     assert assert_replays(result, walker, task="reach") < 1e-6
+
+
+def test_a_lift_field_that_does_not_move_its_contact_at_the_swing_start(tmp_path):
+    """Found by the fuzz: lift2 = {h2: tan(theta)} is 0 at theta = 0, and the clearance amplitude
+    clearance / rate divided by zero (an internal error). Now that swing goes without clearance, a
+    note says why, and the plan still replays to its goal."""
+    text = (ROOT / "robots" / "biped.yaml").read_text().replace("lift2: {h2: 1}", "lift2: {h2: tan(theta)}", 1)
+    assert "tan(theta)" in text
+    path = tmp_path / "biped_tan.yaml"
+    path.write_text(text)
+    robot = load_robot(path, cache=False)
+    result = plan(robot, goal={"x": 0.2}, iterations=2)
+    assert result.converged
+    assert any("no clearance for F2 on S1" in n and "does not move it" in n for n in result.notes)
+    out = tmp_path / "o"
+    write_outputs(result, out, plots=False)
+    _, err, _ = replayed_error(out, path, goal={"x": 0.2})
+    assert err < result.problem.tol

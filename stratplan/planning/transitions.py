@@ -59,7 +59,13 @@ def _settle(robot, stratum, j, x, contact, replay_one):
     c_fn = compile_vector([robot.contacts[contact]], robot.x)
     _, rate_fn, constant = lift_input(robot, stratum, contact)
     c0 = float(c_fn(x)[0, 0])
-    a = -c0 / float(rate_fn(x)[0, 0])
+    rate = float(rate_fn(x)[0, 0])
+    if not (np.isfinite(rate) and rate != 0.0):
+        if constant:
+            raise PlanningError(f"cannot bring contact {contact!r} to 0 along {stratum.name}.{stratum.inputs[j]}: "
+                                "that field does not move it")
+        rate = 1.0  # the field does not move the contact at x: a first secant step of unit rate
+    a = -c0 / rate
     if constant:
         return a
     prev_a, prev_c = 0.0, c0
@@ -142,6 +148,10 @@ def add_clearance(robot, bottom, step, x, clearance, notes):
                               f"{stratum.inputs[j]} does not commute with the swing")
                     continue
                 rate = float(rate_fn(x)[0, 0])
+                if not (np.isfinite(rate) and abs(rate) > 1e-9):  # tan(theta) at theta = 0: no lift from here
+                    notes.add(f"no clearance for {contact} on {name}: its lift field {stratum.inputs[j]} does not "
+                              "move it at the state where the swing begins")
+                    continue
                 wraps.append((name, stratum.inputs[j], clearance / rate))
         out.extend(wraps)
         out.extend(run)
