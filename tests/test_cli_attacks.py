@@ -397,7 +397,7 @@ def batch_jobs(tmp_path, count, extra=""):
 def test_a_killed_batch_resumes_where_it_stopped(tmp_path):
     jobs = batch_jobs(tmp_path, 8)
     out = tmp_path / "out"
-    slow = ("import sys, time\nimport stratplan.batch as b\nreal = b.run_job\n"
+    slow = ("import sys, time\nimport stratplan.batch.run as b\nreal = b.run_job\n"
             "def run_job(job, out, plots=True):\n    row = real(job, out, plots)\n    time.sleep(0.6)\n    return row\n"
             "b.run_job = run_job\nfrom stratplan.cli.main import main\nmain(sys.argv[1:])\n")
     cmd = ["batch", str(jobs), "--out", str(out), "--jobs", "1", "--no-plots"]

@@ -72,7 +72,8 @@ def test_the_stage_folders_exist():
         doc = ast.get_docstring(ast.parse(init.read_text()))
         assert doc and len(doc.splitlines()) == 2, folder  # which part of the paper it is, in two lines
     top = {p.stem for p in PACKAGE.glob("*.py")}
-    assert top == {"__init__", "analysis", "replay", "info", "batch", "reports", "errors", "chebyshev", "files"}
+    assert top == {"__init__", "analysis", "replay", "info", "reports", "errors", "chebyshev", "files"}
+    assert {p.stem for p in (PACKAGE / "batch").glob("*.py")} == {"__init__", "jobs", "run"}
 
 
 @pytest.mark.parametrize("path, dotted", modules(), ids=lambda v: ".".join(v) if isinstance(v, tuple) else "")
@@ -107,3 +108,27 @@ def test_the_package_imports_its_api_on_first_use():
     assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr
     p = subprocess.run([sys.executable, "-c", "import stratplan; stratplan.nope"], capture_output=True, text=True)
     assert "has no attribute 'nope'" in p.stderr
+
+
+def test_every_planted_fault_of_the_mutation_campaign_still_finds_its_text():
+    """tests/mutation_campaign.py runs by hand; a change to the code it mutates silently disabled two
+    of its mutants (the text to replace was gone). Every mutant's text must occur exactly once."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from mutation_campaign import MUTANTS, ROOT
+
+    missing = [name for name, path, old, _ in MUTANTS if (ROOT / path).read_text().count(old) != 1]
+    assert not missing, missing
+
+
+def test_every_package_folder_is_installed():
+    """pyproject.toml lists the packages by name: a folder missing there works in an editable install
+    and is absent from a wheel (stratplan.batch, when batch.py became a folder)."""
+    import re
+
+    listed = set(re.findall(r'"(stratplan[\w.]*)"', (ROOT / "pyproject.toml").read_text().split("[tool.setuptools]")[1]
+                            .split("[tool.setuptools.package-dir]")[0]))
+    folders = {"stratplan"} | {"stratplan." + ".".join(p.parent.relative_to(PACKAGE).parts)
+                               for p in PACKAGE.rglob("__init__.py") if p.parent != PACKAGE}
+    assert folders | {"stratplan.cli"} == listed

@@ -1,219 +1,26 @@
-"""Batch planning: many plans (sweeps over parameters, goals, gaits) on local processes or Dask.
-
-A jobs file is CSV (columns ``id,robot,task,start,goal,path,param,segments,order,tol,switching,profile,
-optimize``; robot paths
-relative to the jobs file; empty cells mean the default) or YAML with defaults and sweeps::
-
-    robot: robots/hexapod.yaml          # defaults for every job
-    task: straight
-    jobs:
-      - id: base
-      - id: lever                        # one job per value: lever-1, lever-2, lever-3
-        sweep: {param.l: [0.3, 0.5, 0.7]}
-      - id: goals
-        task: ""
-        sweep: {goal: ["x=1,y=1", "x=0.5,y=-0.2"]}
-
-Each job writes the plan command's outputs into ``DIR/<id>/`` and a ``job.json`` fingerprint; a
-job whose outputs are complete and whose fingerprint (robot file content, job values, version) is
-unchanged is skipped on a re-run. ``DIR/results.csv`` has one row per job.
-"""
+"""Running a batch: each job planned and written like the plan command, on local processes or Dask,
+results.csv kept as jobs finish, and jobs already done skipped on a re-run."""
 from __future__ import annotations
 
 import csv
-import hashlib
 import io
-import itertools
 import json
 import os
 import sys
 import time
 import traceback
-from dataclasses import dataclass, field
 from pathlib import Path
 
-from .errors import SpecError, StratplanError, UsageError
-from .files import read_text_file
-from .spec.yaml_nodes import LocatedList, LocatedMap, load_located
+from ..errors import StratplanError, UsageError
+from .jobs import BATCH_FILES, JOB_COLUMNS, Job, fingerprint, float_cell, int_cell
 
-__all__ = ["Job", "read_jobs", "run_batch", "run_job", "LocalExecutor", "DaskExecutor", "JOB_COLUMNS",
-           "RESULT_COLUMNS"]
+__all__ = ["run_batch", "run_job", "saved_row", "is_up_to_date", "LocalExecutor", "DaskExecutor", "terminal_progress",
+           "RESULT_COLUMNS", "OUTPUT_FILES"]
 
-JOB_COLUMNS = ["id", "robot", "task", "start", "goal", "path", "param", "segments", "order", "tol", "switching",
-               "profile", "optimize"]
 RESULT_COLUMNS = ["id", "status", "error", "iterations", "moves", "seconds", "message"]
 OUTPUT_FILES = ("controls.csv", "trajectory.csv", "summary.json", "job.json")
-#: the names the batch writes beside the job folders: no job may take them
-BATCH_FILES = ("results.csv", "summary.png")
-#: the most jobs one jobs file may expand to (a sweep is a product of its lists)
-MAX_JOBS = 10_000
 #: results.csv is rewritten at most this often while jobs finish (and once at the end)
 RESULTS_EVERY = 0.5
-
-
-@dataclass
-class Job:
-    id: str
-    robot: str  # absolute path
-    task: str = ""
-    start: str = ""
-    goal: str = ""
-    path: str = ""
-    param: str = ""
-    segments: str = ""
-    order: str = ""
-    tol: str = ""
-    switching: str = ""
-    profile: str = ""
-    optimize: str = ""
-    swept: dict = field(default_factory=dict)
-
-    def values(self) -> dict:
-        return {k: getattr(self, k) for k in JOB_COLUMNS}
-
-
-def _check_id(job_id, source, line=None):
-    import re
-
-    if not isinstance(job_id, str) or not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.=-]{0,99}", job_id):
-        raise SpecError(f"job id {str(job_id)[:60]!r} must be letters, digits, '_', '.', '=' or '-', at most 100 "
-                        "(it names a folder)", source, line)
-    if job_id.lower() in BATCH_FILES:
-        raise SpecError(f"job id {job_id!r} is the name of a file the batch writes ({', '.join(BATCH_FILES)}); "
-                        "choose another id", source, line)
-    return job_id
-
-
-def _robot_path(base: Path, robot: str, source, line, allow_any_path: bool) -> str:
-    """The robot file of a job: relative to the jobs file's folder and inside it, unless
-    ``allow_any_path``."""
-    given = Path(robot)
-    full = Path(os.path.normpath(base / given))
-    if not allow_any_path and (given.is_absolute() or not full.is_relative_to(base)):
-        raise SpecError(f"the robot file {str(robot)[:80]!r} is outside the jobs file's folder; keep robot files "
-                        "beside the jobs file (or pass --allow-any-path)", source, line)
-    return str(full)
-
-
-def _int_cell(value: str, what: str):
-    """An integer cell of a job (ASCII digits only): ``2``, not ``²``."""
-    if value and not (value.isascii() and value.isdigit()):
-        raise UsageError(f"{what} must be a positive integer, got {value[:40]!r}")
-    return int(value) if value else None
-
-
-def _float_cell(value: str, what: str):
-    """A number cell of a job (its range is checked by the planner)."""
-    try:
-        return float(value) if value else None
-    except ValueError:
-        raise UsageError(f"{what} must be a number, got {value[:40]!r}") from None
-
-
-def read_jobs(path, allow_any_path: bool = False) -> list:
-    """Jobs from a CSV or YAML jobs file (see the module docstring)."""
-    path = Path(path)
-    source = str(path)
-    text = read_text_file(path, "jobs file")
-    base = Path(os.path.normpath(path.absolute().parent))
-    reader = _read_yaml_jobs if path.suffix.lower() in (".yaml", ".yml") else _read_csv_jobs
-    jobs = reader(text, source, base, allow_any_path)
-    seen = set()
-    for j in jobs:
-        if j.id in seen:
-            raise SpecError(f"job id {j.id!r} is used twice; ids name the output folders", source)
-        seen.add(j.id)
-    if not jobs:
-        raise SpecError("the jobs file has no jobs", source)
-    return jobs
-
-
-def _read_csv_jobs(text, source, base, allow_any_path=False):
-    reader = csv.DictReader(io.StringIO(text))
-    if reader.fieldnames is None or "id" not in reader.fieldnames or "robot" not in reader.fieldnames:
-        raise SpecError(f"a CSV jobs file needs a header with at least id and robot ({','.join(JOB_COLUMNS)})",
-                        source, 1)
-    unknown = [c for c in reader.fieldnames if c not in JOB_COLUMNS]
-    if unknown:
-        raise SpecError(f"unknown column {unknown[0]!r} (columns: {','.join(JOB_COLUMNS)})", source, 1)
-    jobs = []
-    for row in reader:
-        line = reader.line_num
-        values = {k: (row.get(k) or "").strip() for k in JOB_COLUMNS}
-        if not values["robot"]:
-            raise SpecError(f"job {values['id']!r} has no robot", source, line)
-        values["id"] = _check_id(values["id"], source, line)
-        values["robot"] = _robot_path(base, values["robot"], source, line, allow_any_path)
-        jobs.append(Job(**values))
-        if len(jobs) > MAX_JOBS:
-            raise SpecError(f"the jobs file has more than {MAX_JOBS} jobs; split it", source, line)
-    return jobs
-
-
-def _read_yaml_jobs(text, source, base, allow_any_path=False):
-    doc = load_located(text, source)
-    if not isinstance(doc, LocatedMap) or not isinstance(doc.get("jobs"), LocatedList):
-        raise SpecError("a YAML jobs file is a mapping with a list under 'jobs'", source, 1, 1)
-    defaults = {k: doc[k] for k in doc if k != "jobs"}
-    for k in defaults:
-        if k not in JOB_COLUMNS:
-            raise SpecError(f"unknown key {k!r} (keys: {', '.join(JOB_COLUMNS[1:])}, jobs)", source,
-                            *doc.key_marks[k])
-    jobs = []
-    for entry, mark in zip(doc["jobs"], doc["jobs"].marks):
-        if not isinstance(entry, LocatedMap):
-            raise SpecError("each job is a mapping", source, *mark)
-        for k in entry:
-            if k not in JOB_COLUMNS and k != "sweep":
-                raise SpecError(f"unknown key {k!r} in a job (keys: {', '.join(JOB_COLUMNS)}, sweep)", source,
-                                *entry.key_marks[k])
-        values = {**defaults, **{k: v for k, v in entry.items() if k != "sweep"}}
-        if "id" not in values or "robot" not in values:
-            raise SpecError("each job needs an id and a robot (here or as a default)", source, *mark)
-        sweep = entry.get("sweep") or {}
-        if not isinstance(sweep, dict) or not all(isinstance(v, list) and v for v in sweep.values()):
-            raise SpecError("sweep maps a column (or param.NAME) to a non-empty list of values", source, *mark)
-        keys = list(sweep)
-        for k in keys:
-            if k not in JOB_COLUMNS[2:] and not k.startswith("param."):
-                raise SpecError(f"cannot sweep {k!r} (sweep {', '.join(JOB_COLUMNS[2:])} or param.NAME)",
-                                source, *mark)
-        size = 1
-        for k in keys:
-            size *= len(sweep[k])
-        if len(jobs) + size > MAX_JOBS:
-            raise SpecError(f"the sweeps make more than {MAX_JOBS} jobs ({len(jobs) + size}); sweep fewer values",
-                            source, *mark)
-        combos = itertools.product(*[sweep[k] for k in keys]) if keys else [()]
-        for n, combo in enumerate(combos, start=1):
-            v = {k: "" if values.get(k) is None else str(values.get(k)) for k in JOB_COLUMNS}
-            swept = {}
-            for k, value in zip(keys, combo):
-                swept[k] = value
-                if k.startswith("param."):
-                    extra = f"{k[6:]}={value}"
-                    v["param"] = f"{v['param']},{extra}" if v["param"] else extra
-                else:
-                    v[k] = str(value)
-            v["id"] = _check_id(f"{v['id']}-{n}" if keys else v["id"], source, mark[0])
-            v["robot"] = _robot_path(base, v["robot"], source, mark[0], allow_any_path)
-            jobs.append(Job(**v, swept=swept))
-    return jobs
-
-
-def fingerprint(job: Job) -> str:
-    from . import __version__
-
-    h = hashlib.sha256()
-    try:
-        h.update(Path(job.robot).read_bytes())
-    except OSError:
-        h.update(b"<missing>")
-    # columns added later count only when given, so older results stay up to date
-    values = {k: v for k, v in job.values().items() if v != "" or k in JOB_COLUMNS[:9]}
-    h.update(json.dumps(values, sort_keys=True).encode())
-    h.update(__version__.encode())
-    return h.hexdigest()
 
 
 def saved_row(job: Job, out: Path, plots=()) -> dict | None:
@@ -246,7 +53,7 @@ _KEEP = 8
 def _robot(path: str, params: dict):
     """The robot of a job, prepared once per worker process: jobs on one robot file share its
     symbolic preparation and compiled functions (a changed file is loaded again)."""
-    from .model.robot import load_robot
+    from ..model.robot import load_robot
 
     try:
         info = os.stat(path)
@@ -280,9 +87,9 @@ def _short(message: str, limit: int = 300) -> str:
 def run_job(job: Job, out_dir: str, plots=True) -> dict:
     """Plan one job and write its outputs (``plots``: True, False or names, as write_outputs takes);
     never raises: failures become a result row."""
-    from .outputs.files import plot_names, write_outputs
-    from .planning.planner import plan
-    from .planning.problem import parse_assignments, parse_numbers
+    from ..outputs.files import plot_names, write_outputs
+    from ..planning.planner import plan
+    from ..planning.problem import parse_assignments, parse_numbers
 
     t0 = time.perf_counter()
     out = Path(out_dir) / job.id
@@ -291,13 +98,13 @@ def run_job(job: Job, out_dir: str, plots=True) -> dict:
     try:
         params = parse_numbers(job.param, "param")
         robot = _robot(job.robot, params)
-        segments = _int_cell(job.segments, "segments")
+        segments = int_cell(job.segments, "segments")
         order = job.order or None
         if order and order != "auto":
-            order = _int_cell(order, "order (or auto)")
+            order = int_cell(order, "order (or auto)")
         result = plan(robot, job.task or None, start=parse_assignments(job.start, "start"),
                       goal=parse_assignments(job.goal, "goal"), path=parse_assignments(job.path, "path"),
-                      segments=segments, order=order, tol=_float_cell(job.tol, "tol"),
+                      segments=segments, order=order, tol=float_cell(job.tol, "tol"),
                       switching=job.switching or None, profile=job.profile or None, optimize=job.optimize or None)
         robot.save_cache()
         row.update(status="ok" if result.converged else "not-converged", error=f"{result.error:.6g}",
@@ -382,7 +189,7 @@ def run_batch(jobs, out_dir, executor=None, plots=True, progress=None) -> dict:
     ``results.csv`` as it finishes (so a batch killed midway resumes where it stopped), and write
     ``summary.png`` at the end (unless ``plots`` is False or empty; names choose each job's plots).
     Returns {"rows": [...], "skipped": [...ids]}. ``progress(done, total)`` is called per job."""
-    from .outputs.files import atomic_write, plot_names
+    from ..outputs.files import atomic_write, plot_names
 
     plots = plot_names(plots)
 
@@ -436,7 +243,7 @@ def run_batch(jobs, out_dir, executor=None, plots=True, progress=None) -> dict:
             progress(done, len(jobs))
     ordered = record()
     if plots:
-        from .outputs.plots import batch_summary_png
+        from ..outputs.plots import batch_summary_png
 
         write("summary.png", batch_summary_png(ordered, jobs))
     return {"rows": ordered, "skipped": skipped}
