@@ -209,3 +209,23 @@ def test_chosen_plots_and_a_rerun_that_asks_for_more_plots(tmp_path):
     assert err < 1e-6
     with pytest.raises(UsageError, match="no plot named 'paths'"):
         run_batch(read_jobs(f), out, plots="paths")
+
+
+def test_a_planted_job_record_neither_blocks_nor_breaks_a_rerun(tmp_path):
+    """A FIFO planted as a job's job.json blocked the rerun forever (it was read to see whether the
+    job is up to date); a 200,000-deep JSON raised RecursionError. Both now just run the job again."""
+    import os
+
+    f = jobs_file(tmp_path)
+    out = tmp_path / "b"
+    cmd = [sys.executable, "-m", "stratplan.cli.main", "batch", str(f), "--out", str(out), "--no-plots", "--jobs", "1"]
+    subprocess.run(cmd, cwd=ROOT, capture_output=True, timeout=300)
+    (out / "uni" / "job.json").unlink()
+    os.mkfifo(out / "uni" / "job.json")
+    (out / "hex" / "job.json").write_text("[" * 200_000)
+    p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 1 and "internal error" not in p.stdout + p.stderr  # the broken job fails as before
+    assert "skipped 2 up-to-date" in p.stdout, p.stdout  # heis_l and wave; uni and hex ran again
+    rows = {r["id"]: r for r in csv.DictReader(open(out / "results.csv"))}
+    assert rows["uni"]["status"] == rows["hex"]["status"] == "ok"
+    assert (out / "uni" / "job.json").is_file()

@@ -12,6 +12,7 @@ import traceback
 from pathlib import Path
 
 from ..errors import StratplanError, UsageError
+from ..files import read_text_file
 from .jobs import BATCH_FILES, JOB_COLUMNS, Job, fingerprint, float_cell, int_cell
 
 __all__ = ["run_batch", "run_job", "saved_row", "is_up_to_date", "LocalExecutor", "DaskExecutor", "terminal_progress",
@@ -28,9 +29,9 @@ def saved_row(job: Job, out: Path, plots=()) -> dict | None:
     file, values, version): its folder holds job.json with the same fingerprint (the folder is written
     as one whole, so a job killed midway left none) and it was written with the ``plots`` asked for
     now (names; a job first run with --no-plots is run again when plots are asked for)."""
-    try:
-        saved = json.loads((out / "job.json").read_text())
-    except (OSError, ValueError):
+    try:  # a regular file of at most 1 MB: a FIFO planted as job.json would block the batch forever
+        saved = json.loads(read_text_file(out / "job.json", "job record", max_bytes=1_000_000))
+    except (StratplanError, ValueError, RecursionError):
         return None
     if not isinstance(saved, dict) or saved.get("fingerprint") != fingerprint(job) or \
             not all((out / f).exists() for f in OUTPUT_FILES) or not isinstance(saved.get("row"), dict):
