@@ -23,7 +23,7 @@ from pathlib import Path
 
 from .errors import SpecError
 
-__all__ = ["read_text_file", "read_capped", "MAX_FILE_BYTES", "cache_directory", "code_digest", "package_version",
+__all__ = ["read_text_file", "read_file_bytes", "read_capped", "MAX_FILE_BYTES", "cache_directory", "code_digest", "package_version",
            "is_private", "folder_problem", "read_private", "write_private", "cache_file", "prune"]
 
 #: the largest file read (robot and jobs files are a few kB)
@@ -46,6 +46,16 @@ def read_capped(fd: int, max_bytes: int) -> bytes | None:
 def read_text_file(path, what: str = "file", max_bytes: int = MAX_FILE_BYTES) -> str:
     """The text of ``path``. Refused with one line: a missing file, a folder, anything that is not a
     regular file (a FIFO or a device would block or never end), more than ``max_bytes``, not UTF-8."""
+    data = read_file_bytes(path, what, max_bytes)
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise SpecError(f"the {what} is not UTF-8 text", str(path)) from None
+    return text[1:] if text.startswith("\ufeff") else text
+
+
+def read_file_bytes(path, what: str = "file", max_bytes: int = MAX_FILE_BYTES) -> bytes:
+    """The bytes of ``path``, refused as :func:`read_text_file` refuses (without the UTF-8 test)."""
     source = str(path)
     flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
     try:
@@ -71,11 +81,7 @@ def read_text_file(path, what: str = "file", max_bytes: int = MAX_FILE_BYTES) ->
         raise SpecError(f"cannot read the {what}: {exc.strerror}", source) from None
     finally:
         os.close(fd)
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError:
-        raise SpecError(f"the {what} is not UTF-8 text", source) from None
-    return text[1:] if text.startswith("\ufeff") else text
+    return data
 
 
 # ---- the cache folder ----------------------------------------------------------------------------

@@ -229,3 +229,18 @@ def test_a_planted_job_record_neither_blocks_nor_breaks_a_rerun(tmp_path):
     rows = {r["id"]: r for r in csv.DictReader(open(out / "results.csv"))}
     assert rows["uni"]["status"] == rows["hex"]["status"] == "ok"
     assert (out / "uni" / "job.json").is_file()
+
+
+def test_a_robot_file_swapped_for_a_fifo_does_not_block_a_rerun(tmp_path):
+    """The fingerprint of an up-to-date job read the robot file with read_bytes: a FIFO there blocked."""
+    import os
+
+    (tmp_path / "u.yaml").write_text((ROOT / "robots" / "unicycle.yaml").read_text())
+    (tmp_path / "jobs.csv").write_text("id,robot,task\na,u.yaml,parallel_park\n")
+    cmd = [sys.executable, "-m", "stratplan.cli.main", "batch", str(tmp_path / "jobs.csv"), "--out",
+           str(tmp_path / "b"), "--no-plots", "--jobs", "1"]
+    assert subprocess.run(cmd, cwd=ROOT, capture_output=True, timeout=300).returncode == 0
+    (tmp_path / "u.yaml").unlink()
+    os.mkfifo(tmp_path / "u.yaml")
+    p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 1 and "is not a regular file" in p.stdout + p.stderr, p.stdout + p.stderr

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import SpecError, UsageError
-from ..files import read_text_file
+from ..files import read_file_bytes, read_text_file
 from ..spec.yaml_nodes import LocatedList, LocatedMap, load_located
 
 __all__ = ["Job", "read_jobs", "fingerprint", "int_cell", "float_cell", "JOB_COLUMNS", "BATCH_FILES", "MAX_JOBS"]
@@ -197,9 +197,9 @@ def fingerprint(job: Job) -> str:
     from .. import __version__
 
     h = hashlib.sha256()
-    try:
-        h.update(Path(job.robot).read_bytes())
-    except OSError:
+    try:  # never blocking: a robot file swapped for a FIFO would hang the check of every job
+        h.update(read_file_bytes(job.robot, "robot file"))
+    except SpecError:
         h.update(b"<missing>")
     # columns added later count only when given, so older results stay up to date
     values = {k: v for k, v in job.values().items() if v != "" or k in JOB_COLUMNS[:9]}
