@@ -288,3 +288,28 @@ def test_cli_refuses_too_low_an_order_and_unicycle_reaches_tol(tmp_path):
 
 
 # ---- random nilpotent systems: weighted-homogeneous triangular polynomial fields ---------------
+
+
+def _chained(tmp_path, n):
+    """The chained form of n states (two inputs): its brackets span only at degree n - 1."""
+    f1 = ["1", "0"] + [f"x{i}" for i in range(2, n)]
+    f2 = ["0", "1"] + ["0"] * (n - 2)
+    path = tmp_path / f"chain{n}.yaml"
+    path.write_text(f"name: chain{n}\nstate: [{', '.join(f'x{i}' for i in range(1, n + 1))}]\nstrata:\n"
+                    f"  - name: s\n    fields:\n      u1: [{', '.join(f1)}]\n      u2: [{', '.join(f2)}]\n")
+    return path
+
+
+def test_a_robot_that_spans_only_deeper_than_auto_is_told_which_order(tmp_path):
+    """A chained form of 9 states needs order 8, deeper than auto's 6: the message used to say "not
+    controllable there" (check-controllability at depth 6) and to choose another path, though the
+    command itself says controllable. Now it names --order 8, which plans exactly; with 12 states
+    (degree 11) it says that no order of the planner will do."""
+    path = _chained(tmp_path, 9)
+    robot = load_robot(path, cache=False)
+    with pytest.raises(PlanningError, match=r"controllable there, but only with brackets of degree 8\. Try --order 8"):
+        plan(robot, goal={"x9": 0.01})
+    result = plan(robot, goal={"x9": 0.01}, order=8)
+    assert result.converged and assert_replays(result, path, goal={"x9": 0.01}) < 1e-12
+    with pytest.raises(PlanningError, match=r"degree 11\. The planner's orders go up to 8: model the robot"):
+        plan(load_robot(_chained(tmp_path, 12), cache=False), goal={"x12": 0.01})

@@ -21,6 +21,8 @@ DEFAULTS = {"segments": 1, "tol": 1e-6, "iterations": 10}
 MAX_PATH_VALUE = 1e10
 #: the most segments a plan may ask for
 MAX_SEGMENTS = 100_000
+#: the highest order a plan may ask for (--order, a task's or the file's order)
+MAX_ORDER = 8
 #: the shortest and longest move_duration accepted, seconds (a shorter move's inputs grow past what a
 #: robot or a CSV reader can use: 1e-300 s made |u|^2 overflow)
 MOVE_DURATIONS = (1e-6, 1e6)
@@ -210,7 +212,7 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
     segments = pick(segments, spec_task.segments if spec_task else None, DEFAULTS["segments"], "segments",
                     integer(1, MAX_SEGMENTS))
     order = pick(order, spec_task.order if spec_task else None, None, "order",
-                 lambda v: v == "auto" or integer(1, 8)(v))
+                 lambda v: v == "auto" or integer(1, MAX_ORDER)(v))
     tol = pick(tol, spec_task.tol if spec_task else None, DEFAULTS["tol"], "tol", lambda v: positive(v) and v < 1e3)
     iterations = pick(iterations, spec_task.iterations if spec_task else None, DEFAULTS["iterations"],
                       "iterations", integer(1, 1000))

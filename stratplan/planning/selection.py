@@ -7,7 +7,7 @@ from ..errors import PlanningError, UsageError
 from ..lie.algebra import nilpotent_dimension
 from ..model.robot import Robot
 from .extended import ExtendedSystem, merged_block, stratum_block
-from .problem import PlanningProblem
+from .problem import MAX_ORDER, PlanningProblem
 
 __all__ = ["extended_system", "choose_extended_system", "choose_strata", "smallest_spanning_order", "resolve_switching", "MAX_AUTO_ORDER",
            "MAX_ALGEBRA_DIM", "MAX_EXACT_DIM", "FALLBACK_RAPID"]
@@ -83,12 +83,20 @@ def choose_extended_system(robot: Robot, strata, problem: PlanningProblem, switc
     from ..analysis import check_controllability
 
     at = dict(zip(robot.state, map(float, x)))
-    rep = check_controllability(robot, at=at, depth=MAX_AUTO_ORDER)
-    verdict = ("controllable there" if rep.controllable else
-               f"not controllable there (rank {rep.rank} of {rep.dimension}, missing: {'; '.join(rep.missing)})")
+    rep = check_controllability(robot, at=at)  # its own default depth: what the command would print
+    deepest = max(c.degree for c in rep.strata)
+    hint = "Choose another path, one that avoids this state"
+    if not rep.controllable:
+        verdict = f"not controllable there (rank {rep.rank} of {rep.dimension}, missing: {'; '.join(rep.missing)})"
+    elif deepest > searched:  # a chained form of 12 states: degree 11
+        verdict = f"controllable there, but only with brackets of degree {deepest}"
+        hint = (f"Try --order {deepest}" if deepest <= MAX_ORDER else
+                f"The planner's orders go up to {MAX_ORDER}: model the robot with fewer states or with fields whose "
+                "brackets of lower degree span")
+    else:
+        verdict = "controllable there"
     raise PlanningError(f"{ext.rank_message(x, t, hint=False)}; no order up to {searched} spans along the path; "
-                        f"check-controllability at that state: {verdict}. Choose another path, one that "
-                        "avoids this state")
+                        f"check-controllability at that state: {verdict}. {hint}")
 
 
 def smallest_spanning_order(robot: Robot, strata, problem: PlanningProblem, below: int, switching: str = "blocks"):
