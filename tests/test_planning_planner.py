@@ -1,5 +1,6 @@
 """The planner (planning.planner), judged by an independent replay of controls.csv on the true equations;
 the spectral P. Hall coordinates against the ODE they replace; orders and iteration."""
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -313,3 +314,27 @@ def test_a_robot_that_spans_only_deeper_than_auto_is_told_which_order(tmp_path):
     assert result.converged and assert_replays(result, path, goal={"x9": 0.01}) < 1e-12
     with pytest.raises(PlanningError, match=r"degree 11\. The planner's orders go up to 8: model the robot"):
         plan(load_robot(_chained(tmp_path, 12), cache=False), goal={"x12": 0.01})
+
+
+def test_the_api_takes_numpy_numbers_and_state_vectors(tmp_path):
+    """What a notebook passes: np.float64 in a goal was an internal error (its repr is not a decimal),
+    np.int64 segments and np.float32 tol were "out of range", and a goal or start given as a vector
+    (a list, an array) crashed. Each now plans exactly as the plain Python values do."""
+    from stratplan import UsageError
+
+    robot = load_robot(ROBOTS / "unicycle.yaml", cache=False)
+    write_outputs(plan(robot, goal={"y": 0.3}, segments=2, tol=1e-9), tmp_path / "plain", plots=False)
+    for k, kw in enumerate((dict(goal={"y": np.float64(0.3)}, segments=np.int64(2), tol=np.float64(1e-9)),
+                            dict(goal=[0, 0.3, 0], start=np.zeros(3), segments=2, tol=1e-9),
+                            dict(goal=np.array([0.0, 0.3, 0.0]), segments=np.int32(2), tol=1e-9))):
+        result = plan(robot, **kw)
+        write_outputs(result, tmp_path / str(k), plots=False)  # summary.json takes them as plain numbers
+        for name in ("controls.csv", "trajectory.csv"):
+            assert (tmp_path / str(k) / name).read_bytes() == (tmp_path / "plain" / name).read_bytes(), (k, name)
+        mine, theirs = (json.loads((tmp_path / d / "summary.json").read_text()) for d in (str(k), "plain"))
+        assert {**mine, "seconds": 0} == {**theirs, "seconds": 0}  # all but the time it took
+        assert assert_replays(result, ROBOTS / "unicycle.yaml", goal={"y": 0.3}) < 1e-9
+    with pytest.raises(UsageError, match="2 values for the 3 state coordinates"):
+        plan(robot, goal=(0, 0.3))
+    with pytest.raises(UsageError, match="one value per state coordinate"):
+        plan(robot, goal="y=0.3")

@@ -1,6 +1,7 @@
 """A planning problem: start, goal or path, and the options, from a task and/or explicit values."""
 from __future__ import annotations
 
+import numbers
 import re
 from dataclasses import dataclass, field
 
@@ -98,6 +99,20 @@ def parse_numbers(text: str, what: str) -> dict:
     return out
 
 
+def _as_mapping(robot: Robot, values, what: str):
+    """{coordinate: value} as given, or from one value per state coordinate (a list, a tuple or an
+    array: ``start=np.zeros(3)`` from a notebook)."""
+    if values is None or isinstance(values, dict):
+        return values
+    if isinstance(values, (str, bytes)) or not hasattr(values, "__len__"):
+        raise UsageError(f"{what}: give {{coordinate: value}} or one value per state coordinate "
+                         f"({', '.join(robot.state)}), not {type(values).__name__}")
+    values = list(np.asarray(values, dtype=object).ravel()) if isinstance(values, np.ndarray) else list(values)
+    if len(values) != robot.n:
+        raise UsageError(f"{what}: {len(values)} values for the {robot.n} state coordinates ({', '.join(robot.state)})")
+    return dict(zip(robot.state, values))
+
+
 def _values(robot: Robot, values: dict, what: str, allow_t: bool = False) -> dict:
     symbols = dict(robot.spec.parameter_symbols)
     if allow_t:
@@ -120,6 +135,14 @@ def _values(robot: Robot, values: dict, what: str, allow_t: bool = False) -> dic
             raise UsageError(f"{what}, {k}: unknown names {sorted(map(str, free))}")
         out[k] = expr
     return out
+
+
+def _plain(v):
+    """A number of the API as the Python int or float it equals (numpy's int64 and float32 are
+    taken, and written to summary.json as plain numbers); anything else unchanged."""
+    if isinstance(v, bool) or not isinstance(v, numbers.Real) or type(v) in (int, float):
+        return v
+    return int(v) if isinstance(v, numbers.Integral) else float(v)
 
 
 def _numeric(expr, what):
@@ -147,6 +170,7 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
             known = ", ".join(robot.tasks) or "none"
             raise UsageError(f"unknown task {task!r} for {robot.name} (tasks: {known})")
         spec_task = robot.tasks[task]
+    start, goal = _as_mapping(robot, start, "--start"), _as_mapping(robot, goal, "--goal")
     t_start = _values(robot, spec_task.start if spec_task else {}, "task start")
     t_goal = _values(robot, spec_task.goal if spec_task else {}, "task goal")
     t_path = _values(robot, spec_task.path if spec_task else {}, "task path", allow_t=True)
@@ -197,6 +221,7 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
 
     def pick(explicit, from_task, default, name, check, allowed=""):
         v = explicit if explicit is not None else (from_task if from_task is not None else default)
+        v = _plain(v)
         if v is not None and not check(v):
             where = " (the robot file's value)" if explicit is None and from_task is not None else ""
             raise UsageError(f"--{name} {v!r} is out of range{where}" + (f": give {allowed}" if allowed else ""))

@@ -11,6 +11,7 @@ import ast
 import builtins
 import keyword
 import math
+import numbers
 import re
 from fractions import Fraction
 
@@ -93,9 +94,12 @@ def validate_name(name, what: str = "name") -> str:
 
 
 def to_number(value, what: str = "value") -> sympy.Rational | sympy.Float:
-    """An exact sympy number from a YAML/CLI int or float (bool is refused)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    """An exact sympy number from a YAML/CLI int or float, or any real number of the API (numpy's
+    int64 and float32 too; bool is refused)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise SpecError(f"{what} must be a number, got {type(value).__name__} {excerpt(repr(value))}")
+    if type(value) not in (int, float):  # numpy scalars (float64 too), Fraction: as the Python number they equal
+        value = int(value) if isinstance(value, numbers.Integral) else float(value)
     if isinstance(value, float) and not math.isfinite(value):
         raise SpecError(f"{what} must be finite, got {value!r}")
     if isinstance(value, int):
@@ -192,7 +196,7 @@ def parse_expression(value, symbols: dict) -> sympy.Expr:
     """
     if isinstance(value, bool):
         raise SpecError(f"expected a number or an expression, got {excerpt(repr(value))}")
-    if isinstance(value, (int, float)):
+    if isinstance(value, numbers.Real):
         return to_number(value, "constant")
     if not isinstance(value, str):
         raise SpecError(f"expected a number or an expression string, got {type(value).__name__}")
