@@ -216,6 +216,7 @@ def check_controllability(robot: Robot, at: dict | None = None, depth: int | Non
     ``at`` gives state values (default all zeros); ``depth`` the largest bracket degree (default the
     dimension of the state). The strata considered are those whose contacts all touch at the point.
     """
+    at = robot.as_named(at, "--at")
     x0 = _point(robot, at)
     depth = robot.n if depth is None else int(depth)
     if depth < 1:

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import PlanningError
+from .errors import PlanningError, UsageError
 from .model.flows import profile_time
 from .model.robot import CONTACT_TOL
 
@@ -75,7 +75,9 @@ def replay_moves(robot, start, moves, samples_per_move: int = 0, t0: float = 0.0
     With ``check_contacts`` every move must begin with its stratum's contacts touching (within
     :data:`~stratplan.model.CONTACT_TOL`): a plan that fails it is not physically executable.
     """
-    x = np.array(start, dtype=float)
+    x = np.array(start, dtype=float).ravel()
+    if x.shape != (robot.n,):
+        raise UsageError(f"the start has {x.size} values for the {robot.n} state coordinates ({', '.join(robot.state)})")
     times, states, index = [t0], [x.copy()], [0]
     t = t0
     strata = {}

@@ -338,3 +338,16 @@ def test_the_api_takes_numpy_numbers_and_state_vectors(tmp_path):
         plan(robot, goal=(0, 0.3))
     with pytest.raises(UsageError, match="one value per state coordinate"):
         plan(robot, goal="y=0.3")
+    # the rest of the API the same way: a point as a vector, numpy limits, a parameter as text
+    from stratplan import check_controllability, replay_moves
+
+    assert check_controllability(robot, at=np.array([0.0, 0.0, 0.3])).to_dict() == \
+        check_controllability(robot, at={"theta": 0.3}).to_dict()
+    with pytest.raises(UsageError, match="2 values for the 3"):
+        check_controllability(robot, at=[0, 0])
+    with pytest.raises(UsageError, match="the start has 2 values"):
+        replay_moves(robot, [0, 0], plain_moves := plan(robot, goal={"y": 0.3}).moves)
+    capped = plan(robot, goal={"y": 0.3}, input_limits={"drive": np.float32(0.5)})
+    assert capped.converged and capped.problem.input_limits["drive"] == 0.5 and len(plain_moves) == len(capped.moves)
+    hexapod = load_robot(ROBOTS / "hexapod.yaml", {"l": "pi/8"}, cache=False)
+    assert hexapod.parameters["l"] == sympy.pi / 8

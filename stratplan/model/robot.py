@@ -13,7 +13,7 @@ import sympy
 
 from ..errors import SpecError, UsageError
 from ..lie.brackets import jacobian
-from ..spec.expressions import excerpt, number_problem, to_number
+from ..spec.expressions import excerpt, number_problem, parse_expression, to_number
 from .cache import SymbolicCache
 from .flows import FieldFlow, flow_structure
 from ..spec import RobotSpec, load_spec
@@ -310,6 +310,19 @@ class Robot:
                 return k, f"contact {self._contact_names[c]}", float(C[k, c]), 0.0
         return None
 
+    def as_named(self, values, what: str = "the state"):
+        """{coordinate: value} as given (or None), or from one value per state coordinate (a list, a
+        tuple, an array: ``start=np.zeros(robot.n)`` from a notebook), its length checked."""
+        if values is None or isinstance(values, dict):
+            return values
+        if isinstance(values, (str, bytes)) or not hasattr(values, "__len__"):
+            raise UsageError(f"{what}: give {{coordinate: value}} or one value per state coordinate "
+                             f"({', '.join(self.state)}), not {type(values).__name__}")
+        values = list(np.ravel(np.asarray(values, dtype=object)))
+        if len(values) != self.n:
+            raise UsageError(f"{what}: {len(values)} values for the {self.n} state coordinates ({', '.join(self.state)})")
+        return dict(zip(self.state, values))
+
     def contact_values(self, x) -> dict:
         if self._contact_fn is None:
             return {}
@@ -392,6 +405,19 @@ def _project_onto(c_fn, jac_fn, x, iterations=50):
     return None
 
 
+def _parameter(value, name):
+    """A parameter override as an exact real number: a number, or a string such as "pi/8"."""
+    if not isinstance(value, str):
+        return to_number(value, f"parameter {name!r}")
+    try:
+        e = parse_expression(value, {})
+    except SpecError as exc:
+        raise UsageError(f"parameter {name!r}: {exc.message}") from None
+    if not (e.is_number and e.is_real):
+        raise UsageError(f"parameter {name!r}: {value!r} is not a real number")
+    return e
+
+
 def build_robot(spec: RobotSpec, params: dict | None = None, cache: bool | str | Path = False) -> Robot:
     """Robot model from a spec, with parameter overrides ``{name: number}``.
 
@@ -402,7 +428,7 @@ def build_robot(spec: RobotSpec, params: dict | None = None, cache: bool | str |
         if k not in spec.parameters:
             known = ", ".join(spec.parameters) or "none"
             raise UsageError(f"unknown parameter {k!r} for {spec.name} (parameters: {known})")
-        values[k] = v if isinstance(v, sympy.Basic) else to_number(v, f"parameter {k!r}")
+        values[k] = v if isinstance(v, sympy.Basic) else _parameter(v, k)
     memo = SymbolicCache.for_robot(spec.digest, spec.name, values,
                                    None if cache is True else Path(cache) if cache else None, bool(cache),
                                    dict(zip(spec.state, spec.state_symbols)))

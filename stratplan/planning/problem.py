@@ -99,20 +99,6 @@ def parse_numbers(text: str, what: str) -> dict:
     return out
 
 
-def _as_mapping(robot: Robot, values, what: str):
-    """{coordinate: value} as given, or from one value per state coordinate (a list, a tuple or an
-    array: ``start=np.zeros(3)`` from a notebook)."""
-    if values is None or isinstance(values, dict):
-        return values
-    if isinstance(values, (str, bytes)) or not hasattr(values, "__len__"):
-        raise UsageError(f"{what}: give {{coordinate: value}} or one value per state coordinate "
-                         f"({', '.join(robot.state)}), not {type(values).__name__}")
-    values = list(np.asarray(values, dtype=object).ravel()) if isinstance(values, np.ndarray) else list(values)
-    if len(values) != robot.n:
-        raise UsageError(f"{what}: {len(values)} values for the {robot.n} state coordinates ({', '.join(robot.state)})")
-    return dict(zip(robot.state, values))
-
-
 def _values(robot: Robot, values: dict, what: str, allow_t: bool = False) -> dict:
     symbols = dict(robot.spec.parameter_symbols)
     if allow_t:
@@ -170,7 +156,7 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
             known = ", ".join(robot.tasks) or "none"
             raise UsageError(f"unknown task {task!r} for {robot.name} (tasks: {known})")
         spec_task = robot.tasks[task]
-    start, goal = _as_mapping(robot, start, "--start"), _as_mapping(robot, goal, "--goal")
+    start, goal = robot.as_named(start, "--start"), robot.as_named(goal, "--goal")
     t_start = _values(robot, spec_task.start if spec_task else {}, "task start")
     t_goal = _values(robot, spec_task.goal if spec_task else {}, "task goal")
     t_path = _values(robot, spec_task.path if spec_task else {}, "task path", allow_t=True)
@@ -256,7 +242,7 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
         if k not in robot.inputs:
             raise UsageError(f"--max-input names {k!r}, which is not an input of {robot.name} "
                              f"(inputs: {', '.join(robot.inputs)})")
-        if not positive(v):
+        if not positive(_plain(v)):
             raise UsageError(f"--max-input {k}: the limit must be a positive finite number")
         input_caps[k] = float(v)
     bounds = robot.with_limits(limits)
