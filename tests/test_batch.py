@@ -244,3 +244,27 @@ def test_a_robot_file_swapped_for_a_fifo_does_not_block_a_rerun(tmp_path):
     os.mkfifo(tmp_path / "u.yaml")
     p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert p.returncode == 1 and "is not a regular file" in p.stdout + p.stderr, p.stdout + p.stderr
+
+
+def test_yaml_jobs_take_goals_as_mappings_like_the_robot_files_tasks(tmp_path):
+    """goal: {x: 1} (the form of a robot file's tasks) failed each job with 'not of the form
+    name=value'; a list outside sweep failed at run time. Now the mapping is the CSV text, and a
+    list (or a mapping where none belongs) is refused at its line."""
+    (tmp_path / "robots").symlink_to(ROOT / "robots")
+    f = tmp_path / "jobs.yaml"
+    f.write_text("robot: robots/unicycle.yaml\njobs:\n  - id: a\n    goal: {x: 0.2, y: 0.4}\n    param: {}\n"
+                 "  - id: b\n    sweep: {goal: [{y: 0.3}, \"x=0.1\"]}\n")
+    jobs = {j.id: j for j in read_jobs(f)}
+    assert jobs["a"].goal == "x=0.2,y=0.4" and jobs["a"].param == ""
+    assert (jobs["b-1"].goal, jobs["b-2"].goal) == ("y=0.3", "x=0.1")
+    rows = {r["id"]: r for r in run_batch(list(jobs.values()), tmp_path / "out", plots=False)["rows"]}
+    assert all(r["status"] == "ok" for r in rows.values()), rows
+    _, err, _ = replayed_error(tmp_path / "out" / "a", ROOT / "robots/unicycle.yaml", goal={"x": 0.2, "y": 0.4})
+    assert err < 1e-6
+    from stratplan import SpecError
+
+    for bad, needle in [("    tol: [1e-9]\n", "a list of values goes under sweep"),
+                        ("    tol: {x: 1}\n", "a mapping is only for start, goal, path, param")]:
+        f.write_text("robot: robots/unicycle.yaml\njobs:\n  - id: a\n    goal: {x: 0.2}\n" + bad)
+        with pytest.raises(SpecError, match=needle):
+            read_jobs(f)

@@ -177,20 +177,42 @@ def _read_yaml_jobs(text, source, base, allow_any_path=False):
             raise SpecError(f"the sweeps make more than {MAX_JOBS} jobs ({len(jobs) + size}); sweep fewer values",
                             source, *mark)
         combos = itertools.product(*[sweep[k] for k in keys]) if keys else [()]
+        where = {k: entry.key_marks.get(k) or doc.key_marks.get(k) or mark for k in JOB_COLUMNS}
+        cells = {k: _cell(values.get(k), k, source, where[k]) for k in JOB_COLUMNS}
         for n, combo in enumerate(combos, start=1):
-            v = {k: "" if values.get(k) is None else str(values.get(k)) for k in JOB_COLUMNS}
+            v = dict(cells)
             swept = {}
             for k, value in zip(keys, combo):
                 swept[k] = value
                 if k.startswith("param."):
-                    extra = f"{k[6:]}={value}"
+                    extra = f"{k[6:]}={_cell(value, k, source, mark)}"
                     v["param"] = f"{v['param']},{extra}" if v["param"] else extra
                 else:
-                    v[k] = str(value)
+                    v[k] = _cell(value, k, source, mark)
             v["id"] = _check_id(f"{v['id']}-{n}" if keys else v["id"], source, mark[0])
             v["robot"] = _robot_path(base, v["robot"], source, mark[0], allow_any_path)
             jobs.append(Job(**v, swept=swept))
     return jobs
+
+
+#: the columns a YAML job may give as a mapping, as the robot file's tasks do: goal: {x: 1, y: 0.5}
+ASSIGNMENTS = ("start", "goal", "path", "param")
+
+
+def _cell(value, column, source, mark) -> str:
+    """A YAML job's value as the cell of a CSV job: empty for none, ``x=1,y=0.5`` for a mapping of
+    start, goal, path or param, the text of a number or a string; a list only under ``sweep``."""
+    if value is None:
+        return ""
+    if isinstance(value, dict):
+        if column not in ASSIGNMENTS:
+            raise SpecError(f"{column}: a mapping is only for {', '.join(ASSIGNMENTS)}", source, *mark)
+        if any(isinstance(v, (dict, list)) or v is None for v in value.values()):
+            raise SpecError(f"{column}: each coordinate maps to a number or an expression", source, *mark)
+        return ",".join(f"{k}={v}" for k, v in value.items())
+    if isinstance(value, list):
+        raise SpecError(f"{column}: a list of values goes under sweep ({column}: [...] there)", source, *mark)
+    return str(value)
 
 
 def fingerprint(job: Job) -> str:
