@@ -1,0 +1,47 @@
+"""The tutorial shows commands with what they print: each is run again on a copy of robots/ and its
+output compared line by line, numbers in scientific notation masked (their last digits follow the
+machine's round-off); a change to what the commands print must be carried into the tutorial."""
+import re
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+TUTORIAL = ROOT / "docs" / "tutorial.md"
+_NUMBER = re.compile(r"-?\d\.\d+e[-+]\d+")
+
+
+def examples():
+    """(command, expected lines) for each block of the tutorial that begins with ``$ stratplan``."""
+    out, block = [], None
+    for line in TUTORIAL.read_text().split("\n"):
+        if line.startswith("```"):
+            if block is None:
+                block = []
+                continue
+            if block and block[0].startswith("$ stratplan ") and len(block) > 1:
+                out.append((block[0][2:], block[1:]))
+            block = None
+        elif block is not None:
+            block.append(line)
+    return out
+
+
+def masked(lines):
+    return [_NUMBER.sub("<number>", line.rstrip()) for line in lines]
+
+
+def test_the_tutorial_has_examples():
+    assert len(examples()) >= 4
+
+
+@pytest.mark.parametrize("command, expected", examples(), ids=lambda v: v if isinstance(v, str) else "")
+def test_a_tutorial_command_prints_what_the_tutorial_shows(tmp_path, command, expected):
+    (tmp_path / "robots").symlink_to(ROOT / "robots")
+    args = shlex.split(command)[1:]
+    p = subprocess.run([sys.executable, "-m", "stratplan.cli.main", *args], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=300)
+    assert masked(p.stdout.rstrip("\n").split("\n")) == masked(expected), p.stdout + p.stderr
