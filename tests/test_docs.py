@@ -45,3 +45,26 @@ def test_a_tutorial_command_prints_what_the_tutorial_shows(tmp_path, command, ex
     p = subprocess.run([sys.executable, "-m", "stratplan.cli.main", *args], cwd=tmp_path, capture_output=True,
                        text=True, timeout=300)
     assert masked(p.stdout.rstrip("\n").split("\n")) == masked(expected), p.stdout + p.stderr
+
+
+def python_examples():
+    """The ``python`` blocks of the README and the tutorial, as (where, code)."""
+    out = []
+    for doc in (ROOT / "README.md", TUTORIAL):
+        block = None
+        for number, line in enumerate(doc.read_text().split("\n"), start=1):
+            if block is None and line.strip() == "```python":
+                block, start = [], number
+            elif block is not None and line.strip() == "```":
+                out.append((f"{doc.name}:{start}", "\n".join(block)))
+                block = None
+            elif block is not None:
+                block.append(line)
+    return out
+
+
+@pytest.mark.parametrize("where, code", python_examples(), ids=lambda v: v if ":" in str(v) and len(v) < 40 else "")
+def test_the_python_examples_run(tmp_path, where, code):
+    (tmp_path / "robots").symlink_to(ROOT / "robots")
+    p = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, f"{where}: {p.stderr[-2000:]}"
