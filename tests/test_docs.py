@@ -68,3 +68,34 @@ def test_the_python_examples_run(tmp_path, where, code):
     (tmp_path / "robots").symlink_to(ROOT / "robots")
     p = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, f"{where}: {p.stderr[-2000:]}"
+
+
+def robot_examples():
+    """The ``yaml`` blocks of the README and docs/ that are whole robot files (a state, and strata or
+    legs), as (where, text)."""
+    import yaml
+
+    out = []
+    for doc in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        block = None
+        for number, line in enumerate(doc.read_text().split("\n"), start=1):
+            if block is None and line.strip() == "```yaml":
+                block, start = [], number
+            elif block is not None and line.strip() == "```":
+                text = "\n".join(block)
+                data = yaml.safe_load(text)
+                if isinstance(data, dict) and "state" in data and ("strata" in data or "legs" in data):
+                    out.append((f"{doc.name}:{start}", text))
+                block = None
+            elif block is not None:
+                block.append(line)
+    return out
+
+
+@pytest.mark.parametrize("where, text", robot_examples(), ids=lambda v: v if ":" in str(v) and len(v) < 40 else "")
+def test_the_robot_files_shown_load_and_are_controllable(tmp_path, where, text):
+    from stratplan import check_controllability, load_robot
+
+    path = tmp_path / "shown.yaml"
+    path.write_text(text)
+    assert check_controllability(load_robot(path, cache=False)).controllable, where
