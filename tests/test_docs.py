@@ -14,19 +14,29 @@ TUTORIAL = ROOT / "docs" / "tutorial.md"
 _NUMBER = re.compile(r"-?\d\.\d+e[-+]\d+")
 
 
-def examples():
-    """(command, expected lines) for each block of the tutorial that begins with ``$ stratplan``."""
-    out, block = [], None
-    for line in TUTORIAL.read_text().split("\n"):
-        if line.startswith("```"):
+def fenced_blocks(doc: Path, language: str = ""):
+    """(line number, text) of each fenced block of ``doc`` opened with ```language (every fence
+    pairs with the next, whatever its language)."""
+    block = None
+    for number, line in enumerate(doc.read_text().split("\n"), start=1):
+        if line.strip().startswith("```"):
             if block is None:
-                block = []
+                block, start, opened = [], number, line.strip()[3:].strip()
                 continue
-            if block and block[0].startswith("$ stratplan ") and len(block) > 1:
-                out.append((block[0][2:], block[1:]))
+            if opened == language:
+                yield start, "\n".join(block)
             block = None
         elif block is not None:
             block.append(line)
+
+
+def examples():
+    """(command, expected lines) for each block of the tutorial that begins with ``$ stratplan``."""
+    out = []
+    for _, text in fenced_blocks(TUTORIAL):
+        lines = text.split("\n")
+        if lines[0].startswith("$ stratplan ") and len(lines) > 1:
+            out.append((lines[0][2:], lines[1:]))
     return out
 
 
@@ -49,18 +59,8 @@ def test_a_tutorial_command_prints_what_the_tutorial_shows(tmp_path, command, ex
 
 def python_examples():
     """The ``python`` blocks of the README and the tutorial, as (where, code)."""
-    out = []
-    for doc in (ROOT / "README.md", TUTORIAL):
-        block = None
-        for number, line in enumerate(doc.read_text().split("\n"), start=1):
-            if block is None and line.strip() == "```python":
-                block, start = [], number
-            elif block is not None and line.strip() == "```":
-                out.append((f"{doc.name}:{start}", "\n".join(block)))
-                block = None
-            elif block is not None:
-                block.append(line)
-    return out
+    return [(f"{doc.name}:{start}", text) for doc in (ROOT / "README.md", TUTORIAL)
+            for start, text in fenced_blocks(doc, "python")]
 
 
 @pytest.mark.parametrize("where, code", python_examples(), ids=lambda v: v if ":" in str(v) and len(v) < 40 else "")
@@ -77,18 +77,10 @@ def robot_examples():
 
     out = []
     for doc in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
-        block = None
-        for number, line in enumerate(doc.read_text().split("\n"), start=1):
-            if block is None and line.strip() == "```yaml":
-                block, start = [], number
-            elif block is not None and line.strip() == "```":
-                text = "\n".join(block)
-                data = yaml.safe_load(text)
-                if isinstance(data, dict) and "state" in data and ("strata" in data or "legs" in data):
-                    out.append((f"{doc.name}:{start}", text))
-                block = None
-            elif block is not None:
-                block.append(line)
+        for start, text in fenced_blocks(doc, "yaml"):
+            data = yaml.safe_load(text)
+            if isinstance(data, dict) and "state" in data and ("strata" in data or "legs" in data):
+                out.append((f"{doc.name}:{start}", text))
     return out
 
 
