@@ -351,3 +351,16 @@ def test_the_api_takes_numpy_numbers_and_state_vectors(tmp_path):
     assert capped.converged and capped.problem.input_limits["drive"] == 0.5 and len(plain_moves) == len(capped.moves)
     hexapod = load_robot(ROBOTS / "hexapod.yaml", {"l": "pi/8"}, cache=False)
     assert hexapod.parameters["l"] == sympy.pi / 8
+
+
+def test_a_robot_that_lacks_directions_everywhere_is_told_so():
+    """With l = 0 the hexapod never turns: the message said to choose another path, which cannot
+    help; it now says the fields lack the directions at other states too. A state that is singular
+    only there (the car steered to pi/2) keeps the advice to avoid it."""
+    flat = load_robot(ROBOTS / "hexapod.yaml", {"l": 0}, cache=False)
+    with pytest.raises(PlanningError, match="Nor at other states with the same contacts"):
+        plan(flat, "straight")
+    car = load_robot(ROBOTS / "car.yaml", cache=False)
+    with pytest.raises(PlanningError, match="Choose another path") as info:
+        plan(car, start={"phi": 1.5707963}, goal={"y": 0.5})
+    assert "Nor at other states" not in str(info.value)

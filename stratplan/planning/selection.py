@@ -3,7 +3,9 @@ the nilpotent approximation (``auto``: the smallest that spans), and the switchi
 for decoupled strata, as the paper; exact or rapid switching for coupled ones)."""
 from __future__ import annotations
 
-from ..errors import PlanningError, UsageError
+import numpy as np
+
+from ..errors import PlanningError, StratplanError, UsageError
 from ..lie.algebra import nilpotent_dimension
 from ..model.robot import Robot
 from .extended import ExtendedSystem, merged_block, stratum_block
@@ -88,6 +90,9 @@ def choose_extended_system(robot: Robot, strata, problem: PlanningProblem, switc
     hint = "Choose another path, one that avoids this state"
     if not rep.controllable:
         verdict = f"not controllable there (rank {rep.rank} of {rep.dimension}, missing: {'; '.join(rep.missing)})"
+        if _nowhere_controllable(robot, x, rep.rank):
+            hint = ("Nor at other states with the same contacts: the fields (with these parameters) do not reach "
+                    "those directions; check the robot file's fields and parameters")
     elif deepest > searched:  # a chained form of 12 states: degree 11
         verdict = f"controllable there, but only with brackets of degree {deepest}"
         hint = (f"Try --order {deepest}" if deepest <= MAX_ORDER else
@@ -97,6 +102,26 @@ def choose_extended_system(robot: Robot, strata, problem: PlanningProblem, switc
         verdict = "controllable there"
     raise PlanningError(f"{ext.rank_message(x, t, hint=False)}; no order up to {searched} spans along the path; "
                         f"check-controllability at that state: {verdict}. {hint}")
+
+
+def _nowhere_controllable(robot: Robot, x, rank: int, tries: int = 3) -> bool:
+    """Whether check-controllability finds no more rank than ``rank`` at a few other states near x
+    (the coordinates no contact expression uses moved at random, so the same contacts touch): the
+    robot, not the state, lacks the directions (the hexapod with l = 0 never turns)."""
+    from ..analysis import check_controllability
+
+    used = set().union(*(e.free_symbols for e in robot.contacts.values())) if robot.contacts else set()
+    free = [i for i, s in enumerate(robot.x) if s not in used]
+    rng = np.random.default_rng(7)
+    for _ in range(tries):
+        y = np.array(x, float)
+        y[free] += rng.uniform(-0.6, 0.6, len(free))
+        try:
+            if check_controllability(robot, at=dict(zip(robot.state, map(float, y)))).rank > rank:
+                return False
+        except StratplanError:  # a field undefined there: no verdict from this state
+            return False
+    return True
 
 
 def smallest_spanning_order(robot: Robot, strata, problem: PlanningProblem, below: int, switching: str = "blocks"):
