@@ -176,7 +176,7 @@ def check_decoupling_cmd(robot, param, as_json):
               "(an empty side is open: phi=-1.2:1.2, h1=0:).")
 @click.option("--tube", type=float, help="The largest distance from a --path (default for a path without "
               "--segments: a quarter of its extent).")
-@click.option("--max-moves", type=int, help="Stop with the best plan beyond this many moves (default 100000).")
+@click.option("--max-moves", type=int, help="The most moves the plan may have: a pass past it ends the plan with the best one kept (default 100000).")
 @click.option("--time-limit", type=float, help="Stop with the best plan after this many seconds (default 30).")
 @click.option("--profile", type=click.Choice(["constant", "smooth"]),
               help="Each move's input: constant (default), or smooth: a (1 - cos(2 pi s / T)), 0 at both ends.")

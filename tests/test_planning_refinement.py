@@ -162,6 +162,8 @@ def test_budgets_end_with_the_best_plan(tmp_path, robot, goal, option, value, re
     assert err == pytest.approx(summary["error"], abs=1e-9) and err < start_err  # some progress, and it is kept
     assert reason in summary["stopped"]["reason"] and summary["stopped"]["hint"]
     assert "spans here" not in summary["stopped"]["hint"]  # planned at the smallest order that spans
+    if option == "--max-moves":  # a cap on the plan written: the pass past it was not kept (it used to be)
+        assert 0 < summary["moves"] <= int(value)
 
 
 def test_a_stop_at_a_higher_order_than_spans_says_so(tmp_path):
@@ -224,3 +226,18 @@ def test_rank_loss_along_the_way_is_a_rejection_not_a_crash():
     robot = build_robot(parse_spec(text, "ridge.yaml"))
     result = plan(robot, start={"x": 0.3}, goal={"x": 0.3, "z": 0.5}, tol=1e-9)
     assert result.converged and result.error < 1e-9
+
+
+def test_a_plan_whose_passes_run_out_says_so():
+    """Found by the random-goal test: the trailer to this goal ends 1.7e-7 away after the 10 passes at
+    the segment's end, with exit 1 but no reason (summary.json's stopped was null). Now the reason
+    and the hint are there, and the hint works: --iterations 30 reaches tol."""
+    path = ROBOTS / "car_trailer.yaml"  # the library's, with its steering limit
+    robot = load_robot(path, cache=False)
+    goal = {"x": -0.0625, "y": -1.2421875, "theta": -0.9296875, "theta1": -0.9296875}
+    short = plan(robot, goal=goal, tol=1e-9)
+    assert not short.converged and short.error < 1e-5
+    assert "passes at the end of segment 1 of 1" in short.stop["reason"] and "--iterations" in short.stop["hint"]
+    assert any(n.startswith("stopped: after 10 passes") for n in short.notes)
+    longer = plan(robot, goal=goal, tol=1e-9, iterations=30)
+    assert longer.converged and assert_replays(longer, path, goal=goal) < 1e-9

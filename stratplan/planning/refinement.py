@@ -201,13 +201,13 @@ class Refinement:
 
     # ---- keeping ---------------------------------------------------------------------------------
     def keep(self, att: Attempt, target, segment, iteration, aimed, step_length):
+        if len(self.moves) + len(att.moves) > self.opt.max_moves:  # the budget is a cap on the plan written
+            raise _Stop(f"the next pass ({len(att.moves)} moves) would take the plan past {self.opt.max_moves} moves "
+                        f"(it has {len(self.moves)})", "raise --max-moves, or give more --segments or a lower --order")
         self.moves.extend(att.moves)
         self.x = att.final.copy()
         self.passes.append(PassRecord(segment, iteration, np.array(target, float), att.final.copy(), att.error,
                                       len(att.moves), True, "", aimed, step_length))
-        if len(self.moves) > self.opt.max_moves:
-            raise _Stop(f"the plan has more than {self.opt.max_moves} moves",
-                        "raise --max-moves, or give more --segments or a lower --order")
 
     def reject(self, att: Attempt, target, segment, iteration, step_length, reason):
         self.passes.append(PassRecord(segment, iteration, np.array(target, float), att.final.copy(), att.error,
@@ -252,7 +252,18 @@ class Refinement:
                 break
             self.keep(att, target, seg, it, False, 0.0)
             x, err = att.final, att.error
+        if err > self.opt.tol:
+            self._short(seg, err)
         return x, err <= self.opt.tol
+
+    def _short(self, seg, err):
+        """Record the first segment whose passes ran out above tol (the plan's honest end, when
+        nothing else stopped it)."""
+        if getattr(self, "shortfall", None) is None:
+            k = self.opt.iterations
+            self.shortfall = {"reason": f"after {k} pass{'es' if k != 1 else ''} at the end of segment {seg} of "
+                                        f"{self.segments} its error is {err:.3g}, above tol {self.opt.tol:g}",
+                              "hint": "raise --iterations, give more --segments, or a looser --tol"}
 
     def _adaptive_segment(self, x, seg):
         """Walk segment ``seg`` from x in steps along its arc (the trust region), then refine at its
@@ -270,6 +281,8 @@ class Refinement:
                 traversed = True
             if traversed and (err_end <= self.opt.tol or refinements >= self.opt.iterations):
                 self.radius = radius
+                if err_end > self.opt.tol:
+                    self._short(seg, err_end)
                 return x, err_end <= self.opt.tol
             f = self._fraction(base, t_a, t_b, x, radius, length)
             final = f == 1.0
