@@ -42,7 +42,7 @@ HOSTILE_EXPRESSIONS = [
     f"f'{{open(\"{SENTINEL}\", \"w\")}}'",
     "cos(x=1)",
     f"exec('open(\"{SENTINEL}\", \"w\")')",
-    f"eval('1')",
+    "eval('1')",
     "globals()",
     "x if x else y",
     "sin.__globals__",

@@ -150,7 +150,7 @@ def random_system_text(weights, m, coeffs, stratified):
         fields.append(comps)
     state = names + (["s", "h"] if stratified else [])
     pad = (["0", "0"] if stratified else [])
-    lines = [f"name: random", f"state: [{', '.join(state)}]", f"order: {max(weights)}"]
+    lines = ["name: random", f"state: [{', '.join(state)}]", f"order: {max(weights)}"]
     if stratified:
         lines += ["contacts: {A: h}", "strata:", "  - name: down", "    contacts: [A]", "    fields:"]
     else:

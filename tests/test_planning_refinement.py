@@ -1,8 +1,6 @@
 """The iteration around the method (planning.refinement): passes kept only when they help, aim
 correction, adaptive segments, limits, tubes, budgets and an honest end. Every plan is replayed by
 tests/independent_replay.py from the start the test asked for and judged against the goal it asked for."""
-import csv
-import io
 import json
 import subprocess
 import sys
