@@ -244,8 +244,8 @@ def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, to
             click.echo(f"note: {note}")
         if named_plots:  # asked for by name: say why one was not drawn
             for name in plots:
-                if not_drawn(result, name) is not None:
-                    click.echo(f"note: no {name}.png: {not_drawn(result, name)}")
+                if (why := not_drawn(result, name)) is not None:
+                    click.echo(f"note: no {name}.png: {why}")
     if result.stop is not None and quiet:
         click.echo(f"stratplan: not converged: {result.stop['reason']}; {result.stop['hint']}", err=True)
     sys.exit(0 if result.converged else 1)

@@ -13,7 +13,7 @@ import sympy
 
 from ..errors import SpecError, UsageError
 from ..lie.brackets import jacobian
-from ..spec.expressions import excerpt, number_problem, parse_expression, to_number
+from ..spec.expressions import excerpt, number_problem, parse_real, to_number
 from .cache import SymbolicCache
 from .flows import FieldFlow, flow_structure
 from ..spec import RobotSpec, load_spec
@@ -410,12 +410,9 @@ def _parameter(value, name):
     if not isinstance(value, str):
         return to_number(value, f"parameter {name!r}")
     try:
-        e = parse_expression(value, {})
+        return parse_real(value)
     except SpecError as exc:
         raise UsageError(f"parameter {name!r}: {exc.message}") from None
-    if not (e.is_number and e.is_real):
-        raise UsageError(f"parameter {name!r}: {value!r} is not a real number")
-    return e
 
 
 def build_robot(spec: RobotSpec, params: dict | None = None, cache: bool | str | Path = False) -> Robot:

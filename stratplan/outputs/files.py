@@ -16,7 +16,7 @@ import numpy as np
 
 from ..errors import UsageError
 from ..replay import move_inputs
-from .folder import check_output_folder, replace_folder
+from .folder import check_output_folder, current_umask, replace_folder
 
 __all__ = ["not_drawn", "controls_csv", "trajectory_csv", "summary", "write_outputs", "atomic_write", "default_out_dir",
            "check_output_folder"]
@@ -136,9 +136,7 @@ def atomic_write(path: Path, data: bytes):
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
-        mask = os.umask(0)
-        os.umask(mask)
-        os.fchmod(fd, 0o666 & ~mask)
+        os.fchmod(fd, 0o666 & ~current_umask())
         with os.fdopen(fd, "wb") as f:
             f.write(data)
         os.replace(tmp, path)

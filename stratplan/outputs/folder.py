@@ -19,7 +19,7 @@ from pathlib import Path
 
 from ..errors import UsageError
 
-__all__ = ["RUN_FILES", "check_output_folder", "replace_folder"]
+__all__ = ["RUN_FILES", "check_output_folder", "replace_folder", "current_umask"]
 
 #: the names a run (or a batch job) writes; a folder with anything else is not ours to replace
 RUN_FILES = frozenset({"controls.csv", "trajectory.csv", "summary.json", "path.png", "states.png", "gait.png",
@@ -53,8 +53,12 @@ def _foreign(folder: Path) -> list:
     """The names in ``folder`` that a run did not write: any other name, and a run file's name held
     by a folder (a folder named summary.json, with a user's files in it, would be removed whole)."""
     with os.scandir(folder) as entries:
-        return [e.name + ("/" if e.is_dir(follow_symlinks=False) else "") for e in entries
-                if e.name not in RUN_FILES or e.is_dir(follow_symlinks=False)]
+        return [e.name + ("/" if e.is_dir(follow_symlinks=False) else "") for e in entries if not _run_file(e)]
+
+
+def _run_file(entry) -> bool:
+    """A scandir entry that a run writes: a run file's name, not held by a folder."""
+    return entry.name in RUN_FILES and not entry.is_dir(follow_symlinks=False)
 
 
 def _remove_run(folder: Path):
@@ -63,14 +67,15 @@ def _remove_run(folder: Path):
     try:
         with os.scandir(folder) as entries:
             for e in entries:
-                if e.name in RUN_FILES and not e.is_dir(follow_symlinks=False):
+                if _run_file(e):
                     os.unlink(e.path)
         os.rmdir(folder)
     except OSError:
         pass
 
 
-def _umask() -> int:
+def current_umask() -> int:
+    """The process's umask (read by setting it, then put back)."""
     mask = os.umask(0)
     os.umask(mask)
     return mask
@@ -121,7 +126,7 @@ def replace_folder(out, files: dict) -> dict:
         staging = Path(tempfile.mkdtemp(prefix=_staging_prefix(out), dir=out.parent))
     except OSError as exc:
         raise UsageError(f"cannot create the output folder {out}: {exc.strerror}; choose another --out") from None
-    mask = _umask()
+    mask = current_umask()
     try:
         os.chmod(staging, 0o777 & ~mask)
         for name, data in files.items():

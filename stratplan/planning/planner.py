@@ -256,11 +256,14 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
     if walk.stop is not None:
         notes.add(f"stopped: {walk.stop['reason']}; {walk.stop['hint']}")
     elif not converged:  # every plan that misses says why: the passes ran out, a limit, or the lift at the goal
-        result.stop = getattr(walk, "shortfall", None) or (
-            {"reason": f"the plan leaves a limit or the tube ({walk.violation})",
-             "hint": "drop --fixed-segments to let the planner subdivide"} if walk.violation is not None else
-            {"reason": f"the error at the goal, {final_error:.3g}, is above tol {problem.tol:g}",
-             "hint": "give more --segments or a looser --tol"})
+        if walk.shortfall is not None:
+            result.stop = walk.shortfall
+        elif walk.violation is not None:
+            result.stop = {"reason": f"the plan leaves a limit or the tube ({walk.violation})",
+                           "hint": "drop --fixed-segments to let the planner subdivide"}
+        else:
+            result.stop = {"reason": f"the error at the goal, {final_error:.3g}, is above tol {problem.tol:g}",
+                           "hint": "give more --segments or a looser --tol"}
         notes.add(f"stopped: {result.stop['reason']}; {result.stop['hint']}")
     result.polish = None
     if optimize == "effort":

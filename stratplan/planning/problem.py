@@ -9,7 +9,7 @@ import numpy as np
 import sympy
 
 from ..errors import SpecError, UsageError
-from ..spec.expressions import parse_expression
+from ..spec.expressions import parse_expression, parse_real
 from ..model.robot import Robot
 from .paths import ExpressionPath, StraightPath
 from .refinement import DEFAULT_MAX_MOVES, DEFAULT_TIME_LIMIT
@@ -90,12 +90,9 @@ def parse_numbers(text: str, what: str) -> dict:
     out = {}
     for k, v in parse_assignments(text, what).items():
         try:
-            e = parse_expression(v, {})
+            out[k] = parse_real(v)
         except SpecError as exc:
             raise UsageError(f"{what} {k}: {exc.message}") from None
-        if not e.is_number or not e.is_real:
-            raise UsageError(f"{what} {k}: {v!r} is not a real number")
-        out[k] = e
     return out
 
 

@@ -117,6 +117,7 @@ class Refinement:
         self.correction = None  # (aim - target, step length) of the last corrected pass
         self.rejected_step = np.inf  # the length of the last step thrown away
         self.stop = None
+        self.shortfall = None  # the first segment whose passes ran out above tol: reason and hint
         self.violation = None  # with fixed segments: the first limit or tube a kept pass left
         self.length = max(arc_length(path, samples=257), 1e-12)
         self.floor = max(MIN_STEP * self.length, 1e-9)
@@ -259,7 +260,7 @@ class Refinement:
     def _short(self, seg, err):
         """Record the first segment whose passes ran out above tol (the plan's honest end, when
         nothing else stopped it)."""
-        if getattr(self, "shortfall", None) is None:
+        if self.shortfall is None:
             k = self.opt.iterations
             self.shortfall = {"reason": f"after {k} pass{'es' if k != 1 else ''} at the end of segment {seg} of "
                                         f"{self.segments} its error is {err:.3g}, above tol {self.opt.tol:g}",

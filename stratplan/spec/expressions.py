@@ -19,7 +19,7 @@ import sympy
 
 from ..errors import SpecError
 
-__all__ = ["FUNCTIONS", "CONSTANTS", "parse_expression", "validate_name", "to_number", "number_problem",
+__all__ = ["FUNCTIONS", "CONSTANTS", "parse_expression", "parse_real", "validate_name", "to_number", "number_problem",
            "excerpt", "MAX_EXPRESSION_LENGTH"]
 
 FUNCTIONS = {
@@ -218,3 +218,12 @@ def parse_expression(value, symbols: dict) -> sympy.Expr:
     if result.has(sympy.I):
         raise SpecError(f"expression {excerpt(text)!r} is not real (it takes a root or a power of a negative number)")
     return result
+
+
+def parse_real(value) -> sympy.Expr:
+    """An exact real number from a number or an expression without names ("pi/8"), for --param,
+    --at and parameter overrides; SpecError (without location) otherwise."""
+    e = parse_expression(value, {})
+    if not (e.is_number and e.is_real):
+        raise SpecError(f"{value!r} is not a real number")
+    return e
