@@ -110,3 +110,17 @@ def test_the_convergence_pass_axis_has_whole_passes_only(passes, segments):
     if passes <= 12:
         assert ticks == list(range(1, passes + 1))
     assert ax.get_title().endswith(f"({segments} segment{'s' if segments > 1 else ''})")
+
+
+@pytest.mark.parametrize("name,task", [("hexapod", "straight"), ("biped", "step_aside")])
+def test_each_png_is_the_picture_savefig_draws_with_the_tight_layout_engine_kept(name, task, monkeypatch):
+    """plots._lay_out drops the layout engine that tight_layout leaves (savefig would walk the
+    figure once more): the bytes must be those of the plain tight_layout."""
+    from stratplan.outputs import plots
+
+    robot = load_robot(ROBOTS / f"{name}.yaml")
+    result = plan(robot, task)
+    drawings = ("path_png", "states_png", "gait_png", "convergence_png")
+    fast = {d: getattr(plots, d)(result) for d in drawings}
+    monkeypatch.setattr(plots, "_lay_out", lambda fig: fig.tight_layout())
+    assert all(fast[d] == getattr(plots, d)(result) for d in drawings)

@@ -17,6 +17,14 @@ _PNG_META = {"Software": None}
 GIF_DPI, GIF_FPS = 80, 12
 
 
+def _lay_out(fig) -> None:
+    """``fig.tight_layout()`` once, then no layout engine at all: tight_layout leaves a placeholder
+    engine behind, and with any engine set savefig first walks the whole figure once more (a draw
+    without rendering, ticks and texts measured again: 15 % of a plot's time). The pixels are the same."""
+    fig.tight_layout()
+    fig.set_layout_engine(None)
+
+
 def _png(fig) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, metadata=_PNG_META)
@@ -52,7 +60,7 @@ def path_png(result) -> bytes:
     ax.grid(alpha=0.3)
     ax.set_title(f"{result.robot.name} / {result.problem.task}: final error {result.error:.2e}")
     ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
+    _lay_out(fig)
     return _png(fig)
 
 
@@ -83,7 +91,7 @@ def states_png(result) -> bytes:
     if handles:
         axes[0].legend(handles, labels, title="stratum", loc="upper right", fontsize=7, ncol=len(labels))
     axes[0].set_title(f"{result.robot.name} / {result.problem.task}: states by stratum")
-    fig.tight_layout()
+    _lay_out(fig)
     return _png(fig)
 
 
@@ -119,7 +127,7 @@ def gait_png(result) -> bytes:
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.28), ncol=min(6, max(1, len(names))), fontsize=7,
               frameon=False, title="strata")
     ax.set_title(f"{robot.name} / {result.problem.task}: gait")
-    fig.tight_layout()
+    _lay_out(fig)
     return _png(fig)
 
 
@@ -173,7 +181,7 @@ def convergence_figure(result):
     ax.grid(alpha=0.3)
     ax.set_title(f"{result.robot.name} / {result.problem.task}: convergence ({len(segments)} segment{'s' if len(segments) != 1 else ''})")
     ax.legend(fontsize=7, loc="upper right")
-    fig.tight_layout()
+    _lay_out(fig)
     return fig
 
 
@@ -340,5 +348,5 @@ def batch_summary_png(rows, jobs) -> bytes:
     a2.set_ylabel("moves")
     a2.set_xticks(range(len(ids)))
     a2.set_xticklabels(ids, rotation=60, ha="right", fontsize=7)
-    fig.tight_layout()
+    _lay_out(fig)
     return _png(fig)
