@@ -112,15 +112,25 @@ def test_the_convergence_pass_axis_has_whole_passes_only(passes, segments):
     assert ax.get_title().endswith(f"({segments} segment{'s' if segments > 1 else ''})")
 
 
-@pytest.mark.parametrize("name,task", [("hexapod", "straight"), ("biped", "step_aside")])
-def test_each_png_is_the_picture_savefig_draws_with_the_tight_layout_engine_kept(name, task, monkeypatch):
-    """plots._lay_out drops the layout engine that tight_layout leaves (savefig would walk the
-    figure once more): the bytes must be those of the plain tight_layout."""
+@pytest.mark.parametrize("name,task", [("hexapod", "straight"), ("biped", "step_aside"), ("octopod", None)])
+def test_each_png_is_the_picture_of_the_plain_matplotlib_calls(name, task, monkeypatch):
+    """Two shortcuts must not change a pixel: plots._lay_out drops the layout engine that
+    tight_layout leaves (savefig would walk the figure once more), and states.png draws the strata's
+    time bands of an axes as one collection (plots._time_bands) instead of an axvspan per span."""
+    from matplotlib.collections import PatchCollection
+
     from stratplan.outputs import plots
 
     robot = load_robot(ROBOTS / f"{name}.yaml")
-    result = plan(robot, task)
+    result = plan(robot, task or next(iter(robot.tasks)))
     drawings = ("path_png", "states_png", "gait_png", "convergence_png")
     fast = {d: getattr(plots, d)(result) for d in drawings}
+
+    def axvspans(ax, spans, colours):
+        for a, b, stratum in spans:
+            ax.axvspan(a, b, color=colours[stratum], lw=0)
+        return PatchCollection([])
+
     monkeypatch.setattr(plots, "_lay_out", lambda fig: fig.tight_layout())
+    monkeypatch.setattr(plots, "_time_bands", axvspans)
     assert all(fast[d] == getattr(plots, d)(result) for d in drawings)

@@ -80,8 +80,9 @@ def states_png(result) -> bytes:
             spans.append([t, t + mv.duration, mv.stratum])
         t += mv.duration
     for k, ax in enumerate(axes):
-        for a, b, name in spans:
-            ax.axvspan(a, b, color=colours[name], lw=0)
+        if spans:
+            ax.add_collection(_time_bands(ax, spans, colours), autolim=False)
+            ax.update_datalim([(spans[0][0], 0.0), (spans[-1][1], 0.0)], updatey=False)
         ax.plot(result.times, result.states[:, k], color="C0", lw=1.1)
         ax.set_ylabel(state[k])
         ax.grid(alpha=0.3)
@@ -93,6 +94,24 @@ def states_png(result) -> bytes:
     axes[0].set_title(f"{result.robot.name} / {result.problem.task}: states by stratum")
     _lay_out(fig)
     return _png(fig)
+
+
+def _time_bands(ax, spans, colours):
+    """The strata's time bands of one axes, full height, as one collection: the pixels of an
+    ``axvspan`` per span (the same rectangles, in the same order, with the same interpolated edges)
+    at a fifth of the cost."""
+    from matplotlib.axis import GRIDLINE_INTERPOLATION_STEPS
+    from matplotlib.collections import PatchCollection
+    from matplotlib.patches import Rectangle
+
+    rects = []
+    for a, b, _ in spans:
+        rect = Rectangle((a, 0), b - a, 1)
+        rect.get_path()._interpolation_steps = GRIDLINE_INTERPOLATION_STEPS
+        rects.append(rect)
+    faces = [colours[name] for _, _, name in spans]
+    return PatchCollection(rects, facecolors=faces, edgecolors=faces, linewidths=0,
+                           transform=ax.get_xaxis_transform(which="grid"))
 
 
 def _move_spans(result):
