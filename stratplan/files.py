@@ -13,6 +13,8 @@ only needs a memo starts fast).
 from __future__ import annotations
 
 import hashlib
+import json
+import math
 import os
 import re
 import stat
@@ -24,10 +26,26 @@ from pathlib import Path
 from .errors import SpecError
 
 __all__ = ["read_text_file", "read_file_bytes", "read_capped", "MAX_FILE_BYTES", "cache_directory", "code_digest", "package_version",
-           "is_private", "folder_problem", "read_private", "write_private", "cache_file", "prune"]
+           "is_private", "folder_problem", "read_private", "write_private", "cache_file", "prune", "json_text"]
 
 #: the largest file read (robot and jobs files are a few kB)
 MAX_FILE_BYTES = 5_000_000
+
+
+def json_text(value, indent: int | None = 2) -> str:
+    """Strict JSON text of ``value`` (summary.json, job.json): a number that is not finite (an
+    overflowed effort, the error of a pass that diverged) is written as null, never as the
+    ``Infinity`` or ``NaN`` that Python's json writes by default and other JSON readers refuse."""
+    def finite(v):
+        if isinstance(v, float):
+            return v if math.isfinite(v) else None
+        if isinstance(v, dict):
+            return {k: finite(x) for k, x in v.items()}
+        if isinstance(v, (list, tuple)):
+            return [finite(x) for x in v]
+        return v
+
+    return json.dumps(finite(value), indent=indent, allow_nan=False)
 
 
 def read_capped(fd: int, max_bytes: int) -> bytes | None:

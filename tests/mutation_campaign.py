@@ -93,7 +93,7 @@ MUTANTS = [
     ("problem: unnamed goal coordinates zeroed", "stratplan/planning/problem.py", "        x1 = x0.copy()\n        for k, e in goal_v.items():",
      "        x1 = np.zeros(robot.n)\n        for k, e in goal_v.items():"),
     ("problem: aims halfway to the goal", "stratplan/planning/problem.py",
-     'x1[robot.state.index(k)] = _numeric(e, f"goal {k}")', 'x1[robot.state.index(k)] = 0.5 * _numeric(e, f"goal {k}")'),
+     'x1[robot.state.index(k)] = _numeric(e, origin(k, goal, "goal"))', 'x1[robot.state.index(k)] = 0.5 * _numeric(e, origin(k, goal, "goal"))'),
     ("replay: keeps the state before the move", "stratplan/replay.py", "x = xs[-1].copy()", "x = xs[0].copy()"),
     ("replay: moves a little short", "stratplan/replay.py", "xs = flow.flow(x, u, dur, ts) if flow is not None else None",
      "xs = flow.flow(x, u * (1 - 1e-9), dur, ts) if flow is not None else None"),

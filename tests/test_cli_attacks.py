@@ -94,6 +94,41 @@ def test_hostile_command_line_values(tmp_path, capsys, args, needle):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.parametrize("where, args, needle", [
+    ("goal", ["--goal", "y=1e200"], "--goal y = 1e+200 is larger than 1e+10"),
+    ("start", ["--start", "x=-2e10", "--goal", "y=1"], "--start x = -2e+10"),
+    ("task", ["--task", "far"], "task 'far': goal x = 1e+200"),
+])
+def test_coordinates_beyond_what_float64_plans_are_refused(tmp_path, capsys, where, args, needle):
+    """A goal y = 1e200 planned: it said converged with numpy's overflow warnings (squares of the
+    state overflow), and wrote Infinity into summary.json. Starts and goals are now at most 1e10 in
+    size, as a path is; the file's own task is named."""
+    path = robot(tmp_path, UNICYCLE.replace("tasks:", "tasks:\n  far: {goal: {x: 1e200}}", 1))
+    code, _, err = cli(capsys, "plan", path, *args, "--out", tmp_path / "o")
+    one_line_error(code, err, "robot.yaml", needle, "larger units")
+    assert not (tmp_path / "o").exists()
+    # at 1e10 float64 steps by 2e-6: the default tol 1e-6 was "met" by the planner's replay and missed
+    # (3.8e-6) by the independent one; such a tol is refused, and a tol float64 resolves there is met
+    code, _, err = cli(capsys, "plan", path, "--goal", "x=1e10", "--out", tmp_path / "o")
+    one_line_error(code, err, "the default tol 1e-06 is finer than float64 resolves", "at least 2.2e-05")
+    code, _, err = cli(capsys, "plan", path, "--goal", "x=1e10", "--tol", "1e-4", "--out", tmp_path / "o", "--no-plots")
+    assert code == 0 and not err, err
+    _, error, summary = replayed_error(tmp_path / "o", path, goal={"x": 1e10})
+    assert summary["converged"] and error <= summary["tol"], error
+
+
+def test_summary_json_is_strict_json_when_a_number_is_not_finite(tmp_path):
+    """Python's json writes inf as Infinity, which JSON readers refuse (JavaScript, jq, most tools):
+    every number that is not finite is written as null."""
+    from stratplan.files import json_text
+
+    text = json_text({"effort": float("inf"), "passes": [{"error": float("nan")}, {"error": 1.5}],
+                      "limits": {"x": (float("-inf"), 2.0)}, "moves": 3, "ok": True})
+    strict = json.loads(text, parse_constant=lambda name: pytest.fail(f"{name} in {text}"))
+    assert strict == {"effort": None, "passes": [{"error": None}, {"error": 1.5}], "limits": {"x": [None, 2.0]},
+                      "moves": 3, "ok": True}
+
+
 def test_a_rate_that_would_fill_the_disk_is_refused(tmp_path, capsys):
     """--rate 100000 on the hexapod's 88 s wrote 390 MB of inputs.csv with 1.2 GB of memory (a long
     plan would have filled the disk): the samples are capped, the rate to give is named, and nothing

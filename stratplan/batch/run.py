@@ -12,7 +12,7 @@ import traceback
 from pathlib import Path
 
 from ..errors import StratplanError, UsageError
-from ..files import read_text_file
+from ..files import json_text, read_text_file
 from .jobs import BATCH_FILES, JOB_COLUMNS, Job, fingerprint, float_cell, int_cell
 
 __all__ = ["run_batch", "run_job", "saved_row", "is_up_to_date", "LocalExecutor", "DaskExecutor", "terminal_progress",
@@ -116,7 +116,7 @@ def run_job(job: Job, out_dir: str, plots=True) -> dict:
         row["seconds"] = f"{time.perf_counter() - t0:.3f}"
         record = {"job": job.values(), "swept": job.swept, "fingerprint": fingerprint(job), "row": row,
                   "plots": list(plot_names(plots))}
-        write_outputs(result, out, plots=plots, extra={"job.json": (json.dumps(record, indent=2) + "\n").encode()})
+        write_outputs(result, out, plots=plots, extra={"job.json": (json_text(record) + "\n").encode()})
     except StratplanError as exc:  # also after planning: outputs that could not be written fail the job
         row["status"] = "failed"
         row["message"] = _short(_as_column(str(exc)))

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import os
 import tempfile
 from pathlib import Path
@@ -15,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import UsageError
+from ..files import json_text
 from ..replay import move_inputs
 from .folder import check_output_folder, current_umask, replace_folder
 
@@ -77,6 +77,8 @@ def _state_dict(robot, x):
 
 
 def summary(result) -> dict:
+    """What summary.json holds (written by :func:`stratplan.files.json_text`: a number that is not
+    finite, such as an open side of a limit, is null)."""
     robot, problem = result.robot, result.problem
     polish = getattr(result, "polish", None)
     return {
@@ -109,25 +111,17 @@ def summary(result) -> dict:
         "notes": result.notes,
         "extended_fields": result.extended_fields,
         "fixed_segments": problem.fixed,
-        "limits": {k: [_bound(lo), _bound(hi)] for k, (lo, hi) in problem.limits.items()},
+        "limits": {k: [float(lo), float(hi)] for k, (lo, hi) in problem.limits.items()},
         "tube": result.tube,
         "max_path_deviation": result.max_path_deviation(),
         "stopped": result.stop,
         "passes": [{"segment": p.segment, "iteration": p.iteration, "error": p.error, "moves": p.moves,
                     "aimed": p.aimed} for p in result.passes],
-        "rejected_passes": [{"segment": p.segment, "iteration": p.iteration, "error": _finite(p.error),
+        "rejected_passes": [{"segment": p.segment, "iteration": p.iteration, "error": p.error,
                              "reason": p.reason} for p in result.rejected],
         "trial_passes": result.trials,
         "seconds": {k: round(v, 6) for k, v in result.seconds.items()},
     }
-
-
-def _bound(v):
-    return None if not np.isfinite(v) else float(v)
-
-
-def _finite(v):
-    return float(v) if np.isfinite(v) else None
 
 
 def atomic_write(path: Path, data: bytes):
@@ -208,7 +202,7 @@ def write_outputs(result, out_dir=None, plots=True, animate: bool = False, extra
         from .plots import animation_gif
 
         files["animation.gif"] = animation_gif(result, drawing_functions(result.robot))
-    files["summary.json"] = (json.dumps(summary(result), indent=2) + "\n").encode()
+    files["summary.json"] = (json_text(summary(result)) + "\n").encode()
     files.update(extra or {})
     return replace_folder(out, files)
 

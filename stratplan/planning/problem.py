@@ -20,6 +20,12 @@ __all__ = ["PlanningProblem", "resolve_problem", "parse_assignments", "parse_num
 DEFAULTS = {"segments": 1, "tol": 1e-6, "iterations": 10}
 #: a path (or its velocity) larger than this somewhere is taken to pass a pole (tan(2*pi*t) at t = 1/4)
 MAX_PATH_VALUE = 1e10
+#: the largest coordinate of a start or goal: float64 resolves steps of 2e-6 there, and beyond it the
+#: planner's squares overflow (a goal x = 1e200 "converged" with numpy's overflow warnings)
+MAX_COORDINATE = 1e10
+#: the finest tol, relative to the largest coordinate of the problem: ten float64 round-offs (a
+#: goal x = 1e10 at tol 1e-6 "converged" in the planner's replay and missed in an independent one)
+RESOLUTION = 10 * float(np.finfo(float).eps)
 #: the most segments a plan may ask for
 MAX_SEGMENTS = 100_000
 #: the highest order a plan may ask for (--order, a task's or the file's order)
@@ -135,6 +141,9 @@ def _numeric(expr, what):
         raise UsageError(f"{what} is not a number: {expr}") from None
     if not np.isfinite(v):
         raise UsageError(f"{what} is not finite")
+    if abs(v) > MAX_COORDINATE:
+        raise UsageError(f"{what} = {v:g} is larger than {MAX_COORDINATE:g} in size; give the robot's "
+                         "coordinates in larger units")
     return v
 
 
@@ -168,8 +177,11 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
         raise UsageError("nothing to plan: give --task, --goal or --path")
 
     x0 = np.zeros(robot.n)
+    def origin(k, given, what):  # where a value came from, for its error message
+        return f"--{what} {k}" if k in (given or {}) else f"task {task!r}: {what} {k}"
+
     for k, e in start_v.items():
-        x0[robot.state.index(k)] = _numeric(e, f"start {k}")
+        x0[robot.state.index(k)] = _numeric(e, origin(k, start, "start"))
     tsym = sympy.Symbol(PATH_VARIABLE, real=True)
     if path_v:
         exprs = []
@@ -198,7 +210,7 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
     else:
         x1 = x0.copy()
         for k, e in goal_v.items():
-            x1[robot.state.index(k)] = _numeric(e, f"goal {k}")
+            x1[robot.state.index(k)] = _numeric(e, origin(k, goal, "goal"))
         gamma = StraightPath(x0, x1)
         path_text = {}
 
@@ -221,7 +233,14 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
                     integer(1, MAX_SEGMENTS))
     order = pick(order, spec_task.order if spec_task else None, None, "order",
                  lambda v: v == "auto" or integer(1, MAX_ORDER)(v))
+    tol_given = tol is not None or (spec_task is not None and spec_task.tol is not None)
     tol = pick(tol, spec_task.tol if spec_task else None, DEFAULTS["tol"], "tol", lambda v: positive(v) and v < 1e3)
+    scale = max(1.0, float(np.abs(x0).max(initial=0.0)), float(np.abs(x1).max(initial=0.0)),
+                float(np.abs(samples[:101]).max()) if path_v else 0.0)
+    if tol < RESOLUTION * scale:
+        what = f"--tol {tol:g}" if tol_given else f"the default tol {tol:g}"
+        raise UsageError(f"{what} is finer than float64 resolves at coordinates of {scale:.3g} (a tol of at "
+                         f"least {RESOLUTION * scale:.2g}); give a larger --tol, or the coordinates in larger units")
     iterations = pick(iterations, spec_task.iterations if spec_task else None, DEFAULTS["iterations"],
                       "iterations", integer(1, 1000))
     fixed = bool(pick(fixed_segments, spec_task.fixed_segments if spec_task else None, False, "fixed-segments",
