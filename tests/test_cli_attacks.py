@@ -117,6 +117,29 @@ def test_coordinates_beyond_what_float64_plans_are_refused(tmp_path, capsys, whe
     assert summary["converged"] and error <= summary["tol"], error
 
 
+@pytest.mark.parametrize("path, needle", [
+    ("x=t,y=t**0.5", "not defined (its velocity) (infinite, or a pole) near t=0;"),  # was "for some t in [0, 1]"
+    ("x=t,y=1/(t-0.5)", "near t=0.5"),
+    ("x=t,y=log(t)", "path y at t=0 is undefined or not real"),  # was "is not a number: zoo" (sympy's word)
+])
+def test_a_path_undefined_somewhere_names_where(tmp_path, capsys, path, needle):
+    code, _, err = cli(capsys, "plan", ROBOTS / "unicycle.yaml", "--path", path, "--out", tmp_path / "o")
+    one_line_error(code, err, needle)
+    assert "zoo" not in err
+
+
+def test_out_of_range_api_values_say_what_to_give():
+    """segments=2.0 from a notebook was "out of range", not what range."""
+    import stratplan
+
+    robot = stratplan.load_robot(ROBOTS / "unicycle.yaml")
+    for kw, needle in [({"segments": 2.0}, "give an integer from 1 to 100000"), ({"tol": "1e-3"}, "give a number above 0"),
+                       ({"order": 9}, "an integer from 1 to 8, or auto"), ({"iterations": 0}, "from 1 to 1000"),
+                       ({"time_limit": 0}, "seconds above 0"), ({"max_moves": 0.5}, "an integer from 1 to 1e8")]:
+        with pytest.raises(stratplan.UsageError, match=needle):
+            stratplan.plan(robot, goal={"y": 1}, **kw)
+
+
 def test_summary_json_is_strict_json_when_a_number_is_not_finite(tmp_path):
     """Python's json writes inf as Infinity, which JSON readers refuse (JavaScript, jq, most tools):
     every number that is not finite is written as null."""

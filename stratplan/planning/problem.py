@@ -126,6 +126,15 @@ def _values(robot: Robot, values: dict, what: str, allow_t: bool = False) -> dic
     return out
 
 
+def _path_sample(f, t, n):
+    """f(t) (the path or its velocity), or NaNs where it is undefined (t**0.5's velocity at 0)."""
+    with np.errstate(all="raise"):
+        try:
+            return np.asarray(f(t), float).reshape(n)
+        except (FloatingPointError, ZeroDivisionError, ValueError, OverflowError):
+            return np.full(n, np.nan)
+
+
 def _plain(v):
     """A number of the API as the Python int or float it equals (numpy's int64 and float32 are
     taken, and written to summary.json as plain numbers); anything else unchanged."""
@@ -138,6 +147,9 @@ def _numeric(expr, what):
     try:
         v = float(expr)
     except (TypeError, ValueError):
+        if getattr(expr, "is_number", False):  # sympy's zoo, nan or a complex number
+            raise UsageError(f"{what} is undefined or not real (a pole, log(0), sqrt of a negative "
+                             "number); check its expression") from None
         raise UsageError(f"{what} is not a number: {expr}") from None
     if not np.isfinite(v):
         raise UsageError(f"{what} is not finite")
@@ -193,18 +205,13 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
             else:
                 exprs.append(sympy.Float(x0[i]))
         gamma = ExpressionPath(exprs, tsym)
-        with np.errstate(all="raise"):
-            try:
-                samples = np.array([gamma.point(t) for t in np.linspace(0, 1, 101)] +
-                                   [gamma.velocity(t) for t in np.linspace(0, 1, 101)])
-            except (FloatingPointError, ZeroDivisionError, ValueError):
-                samples = np.full((1, robot.n), np.nan)
+        samples = np.array([_path_sample(gamma.point, t, robot.n) for t in np.linspace(0, 1, 101)] +
+                           [_path_sample(gamma.velocity, t, robot.n) for t in np.linspace(0, 1, 101)])
         if not np.all(np.isfinite(samples)) or np.abs(samples).max() > MAX_PATH_VALUE:
-            where = "for some t in [0, 1]"
-            if len(samples) > 1:
-                k = int(np.argmax(~np.isfinite(samples).all(axis=1) | (np.abs(samples) > MAX_PATH_VALUE).any(axis=1)))
-                where = f"near t={np.linspace(0, 1, 101)[k % 101]:.3g}"
-            raise UsageError(f"the path is not defined (infinite, or a pole) {where}; check its expressions")
+            k = int(np.argmax(~np.isfinite(samples).all(axis=1) | (np.abs(samples) > MAX_PATH_VALUE).any(axis=1)))
+            what = "" if k < 101 else " (its velocity)"
+            raise UsageError(f"the path is not defined{what} (infinite, or a pole) near t={np.linspace(0, 1, 101)[k % 101]:.3g}; "
+                             "check its expressions")
         x1 = gamma.point(1.0)
         path_text = {k: str(v) for k, v in path_v.items()}
     else:
@@ -230,11 +237,12 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
 
     segments_given = segments is not None or (spec_task is not None and spec_task.segments is not None)
     segments = pick(segments, spec_task.segments if spec_task else None, DEFAULTS["segments"], "segments",
-                    integer(1, MAX_SEGMENTS))
+                    integer(1, MAX_SEGMENTS), f"an integer from 1 to {MAX_SEGMENTS}")
     order = pick(order, spec_task.order if spec_task else None, None, "order",
-                 lambda v: v == "auto" or integer(1, MAX_ORDER)(v))
+                 lambda v: v == "auto" or integer(1, MAX_ORDER)(v), f"an integer from 1 to {MAX_ORDER}, or auto")
     tol_given = tol is not None or (spec_task is not None and spec_task.tol is not None)
-    tol = pick(tol, spec_task.tol if spec_task else None, DEFAULTS["tol"], "tol", lambda v: positive(v) and v < 1e3)
+    tol = pick(tol, spec_task.tol if spec_task else None, DEFAULTS["tol"], "tol", lambda v: positive(v) and v < 1e3,
+               "a number above 0 and below 1000")
     scale = max(1.0, float(np.abs(x0).max(initial=0.0)), float(np.abs(x1).max(initial=0.0)),
                 float(np.abs(samples[:101]).max()) if path_v else 0.0)
     if tol < RESOLUTION * scale:
@@ -242,12 +250,13 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
         raise UsageError(f"{what} is finer than float64 resolves at coordinates of {scale:.3g} (a tol of at "
                          f"least {RESOLUTION * scale:.2g}); give a larger --tol, or the coordinates in larger units")
     iterations = pick(iterations, spec_task.iterations if spec_task else None, DEFAULTS["iterations"],
-                      "iterations", integer(1, 1000))
+                      "iterations", integer(1, 1000), "an integer from 1 to 1000")
     fixed = bool(pick(fixed_segments, spec_task.fixed_segments if spec_task else None, False, "fixed-segments",
                       lambda v: isinstance(v, bool)))
-    tube = pick(tube, spec_task.tube if spec_task else None, None, "tube", positive)
-    max_moves = pick(max_moves, None, DEFAULT_MAX_MOVES, "max-moves", integer(1, 10**8))
-    time_limit = pick(time_limit, None, DEFAULT_TIME_LIMIT, "time-limit", lambda v: positive(v) and v <= 86400)
+    tube = pick(tube, spec_task.tube if spec_task else None, None, "tube", positive, "a positive number")
+    max_moves = pick(max_moves, None, DEFAULT_MAX_MOVES, "max-moves", integer(1, 10**8), "an integer from 1 to 1e8")
+    time_limit = pick(time_limit, None, DEFAULT_TIME_LIMIT, "time-limit", lambda v: positive(v) and v <= 86400,
+                      "seconds above 0, at most 86400")
     profile = pick(profile, spec_task.profile if spec_task else None, "constant", "profile",
                    lambda v: v in ("constant", "smooth"))
     move_duration = pick(move_duration, robot.spec.move_duration, 1.0, "move-duration",
