@@ -352,6 +352,27 @@ def test_a_folder_under_a_run_files_name_is_never_removed(tmp_path, capsys):
     assert sorted(q.name for q in run.iterdir()) == ["arrived-meanwhile.txt"]
 
 
+def test_an_output_folder_that_is_a_link_is_refused_and_its_target_untouched(tmp_path, capsys):
+    """--out naming a symbolic link to a folder: a run replaces its folder whole, so it would replace
+    the link; it is refused, saying it is a link (it said 'is not a folder'), and the folder it
+    points to keeps its files. A run file that is a link is replaced, its target untouched."""
+    target = tmp_path / "theirs"
+    target.mkdir()
+    (target / "notes.txt").write_text("keep")
+    (tmp_path / "link").symlink_to(target)
+    code, _, err = cli(capsys, "plan", ROBOTS / "car.yaml", "--goal", "y=1", "--out", tmp_path / "link", "--no-plots")
+    one_line_error(code, err, "is a symbolic link (to ", "give the folder itself")
+    assert sorted(p.name for p in target.iterdir()) == ["notes.txt"] and (tmp_path / "link").is_symlink()
+    run = tmp_path / "run"
+    assert cli(capsys, "plan", ROBOTS / "car.yaml", "--goal", "y=1", "--out", run, "--no-plots")[0] == 0
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    (run / "controls.csv").unlink()
+    (run / "controls.csv").symlink_to(victim)
+    assert cli(capsys, "plan", ROBOTS / "car.yaml", "--goal", "y=1", "--out", run, "--no-plots")[0] == 0
+    assert victim.read_text() == "precious" and not (run / "controls.csv").is_symlink()
+
+
 def test_a_rerun_without_plots_leaves_no_old_plots_and_the_umask_applies(tmp_path, capsys):
     out = tmp_path / "o"
     old = os.umask(0o022)

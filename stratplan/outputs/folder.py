@@ -36,7 +36,10 @@ def check_output_folder(out) -> Path:
     files stratplan did not write."""
     out = Path(out)
     if out.exists() or out.is_symlink():
-        if out.is_symlink() or not out.is_dir():
+        if out.is_symlink():  # a run replaces the folder whole: it would replace the link, not fill its target
+            raise UsageError(f"the output folder {out} is a symbolic link (to {os.readlink(out)}); give the "
+                             "folder itself, or another --out")
+        if not out.is_dir():
             raise UsageError(f"the output folder {out} is not a folder; choose another --out")
         try:
             foreign = sorted(_foreign(out))
