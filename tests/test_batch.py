@@ -268,3 +268,30 @@ def test_yaml_jobs_take_goals_as_mappings_like_the_robot_files_tasks(tmp_path):
         f.write_text("robot: robots/unicycle.yaml\njobs:\n  - id: a\n    goal: {x: 0.2}\n" + bad)
         with pytest.raises(SpecError, match=needle):
             read_jobs(f)
+
+
+def test_a_robot_file_edited_while_its_job_runs_is_not_recorded_as_up_to_date(tmp_path, monkeypatch):
+    """The fingerprint was taken after the plan: a job in flight while its robot file was edited was
+    recorded as up to date with the edited file, and a rerun skipped its stale plan. Now the job
+    fails saying so, and the rerun plans it from the edited file."""
+    from stratplan.planning import planner
+
+    robot = tmp_path / "u.yaml"
+    robot.write_text((ROOT / "robots" / "unicycle.yaml").read_text())
+    (tmp_path / "jobs.csv").write_text("id,robot,goal\na,u.yaml,y=0.5\n")
+    real_plan = planner.plan
+
+    def plan_while_editing(model, *args, **kw):
+        result = real_plan(model, *args, **kw)
+        robot.write_text(robot.read_text().replace("turn: [0, 0, 1]", "turn: [0, 0, 2]"))
+        return result
+
+    monkeypatch.setattr(planner, "plan", plan_while_editing)
+    run_batch(read_jobs(tmp_path / "jobs.csv"), tmp_path / "b", plots=False)
+    row = results(tmp_path / "b")["a"]
+    assert row["status"] == "failed" and "changed while the job ran" in row["message"], row
+    monkeypatch.setattr(planner, "plan", real_plan)
+    report = run_batch(read_jobs(tmp_path / "jobs.csv"), tmp_path / "b", plots=False)
+    assert report["skipped"] == [] and results(tmp_path / "b")["a"]["status"] == "ok"
+    _, error, _ = replayed_error(tmp_path / "b" / "a", robot, goal={"y": 0.5})
+    assert error < 1e-6

@@ -98,6 +98,7 @@ def run_job(job: Job, out_dir: str, plots=True) -> dict:
            "message": ""}
     try:
         params = parse_numbers(job.param, "param")
+        planned = fingerprint(job)  # of the robot file as this job plans it
         robot = _robot(job.robot, params)
         segments = int_cell(job.segments, "segments")
         order = job.order or None
@@ -114,7 +115,9 @@ def run_job(job: Job, out_dir: str, plots=True) -> dict:
             why = f": {result.stop['reason']}" if result.stop else ""
             row["message"] = f"error {result.error:.3g} above tol {result.problem.tol:g}{why}"
         row["seconds"] = f"{time.perf_counter() - t0:.3f}"
-        record = {"job": job.values(), "swept": job.swept, "fingerprint": fingerprint(job), "row": row,
+        if fingerprint(job) != planned:  # recorded as up to date with a file it did not plan from, a rerun would skip it
+            raise UsageError(f"the robot file {job.robot} changed while the job ran; run the batch again")
+        record = {"job": job.values(), "swept": job.swept, "fingerprint": planned, "row": row,
                   "plots": list(plot_names(plots))}
         write_outputs(result, out, plots=plots, extra={"job.json": (json_text(record) + "\n").encode()})
     except StratplanError as exc:  # also after planning: outputs that could not be written fail the job
