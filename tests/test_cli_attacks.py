@@ -98,12 +98,13 @@ def test_hostile_command_line_values(tmp_path, capsys, args, needle):
     ("goal", ["--goal", "y=1e200"], "--goal y = 1e+200 is larger than 1e+10"),
     ("start", ["--start", "x=-2e10", "--goal", "y=1"], "--start x = -2e+10"),
     ("task", ["--task", "far"], "task 'far': goal x = 1e+200"),
+    ("task tol", ["--task", "fine"], "the tol 1e-16 of task 'fine' is finer than float64 resolves at coordinates of 1"),
 ])
 def test_coordinates_beyond_what_float64_plans_are_refused(tmp_path, capsys, where, args, needle):
     """A goal y = 1e200 planned: it said converged with numpy's overflow warnings (squares of the
     state overflow), and wrote Infinity into summary.json. Starts and goals are now at most 1e10 in
     size, as a path is; the file's own task is named."""
-    path = robot(tmp_path, UNICYCLE.replace("tasks:", "tasks:\n  far: {goal: {x: 1e200}}", 1))
+    path = robot(tmp_path, UNICYCLE.replace("tasks:", "tasks:\n  far: {goal: {x: 1e200}}\n  fine: {goal: {y: 1}, tol: 1e-16}", 1))
     code, _, err = cli(capsys, "plan", path, *args, "--out", tmp_path / "o")
     one_line_error(code, err, "robot.yaml", needle, "larger units")
     assert not (tmp_path / "o").exists()

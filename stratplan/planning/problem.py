@@ -189,6 +189,7 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
         raise UsageError("nothing to plan: give --task, --goal or --path")
 
     x0 = np.zeros(robot.n)
+
     def origin(k, given, what):  # where a value came from, for its error message
         return f"--{what} {k}" if k in (given or {}) else f"task {task!r}: {what} {k}"
 
@@ -210,8 +211,8 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
         if not np.all(np.isfinite(samples)) or np.abs(samples).max() > MAX_PATH_VALUE:
             k = int(np.argmax(~np.isfinite(samples).all(axis=1) | (np.abs(samples) > MAX_PATH_VALUE).any(axis=1)))
             what = "" if k < 101 else " (its velocity)"
-            raise UsageError(f"the path is not defined{what} (infinite, or a pole) near t={np.linspace(0, 1, 101)[k % 101]:.3g}; "
-                             "check its expressions")
+            raise UsageError(f"the path is not defined{what} (infinite, or a pole) near "
+                             f"t={np.linspace(0, 1, 101)[k % 101]:.3g}; check its expressions")
         x1 = gamma.point(1.0)
         path_text = {k: str(v) for k, v in path_v.items()}
     else:
@@ -240,13 +241,14 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
                     integer(1, MAX_SEGMENTS), f"an integer from 1 to {MAX_SEGMENTS}")
     order = pick(order, spec_task.order if spec_task else None, None, "order",
                  lambda v: v == "auto" or integer(1, MAX_ORDER)(v), f"an integer from 1 to {MAX_ORDER}, or auto")
-    tol_given = tol is not None or (spec_task is not None and spec_task.tol is not None)
+    explicit_tol, tol_given = tol is not None, tol is not None or (spec_task is not None and spec_task.tol is not None)
     tol = pick(tol, spec_task.tol if spec_task else None, DEFAULTS["tol"], "tol", lambda v: positive(v) and v < 1e3,
                "a number above 0 and below 1000")
     scale = max(1.0, float(np.abs(x0).max(initial=0.0)), float(np.abs(x1).max(initial=0.0)),
                 float(np.abs(samples[:101]).max()) if path_v else 0.0)
     if tol < RESOLUTION * scale:
-        what = f"--tol {tol:g}" if tol_given else f"the default tol {tol:g}"
+        what = (f"--tol {tol:g}" if explicit_tol else f"the tol {tol:g} of task {task!r}" if tol_given
+                else f"the default tol {tol:g}")
         raise UsageError(f"{what} is finer than float64 resolves at coordinates of {scale:.3g} (a tol of at "
                          f"least {RESOLUTION * scale:.2g}); give a larger --tol, or the coordinates in larger units")
     iterations = pick(iterations, spec_task.iterations if spec_task else None, DEFAULTS["iterations"],
