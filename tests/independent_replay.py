@@ -176,7 +176,11 @@ def replay_controls(controls_text: str, robot_text: str, x0, params=None, sample
     rows = list(csv.DictReader(io.StringIO(controls_text)))
     x = np.array(x0, dtype=float)
     starts = []
+    clock = 0.0  # a controller plays the rows at their t_start: each must begin where the last ended
     for row in rows:
+        assert abs(float(row["t_start"]) - clock) <= 1e-9 * (1.0 + clock), \
+            f"row {row['move']} starts at {row['t_start']} s, not at the end of the rows before it ({clock:.12g} s)"
+        clock += float(row["duration"])
         starts.append((row["stratum"], x.copy()))
         inputs = {k: float(v) for k, v in row.items()
                   if k not in ("segment", "move", "stratum", "t_start", "duration", "profile") and float(v) != 0.0}
