@@ -134,3 +134,22 @@ def test_each_png_is_the_picture_of_the_plain_matplotlib_calls(name, task, monke
     monkeypatch.setattr(plots, "_lay_out", lambda fig: fig.tight_layout())
     monkeypatch.setattr(plots, "_time_bands", axvspans)
     assert all(fast[d] == getattr(plots, d)(result) for d in drawings)
+
+
+@pytest.mark.parametrize("count", [150, 10_000])
+def test_the_batch_summary_names_at_most_200_jobs(count, monkeypatch):
+    """A sweep of 10,000 jobs drew 20,000 bars and named every job: 65 s of drawing after the batch
+    had finished. Up to 200 jobs it is the bar chart it was; beyond, a line per job and one name in k."""
+    from stratplan.outputs import plots
+
+    rows = [{"id": f"j{i}", "status": ("ok", "failed", "not-converged")[i % 3], "error": "" if i % 3 == 1 else "1e-9",
+             "moves": "" if i % 3 == 1 else str(i % 40)} for i in range(count)]
+    monkeypatch.setattr(plots, "_png", lambda fig: fig)
+    fig = plots.batch_summary_png(rows, None)
+    errors, moves = fig.axes
+    names = [t.get_text() for t in moves.get_xticklabels()]
+    every = -(-count // plots.BATCH_LABELS)
+    assert names == [r["id"] for r in rows][::every] and len(names) <= plots.BATCH_LABELS
+    assert len(errors.patches) == (count if every == 1 else 0)  # bars, or lines
+    assert moves.get_xlim()[1] >= count - 1
+    plt.close(fig)

@@ -352,20 +352,36 @@ def gif_bytes(frames, duration_ms: int) -> bytes:
     return buf.getvalue()
 
 
+#: the most jobs summary.png names on its axis (and sizes itself for): a bigger batch names every k-th
+BATCH_LABELS = 200
+
+
 def batch_summary_png(rows, jobs) -> bytes:
-    """Final error and moves per job of a batch."""
+    """Final error and moves per job of a batch; at most :data:`BATCH_LABELS` jobs named (10,000 named
+    jobs took 65 s to draw, after the batch had finished)."""
     ids = [r["id"] for r in rows]
     err = [float(r["error"]) if r.get("error") not in ("", None) else np.nan for r in rows]
     moves = [float(r["moves"]) if r.get("moves") not in ("", None) else 0 for r in rows]
     colours = {"ok": "C2", "not-converged": "C1", "failed": "C3"}
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(max(6, 0.35 * len(ids) + 2), 5.5), sharex=True)
-    a1.bar(range(len(ids)), np.nan_to_num(err, nan=0.0) + 1e-17, color=[colours.get(r["status"], "0.5") for r in rows])
+    every = -(-len(ids) // BATCH_LABELS)  # 1 up to BATCH_LABELS jobs
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(max(6, 0.35 * min(len(ids), BATCH_LABELS) + 2), 5.5), sharex=True)
+    heights = np.nan_to_num(err, nan=0.0) + 1e-17
+    status = [colours.get(r["status"], "0.5") for r in rows]
+    if every == 1:
+        a1.bar(range(len(ids)), heights, color=status)
+        a2.bar(range(len(ids)), moves, color="C0")
+    else:  # thinner than a pixel each: one line per job (20,000 bars took 10 s)
+        a1.vlines(range(len(ids)), 1e-17, heights, colors=status, lw=0.8)
+        a2.vlines(range(len(ids)), 0, moves, colors="C0", lw=0.8)
+        a2.set_ylim(bottom=0)
+        a2.set_xlim(-1, len(ids))
     a1.set_yscale("log")
     a1.set_ylabel("final error")
     a1.set_title("batch: green ok, orange not converged, red failed")
-    a2.bar(range(len(ids)), moves, color="C0")
     a2.set_ylabel("moves")
-    a2.set_xticks(range(len(ids)))
-    a2.set_xticklabels(ids, rotation=60, ha="right", fontsize=7)
+    a2.set_xticks(range(0, len(ids), every))
+    a2.set_xticklabels(ids[::every], rotation=60, ha="right", fontsize=7)
+    if every > 1:
+        a2.set_xlabel(f"job ({len(ids)} jobs, one in {every} named)")
     _lay_out(fig)
     return _png(fig)
