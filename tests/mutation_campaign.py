@@ -23,7 +23,8 @@ ROOT = Path(__file__).resolve().parents[1]
 TESTS = ["tests/test_planning_extended.py", "tests/test_lie_algebra.py", "tests/test_lie_coordinates.py", "tests/test_lie_brackets.py",
          "tests/test_planning_moves.py", "tests/test_planning_planner.py", "tests/test_model_flows.py",
          "tests/test_replay.py", "tests/test_planning_transitions.py", "tests/test_robots.py",
-         "tests/test_planning_refinement.py", "tests/test_planning_polish.py"]
+         "tests/test_planning_refinement.py", "tests/test_planning_polish.py", "tests/test_planning_timing.py",
+         "tests/test_spec_expressions.py", "tests/test_model_cache.py", "tests/test_cli.py"]
 
 #: (name, file, the text replaced, its replacement): each a fault a plausible bug would make
 MUTANTS = [
@@ -113,6 +114,22 @@ MUTANTS = [
      "w[stratum.inputs.index(name)] = abs(float(value))"),
     ("flows: straight line at half speed", "stratplan/model/flows.py",
      "return x0[None, :] + (u * ts)[:, None] * g[None, :]", "return x0[None, :] + (0.5 * u * ts)[:, None] * g[None, :]"),
+    ("timing: a stretched move keeps its amplitude", "stratplan/planning/timing.py",
+     "out.append(replace(mv, amplitude=integral / T, duration=T, profile=profile))",
+     "out.append(replace(mv, amplitude=integral, duration=T, profile=profile))"),
+    ("timing: smooth peak taken as the mean", "stratplan/planning/timing.py",
+     'PEAK = {"constant": 1.0, "smooth": 2.0}', 'PEAK = {"constant": 1.0, "smooth": 1.0}'),
+    ("timing: smooth profile at half its frequency", "stratplan/planning/timing.py",
+     "return a * (1 - np.cos(2 * math.pi * s / T))", "return a * (1 - np.cos(math.pi * s / T))"),
+    ("paths: deviation to the path's sample points only", "stratplan/planning/paths.py",
+     "s = np.clip(np.einsum(\"mkd,kd->mk\", Y, AB) / lengths, 0.0, 1.0)",
+     "s = np.clip(np.einsum(\"mkd,kd->mk\", Y, AB) / lengths, 0.0, 0.0)"),
+    ("outputs: controls.csv start times drift", "stratplan/outputs/files.py",
+     "        t += mv.duration\n    return buf.getvalue()", "        t += 1.001 * mv.duration\n    return buf.getvalue()"),
+    ("spec: a - b read as a + b", "stratplan/spec/expressions.py", '"-": lambda a, b: a - b', '"-": lambda a, b: a + b'),
+    ("cache: powers read back as products", "stratplan/model/cache.py", "return sympy.Pow(*parts)", "return sympy.Mul(*parts)"),
+    ("refinement: a segment's end judged at ten times tol", "stratplan/planning/refinement.py",
+     "if traversed and (err_end <= self.opt.tol or", "if traversed and (err_end <= 10 * self.opt.tol or"),
 ]
 
 
