@@ -225,7 +225,7 @@ def run_batch(jobs, out_dir, executor=None, plots=True, progress=None) -> dict:
     executor = executor or LocalExecutor()
     done, last = len(skipped), 0.0
 
-    def record(final=False):
+    def record():
         ordered = [rows[j.id] for j in jobs if j.id in rows]
         buf = io.StringIO()
         w = csv.DictWriter(buf, fieldnames=RESULT_COLUMNS, lineterminator="\n", extrasaction="ignore")
