@@ -350,6 +350,10 @@ def main(argv=None):
     except KeyboardInterrupt:
         click.echo("stratplan: interrupted", err=True)
         sys.exit(130)
+    except MemoryError:  # a request too large for this machine, not a bug: nothing was written
+        click.echo("stratplan: error: out of memory: the request is too large for this machine; lower --order "
+                   "or --depth, or use a model with fewer states, inputs or strata", err=True)
+        sys.exit(2)
     except Exception as exc:  # a bug, not bad input: one line, exit 3; STRATPLAN_DEBUG=1 shows it
         if os.environ.get("STRATPLAN_DEBUG"):
             raise

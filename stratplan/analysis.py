@@ -68,6 +68,8 @@ def complement(vectors, n: int, rtol: float = 1e-9):
     a = directions(vectors, n)
     if len(a) == 0:
         return np.eye(n)
+    if len(a) > n:  # the same singular values and right vectors from R of a = QR, n x n (a full SVD of
+        a = np.linalg.qr(a, mode="r")  # 76,104 directions of a 16-leg template allocated U: 43 GB)
     _, s, vt = np.linalg.svd(a)
     r = int((s > rtol * s[0]).sum())
     return _echelon(vt[r:])

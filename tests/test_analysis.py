@@ -51,3 +51,21 @@ def test_field_that_lifts_a_planted_foot_is_a_spec_error(robots_dir):
         hexapod_variant(robots_dir, "u4: {h2: 1}", "u4: {h1: 1}")
     msg = str(exc.value)
     assert "variant.yaml:" in msg and "'u4'" in msg and "'S1'" in msg and "'A'" in msg
+
+
+def test_the_missing_directions_of_many_vectors_need_no_square_matrix_of_them():
+    """check-controllability of a 16-leg template gathered 76,104 bracket directions in R^35, and
+    the missing directions came from a full SVD whose U was 76,104 x 76,104 (43 GB: MemoryError, an
+    internal error). The complement now comes from the n x n factor R of a QR."""
+    import numpy as np
+
+    from stratplan.analysis import complement, rank
+
+    rng = np.random.default_rng(3)
+    basis = np.linalg.qr(rng.normal(size=(6, 6)))[0]
+    vectors = rng.normal(size=(200_000, 4)) @ basis[:, :4].T  # spanning 4 of 6 directions
+    missing = complement(vectors, 6)
+    assert missing.shape == (2, 6) and rank(vectors, 6) == 4
+    np.testing.assert_allclose(missing @ basis[:, :4], 0, atol=1e-9)
+    assert np.linalg.matrix_rank(missing) == 2  # (in echelon form, for describing them)
+    assert complement(vectors[:3], 6).shape == (3, 6)  # fewer vectors than the dimension: as before

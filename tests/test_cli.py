@@ -169,6 +169,24 @@ def test_progress_bar_for_a_tracking_plan(monkeypatch, capsys):
     assert terminal_progress(io.StringIO()) is None
 
 
+def test_running_out_of_memory_is_a_request_too_large_not_a_bug(monkeypatch, capsys, tmp_path):
+    """A MemoryError (a 16-leg template's check asked numpy for 43 GB) said "internal error: a bug,
+    please report it"; it is a request too large for the machine: exit 2, one line, what to lower."""
+    import stratplan.cli.main as cli_main
+    import stratplan.planning.planner as planner
+
+    def huge(*a, **kw):
+        raise MemoryError
+
+    monkeypatch.setattr(planner, "plan", huge)
+    monkeypatch.delenv("STRATPLAN_DEBUG", raising=False)
+    with pytest.raises(SystemExit) as exc:
+        cli_main.main(["plan", str(ROOT / "robots/unicycle.yaml"), "--goal", "y=1", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and err.startswith("stratplan: error: out of memory") and len(err.splitlines()) == 1
+    assert "lower --order" in err and not (tmp_path / "o").exists()
+
+
 def test_an_internal_error_is_one_line_and_exit_3(monkeypatch, capsys):
     """A bug (not bad input) ends with exit 3 and one line; STRATPLAN_DEBUG=1 shows the traceback."""
     import stratplan.cli.main as cli_main
