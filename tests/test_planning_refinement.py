@@ -239,3 +239,18 @@ def test_a_plan_whose_passes_run_out_says_so():
     assert any(n.startswith("stopped: after 10 passes") for n in short.notes)
     longer = plan(robot, goal=goal, tol=1e-9, iterations=30)
     assert longer.converged and assert_replays(longer, path, goal=goal) < 1e-9
+
+
+@given(st.floats(0.0, 1.0), st.floats(-0.3, 0.3), st.integers(2, 9))
+@settings(max_examples=60, deadline=None)
+def test_the_tube_measures_the_distance_to_the_path_between_its_points(s, off, count):
+    """max_path_deviation is the distance to the nearest point of the path, between its sample
+    points too (a mutant measuring to the sample points only overstated it by up to half their
+    spacing, which no plan test could see among 4097 points)."""
+    from stratplan.planning.paths import StraightPath, Tube
+
+    tube = Tube(StraightPath([0.0, 0.0, 5.0], [2.0, 0.0, 5.0]), [0, 1], count=count)
+    X = np.array([[2.0 * s, off, 99.0]])  # the third coordinate is not the path's: it does not count
+    assert tube.deviation(X) == pytest.approx(abs(off), abs=1e-12)
+    beyond = np.array([[2.0 + abs(off), 0.0, 0.0]])  # past the end: the distance to the end point
+    assert tube.deviation(beyond) == pytest.approx(abs(off), abs=1e-12)
