@@ -33,6 +33,23 @@ def test_second_load_skips_the_symbolic_work_and_plans_the_same(tmp_path):
     np.testing.assert_array_equal([m.amplitude for m in a.moves], [m.amplitude for m in b.moves])
 
 
+def test_every_bracket_with_powers_and_functions_is_stored_and_read_back(tmp_path):
+    """The car's brackets hold powers (tan(phi)**2 + 1), quotients and trig functions. An entry that
+    does not read back equal is silently not stored (and recomputed every run), so a decoder that
+    read powers back wrong cost every run its symbolic work without failing a plan: the second load
+    must find every entry."""
+    car = ROOT / "robots" / "car.yaml"
+    first = load_robot(car, cache=tmp_path)
+    plan(first, "sideways", order=4)
+    stored = set(first.cache.entries)
+    assert first.save_cache() and stored
+    again = load_robot(car, cache=tmp_path)
+    assert again.cache.loaded and set(again.cache.entries) == stored
+    result = plan(again, "sideways", order=4)
+    assert again.cache.misses == 0 and again.cache.hits > 0
+    assert assert_replays(result, car, task="sideways") < 1e-6
+
+
 def test_the_key_is_the_text_and_the_parameters(tmp_path):
     hexapod = (ROOT / "robots" / "hexapod.yaml").read_text()
     (tmp_path / "h.yaml").write_text(hexapod)
