@@ -140,6 +140,16 @@ def test_bad_jobs_files(tmp_path):
     bad.write_text("id,robot\n../escape,robots/x.yaml\n")
     with pytest.raises(SpecError, match="names a folder"):
         read_jobs(bad)
+    # an unquoted multi-coordinate goal: the job planned to x=1 and dropped y=0.5 without a word
+    (tmp_path / "robots").mkdir()
+    (tmp_path / "robots" / "x.yaml").write_text("name: x\n")
+    bad.write_text("id,robot,goal\nok,robots/x.yaml,\"x=1,y=0.5\"\na,robots/x.yaml,x=1,y=0.5\n")
+    with pytest.raises(SpecError, match="this row has 4 cells for the 3 columns") as exc:
+        read_jobs(bad)
+    assert exc.value.line == 3 and 'quote a value that holds commas' in str(exc.value)
+    bad.write_text("id,robot,goal,goal\na,robots/x.yaml,x=1,x=2\n")  # the last one was kept silently
+    with pytest.raises(SpecError, match="column 'goal' appears twice"):
+        read_jobs(bad)
 
 
 def test_jobs_set_tol_switching_and_profile(tmp_path):

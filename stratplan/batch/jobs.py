@@ -128,9 +128,16 @@ def _read_csv_jobs(text, source, base, allow_any_path=False):
     unknown = [c for c in reader.fieldnames if c not in JOB_COLUMNS]
     if unknown:
         raise SpecError(f"unknown column {unknown[0]!r} (columns: {','.join(JOB_COLUMNS)})", source, 1)
+    twice = [c for k, c in enumerate(reader.fieldnames) if c in reader.fieldnames[:k]]
+    if twice:  # DictReader would keep the last one silently
+        raise SpecError(f"column {twice[0]!r} appears twice in the header; keep one", source, 1)
     jobs = []
     for row in reader:
         line = reader.line_num
+        if None in row:  # more cells than columns: an unquoted "x=1,y=0.5" lost its y
+            raise SpecError(f"this row has {len(reader.fieldnames) + len(row[None])} cells for the "
+                            f"{len(reader.fieldnames)} columns of the header; quote a value that holds commas "
+                            '(goal "x=1,y=0.5")', source, line)
         values = {k: (row.get(k) or "").strip() for k in JOB_COLUMNS}
         if not values["robot"]:
             raise SpecError(f"job {values['id']!r} has no robot", source, line)
