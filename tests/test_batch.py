@@ -150,6 +150,12 @@ def test_bad_jobs_files(tmp_path):
     bad.write_text("id,robot,goal,goal\na,robots/x.yaml,x=1,x=2\n")  # the last one was kept silently
     with pytest.raises(SpecError, match="column 'goal' appears twice"):
         read_jobs(bad)
+    bad.write_text("id,robot,goal\nA,robots/x.yaml,x=1\na,robots/x.yaml,x=2\n")  # one folder on macOS
+    with pytest.raises(SpecError, match="job ids 'A' and 'a' differ only in case"):
+        read_jobs(bad)
+    bad.write_text("id,robot,goal\na,robots/x.yaml,x=1\na,robots/x.yaml,x=2\n")
+    with pytest.raises(SpecError, match="job id 'a' is used twice"):
+        read_jobs(bad)
 
 
 def test_jobs_set_tol_switching_and_profile(tmp_path):

@@ -110,11 +110,15 @@ def read_jobs(path, allow_any_path: bool = False) -> list:
     base = Path(os.path.normpath(path.absolute().parent))
     reader = _read_yaml_jobs if path.suffix.lower() in (".yaml", ".yml") else _read_csv_jobs
     jobs = reader(text, source, base, allow_any_path)
-    seen = set()
+    seen = {}  # folded id -> id
     for j in jobs:
-        if j.id in seen:
+        other = seen.get(j.id.casefold())
+        seen[j.id.casefold()] = j.id
+        if other == j.id:
             raise SpecError(f"job id {j.id!r} is used twice; ids name the output folders", source)
-        seen.add(j.id)
+        if other is not None:  # one folder on macOS's and Windows' file systems
+            raise SpecError(f"job ids {other!r} and {j.id!r} differ only in case: on macOS and Windows they name "
+                            "one output folder; rename one", source)
     if not jobs:
         raise SpecError("the jobs file has no jobs", source)
     return jobs
