@@ -176,7 +176,9 @@ def replay_controls(controls_text: str, robot_text: str, x0, params=None, sample
     rows = list(csv.DictReader(io.StringIO(controls_text)))
     x = np.array(x0, dtype=float)
     starts = []
-    clock = 0.0  # a controller plays the rows at their t_start: each must begin where the last ended
+    # a controller plays the rows at their t_start: each must begin where the one before ended (the
+    # rows given may be a slice of a plan, a segment's, so the clock starts at the first)
+    clock = float(rows[0]["t_start"]) if rows else 0.0
     for row in rows:
         assert abs(float(row["t_start"]) - clock) <= 1e-9 * (1.0 + clock), \
             f"row {row['move']} starts at {row['t_start']} s, not at the end of the rows before it ({clock:.12g} s)"
