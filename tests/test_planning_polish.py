@@ -103,8 +103,9 @@ def test_rows_of_several_inputs_replay_like_the_independent_replay():
                 for values, T in (((0.7, -0.4), 0.9), ((-0.3, 0.8), 1.7), ((1.1, 0.2), 0.4))]
         ours = replay_moves(robot, state, rows).final
         header = "segment,move,stratum,t_start,duration,profile," + ",".join(robot.inputs)
-        lines = [header] + [f"1,{k},{r.stratum},0,{r.duration!r},constant," + ",".join(repr(v) for _, v in r.values)
-                            for k, r in enumerate(rows, start=1)]
+        starts = np.cumsum([0.0] + [r.duration for r in rows]).tolist()
+        lines = [header] + [f"1,{k},{r.stratum},{starts[k - 1]!r},{r.duration!r},constant,"
+                            + ",".join(repr(v) for _, v in r.values) for k, r in enumerate(rows, start=1)]
         theirs, _ = replay_controls("\n".join(lines) + "\n", (ROBOTS / f"{name}.yaml").read_text(), state)
         np.testing.assert_allclose(ours, theirs, atol=1e-11)
 
