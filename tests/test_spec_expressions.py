@@ -13,3 +13,14 @@ from stratplan.spec.expressions import parse_expression
 def test_hostile_expressions_are_rejected(text):
     with pytest.raises(SpecError):
         parse_expression(text, {"x": sympy.Symbol("x")})
+
+
+def test_a_name_that_is_not_ascii_says_so():
+    """θ is a letter, so "use a letter followed by ..." did not tell a user what was wrong."""
+    from stratplan.spec.expressions import validate_name
+
+    with pytest.raises(SpecError, match=r"ASCII only: theta, not θ"):
+        validate_name("θ", "state name")
+    with pytest.raises(SpecError) as exc:
+        validate_name("2x", "state name")
+    assert "ASCII" not in str(exc.value)

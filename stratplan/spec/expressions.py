@@ -83,7 +83,8 @@ def excerpt(text, limit: int = 60) -> str:
 def validate_name(name, what: str = "name") -> str:
     """Check that ``name`` may become a symbol; return it or raise :class:`SpecError`."""
     if not isinstance(name, str) or not _NAME.match(name):
-        raise SpecError(f"invalid {what} {excerpt(repr(name))}: use a letter followed by letters, digits or '_'")
+        hint = " (ASCII only: theta, not \u03b8)" if isinstance(name, str) and not name.isascii() else ""
+        raise SpecError(f"invalid {what} {excerpt(repr(name))}: use a letter followed by letters, digits or '_'{hint}")
     if keyword.iskeyword(name) or keyword.issoftkeyword(name):
         raise SpecError(f"invalid {what} {name!r}: it is a Python keyword; choose another name")
     if name in RESERVED or name in _BUILTINS:
