@@ -77,6 +77,8 @@ def _limits(text):
             if not part.strip():
                 sides.append(None)
                 continue
+            if part.strip().lstrip("+-").lower() in ("inf", "infinity", "oo"):
+                raise UsageError(f"--limit {k}: an open side is left empty ({k}=:1.2), not {part.strip()}")
             sides.append(float(parse_numbers(f"{k}={part}", "--limit")[k]))
         out[k] = tuple(sides)
     return out

@@ -141,6 +141,17 @@ def test_out_of_range_api_values_say_what_to_give():
             stratplan.plan(robot, goal={"y": 1}, **kw)
 
 
+@pytest.mark.parametrize("bound", ["-inf", ".inf", "-.inf", "'-infinity'"])
+def test_an_open_limit_written_as_infinity_says_how_to_write_it(tmp_path, capsys, bound):
+    """limits: {theta: [-inf, 1]} said "unknown name 'inf'" (and YAML's .inf "must be finite")."""
+    path = robot(tmp_path, UNICYCLE.replace("tasks:", f"limits: {{theta: [{bound}, 1]}}\ntasks:", 1))
+    code, _, err = cli(capsys, "check-controllability", path)
+    one_line_error(code, err, "robot.yaml:", "an open side is null ([null, 1.2])")
+    code, _, err = cli(capsys, "plan", ROBOTS / "unicycle.yaml", "--goal", "y=1", "--limit", "theta=-inf:1",
+                       "--out", tmp_path / "o")
+    one_line_error(code, err, "an open side is left empty (theta=:1.2)")
+
+
 def test_summary_json_is_strict_json_when_a_number_is_not_finite(tmp_path):
     """Python's json writes inf as Infinity, which JSON readers refuse (JavaScript, jq, most tools):
     every number that is not finite is written as null."""

@@ -22,6 +22,10 @@ def read_limits(r: Validator, doc, state, parameter_symbols) -> dict:
         pair = r.sequence(value, mark, f"limits of {name}")
         if len(pair) != 2:
             raise r.err(f"limits of {name} must be [low, high] (null for an open side)", mark)
+        for v, m in zip(pair, pair.marks):  # -inf, .inf: what a user writes for an open side
+            if (isinstance(v, float) and abs(v) == float("inf")) or \
+                    (isinstance(v, str) and v.strip().lstrip("+-").lower() in ("inf", "infinity", "oo")):
+                raise r.err(f"limits of {name}: an open side is null ([null, 1.2]), not {v}", m)
         bounds = tuple(None if v is None else r.expr(v, parameter_symbols, m, f"limits of {name}")
                        for v, m in zip(pair, pair.marks))
         if all(b is None for b in bounds):
