@@ -211,8 +211,10 @@ def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, to
         order = int(order)
     if tol is not None and not tol > 0:
         raise UsageError("--tol must be positive")
-    if rate is not None and not (0 < rate <= 100_000):
-        raise UsageError("--rate must be a positive number of samples per second, at most 100000")
+    if rate is not None:
+        from stratplan.planning.timing import check_rate
+
+        check_rate(rate)  # before the planning, not after it
     if iterations is not None and iterations < 1:
         raise UsageError("--iterations must be at least 1")
     from stratplan.batch import terminal_progress

@@ -302,10 +302,12 @@ def check_decoupling(robot: Robot, strata=None, describe: bool = True) -> Decoup
     """Strata decoupling: brackets between fields owned by different strata must vanish.
 
     ``describe=False`` answers only whether they do: it stops at the first coupling and does not
-    simplify its bracket for printing (the planner's question)."""
+    simplify its bracket for printing (the planner's question). ``strata``: strata or their names
+    (default: every stratum, or for a large leg template those around its lowest)."""
     if strata is None:
         strata = robot.strata if robot.stratum_count() <= MAX_DECOUPLING_STRATA else \
             robot.strata_within(robot.lowest_containing(()).contacts, 1)
+    strata = [robot.stratum(s) if isinstance(s, str) else s for s in strata]
     owners = field_owners(robot, strata)
     owned = []  # unique fields after the merge, with their owning stratum
     for s in strata:

@@ -78,6 +78,8 @@ def replay_moves(robot, start, moves, samples_per_move: int = 0, t0: float = 0.0
     x = np.array(start, dtype=float).ravel()
     if x.shape != (robot.n,):
         raise UsageError(f"the start has {x.size} values for the {robot.n} state coordinates ({', '.join(robot.state)})")
+    if not np.all(np.isfinite(x)):
+        raise UsageError(f"the start is not finite: {', '.join(f'{k}={v:g}' for k, v in zip(robot.state, x))}")
     times, states, index = [t0], [x.copy()], [0]
     t = t0
     strata = {}

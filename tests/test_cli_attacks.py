@@ -152,6 +152,28 @@ def test_an_open_limit_written_as_infinity_says_how_to_write_it(tmp_path, capsys
     one_line_error(code, err, "an open side is left empty (theta=:1.2)")
 
 
+def test_the_python_api_checks_what_the_command_line_checks(tmp_path):
+    """From a notebook: write_outputs(rate=-1) wrote an inputs.csv, rate=nan raised ValueError and
+    rate="10" TypeError (only the CLI checked --rate); check_decoupling(strata=["smooth"]) raised
+    AttributeError (it took only Stratum objects); replay_moves from a NaN start blamed the field."""
+    import numpy as np
+
+    import stratplan
+
+    robot = stratplan.load_robot(ROBOTS / "unicycle.yaml")
+    result = stratplan.plan(robot, "parallel_park")
+    for rate in (-1, float("nan"), "10", float("inf"), True):
+        with pytest.raises(stratplan.UsageError, match="--rate must be a positive number"):
+            stratplan.write_outputs(result, tmp_path / "o", rate=rate, plots=False)
+    assert not (tmp_path / "o").exists()
+    assert "inputs.csv" in stratplan.write_outputs(result, tmp_path / "o", rate=10, plots=False)
+    assert stratplan.check_decoupling(robot, strata=["smooth"]).decoupled
+    with pytest.raises(stratplan.UsageError, match="unknown stratum 'nope'"):
+        stratplan.check_decoupling(robot, strata=["nope"])
+    with pytest.raises(stratplan.UsageError, match="the start is not finite: x=nan"):
+        stratplan.replay_moves(robot, [np.nan, 0, 0], result.moves)
+
+
 def test_summary_json_is_strict_json_when_a_number_is_not_finite(tmp_path):
     """Python's json writes inf as Infinity, which JSON readers refuse (JavaScript, jq, most tools):
     every number that is not finite is written as null."""

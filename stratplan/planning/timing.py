@@ -18,6 +18,7 @@ Durations: T = max(move_duration, peak |a| / limit) for an input with a limit (p
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import replace
 
 import numpy as np
@@ -27,11 +28,22 @@ from ..model.flows import profile_time
 from ..replay import move_inputs
 
 __all__ = ["PROFILES", "PEAK", "time_moves", "profile_time", "input_value", "sample_inputs", "effort",
-           "MAX_INPUT_SAMPLES"]
+           "MAX_INPUT_SAMPLES", "MAX_RATE", "check_rate"]
 
 #: the most rows of a sampled input signal (inputs.csv): 1 kHz for 1000 s, about 50 MB (the hexapod's
 #: 88 s at 100 kHz had written 390 MB with 1.2 GB of memory, a long plan would fill the disk)
 MAX_INPUT_SAMPLES = 1_000_000
+#: the highest sampling rate of inputs.csv, Hz
+MAX_RATE = 100_000
+
+
+def check_rate(rate) -> float:
+    """``--rate`` (or ``write_outputs(rate=...)``) as a float, checked: a positive number of samples
+    per second, at most :data:`MAX_RATE` (from a notebook, -1 wrote a file and NaN raised)."""
+    if isinstance(rate, bool) or not isinstance(rate, numbers.Real) or not 0 < rate <= MAX_RATE:
+        raise UsageError(f"--rate must be a positive number of samples per second, at most {MAX_RATE} "
+                         f"(got {rate!r})")
+    return float(rate)
 
 PROFILES = ("constant", "smooth")
 #: the largest |u| of a move over its mean input
@@ -71,6 +83,7 @@ def input_value(profile: str, a: float, s, T: float):
 def sample_inputs(moves, inputs, rate: float):
     """(t, U): the inputs at t = 0, 1/rate, ... up to the plan's end; U has a column per input, 0
     for the inputs a move does not drive, and all 0 at and after the end."""
+    rate = check_rate(rate)
     starts = np.cumsum([0.0] + [m.duration for m in moves])
     total = starts[-1]
     count = math.floor(total * rate + 1e-9) + 1
