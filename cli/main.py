@@ -7,7 +7,6 @@ error (a bug), also in one line.
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import sys
 from pathlib import Path
@@ -16,6 +15,7 @@ import click
 
 from stratplan import __version__
 from stratplan.errors import StratplanError, UsageError
+from stratplan.files import json_text
 
 # The stages are imported inside the commands: a check answered from its memo (stratplan.reports)
 # then never imports sympy, numpy or matplotlib.
@@ -118,7 +118,7 @@ def check_controllability_cmd(robot, at, param, depth, as_json):
     with _about(robot):
         rep = controllability_report(robot, param, at, depth, warn=_warn)
     if as_json:
-        click.echo(json.dumps(rep, indent=2))
+        click.echo(json_text(rep))
     else:
         point = ", ".join(f"{k}={v:g}" for k, v in rep["point"].items())
         click.echo(f"{rep['robot']}: involutive closures at ({point})")
@@ -146,7 +146,7 @@ def check_decoupling_cmd(robot, param, as_json):
     with _about(robot):
         rep = decoupling_report(robot, param, warn=_warn)
     if as_json:
-        click.echo(json.dumps(rep, indent=2))
+        click.echo(json_text(rep))
     else:
         for m in rep["merged"]:
             click.echo(f"merged {m['field']} = {m['owner']}")
@@ -266,7 +266,7 @@ def info_cmd(robot, param, as_json):
     with _about(robot):
         info = info_report(robot, param, warn=_warn)
     if as_json:
-        click.echo(json.dumps(info, indent=2))
+        click.echo(json_text(info))
         return
     click.echo(f"{info['robot']}: {len(info['state'])} states ({', '.join(info['state'])})")
     if info["parameters"]:
