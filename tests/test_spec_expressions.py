@@ -24,3 +24,18 @@ def test_a_name_that_is_not_ascii_says_so():
     with pytest.raises(SpecError) as exc:
         validate_name("2x", "state name")
     assert "ASCII" not in str(exc.value)
+
+
+@pytest.mark.parametrize("value, got", [([1], "got a list"), ({"a": 1}, "got a mapping"), (None, "got nothing"),
+                                        (1j, "got complex")])
+def test_a_value_that_is_not_an_expression_is_named_in_plain_words(value, got):
+    """A field component written [1] said "got LocatedList" (the reader's own class)."""
+    from stratplan.spec.reader import parse_spec
+
+    with pytest.raises(SpecError, match=got):
+        parse_expression(value, {})
+    if value is not None and not isinstance(value, complex):
+        text = "name: u\nstate: [x, y]\nstrata:\n  - name: s\n    fields:\n      a: [%s, 0]\n      b: [0, 1]\n"
+        with pytest.raises(SpecError, match=got) as exc:
+            parse_spec(text % ("[1]" if isinstance(value, list) else "{a: 1}"))
+        assert "Located" not in str(exc.value)

@@ -200,7 +200,9 @@ def parse_expression(value, symbols: dict) -> sympy.Expr:
     if isinstance(value, numbers.Real):
         return to_number(value, "constant")
     if not isinstance(value, str):
-        raise SpecError(f"expected a number or an expression string, got {type(value).__name__}")
+        got = "a list" if isinstance(value, (list, tuple)) else "a mapping" if isinstance(value, dict) else \
+            "nothing" if value is None else type(value).__name__  # never the reader's LocatedList
+        raise SpecError(f"expected a number or an expression string, got {got}")
     text = value.strip()
     if not text:
         raise SpecError("empty expression")
