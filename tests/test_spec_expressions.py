@@ -39,3 +39,7 @@ def test_a_value_that_is_not_an_expression_is_named_in_plain_words(value, got):
         with pytest.raises(SpecError, match=got) as exc:
             parse_spec(text % ("[1]" if isinstance(value, list) else "{a: 1}"))
         assert "Located" not in str(exc.value)
+        with pytest.raises(SpecError, match=got) as exc:  # a parameter's value
+            parse_spec(text.replace("name: u\n", "name: u\nparameters: {l: %s}\n" % ("[1]" if isinstance(value, list) else "{a: 1}"))
+                       % "1")
+        assert "Located" not in str(exc.value)

@@ -94,11 +94,24 @@ def validate_name(name, what: str = "name") -> str:
     return name
 
 
+def _kind(value, shown: bool = True) -> str:
+    """What a value is, in a user's words (never the reader's LocatedList), with an excerpt."""
+    if value is None:
+        return "nothing"
+    if isinstance(value, (list, tuple)):
+        name, plain = "a list", list(value)
+    elif isinstance(value, dict):
+        name, plain = "a mapping", dict(value)
+    else:
+        name, plain = type(value).__name__, value
+    return f"{name} {excerpt(repr(plain))}" if shown else name
+
+
 def to_number(value, what: str = "value") -> sympy.Rational | sympy.Float:
     """An exact sympy number from a YAML/CLI int or float, or any real number of the API (numpy's
     int64 and float32 too; bool is refused)."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise SpecError(f"{what} must be a number, got {type(value).__name__} {excerpt(repr(value))}")
+        raise SpecError(f"{what} must be a number, got {_kind(value)}")
     if type(value) not in (int, float):  # numpy scalars (float64 too), Fraction: as the Python number they equal
         value = int(value) if isinstance(value, numbers.Integral) else float(value)
     if isinstance(value, float) and not math.isfinite(value):
@@ -200,9 +213,7 @@ def parse_expression(value, symbols: dict) -> sympy.Expr:
     if isinstance(value, numbers.Real):
         return to_number(value, "constant")
     if not isinstance(value, str):
-        got = "a list" if isinstance(value, (list, tuple)) else "a mapping" if isinstance(value, dict) else \
-            "nothing" if value is None else type(value).__name__  # never the reader's LocatedList
-        raise SpecError(f"expected a number or an expression string, got {got}")
+        raise SpecError(f"expected a number or an expression string, got {_kind(value, False)}")
     text = value.strip()
     if not text:
         raise SpecError("empty expression")
