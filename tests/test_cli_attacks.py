@@ -229,6 +229,28 @@ def test_a_stratum_with_one_input_and_the_sign_function_plan(tmp_path, capsys):
     code, _, err = cli(capsys, "plan", ROBOTS / "unicycle.yaml", "--path", "x=sign(t-0.5)*t,y=t", "--out", tmp_path / "c",
                        "--no-plots")
     assert code in (0, 1) and "Traceback" not in err and "internal" not in err, err
+    assert json.loads((tmp_path / "b" / "summary.json").read_text())["notes"] == [
+        "the fields s.a use sign(), which jumps where its argument is 0: the method assumes smooth fields, and a "
+        "move that starts there goes where round-off sends it (another replay may end elsewhere); a smooth field, "
+        "tanh(x/eps) say, is safer"]
+
+
+def test_a_plan_through_a_jump_of_sign_says_another_replay_may_part_from_it(tmp_path, capsys):
+    """(the fuzz) biped.yaml with S2's u2 moving x by sign(x): a move starting at x = 0 keeps x at 0 in
+    the planner's replay and runs to -0.05 in the independent one, whose x was -7e-18 (the flow of a
+    field that jumps is not unique there). Nothing said so: now a note does."""
+    import yaml
+
+    doc = yaml.safe_load((ROBOTS / "biped.yaml").read_text())
+    doc["strata"][2]["fields"]["u2"]["x"] = "sign(x)"
+    path = robot(tmp_path, yaml.safe_dump(doc, sort_keys=False))
+    code, out, err = cli(capsys, "plan", path, "--goal", "x=0.2", "--iterations", "2", "--no-plots", "--out",
+                         tmp_path / "o")
+    assert code in (0, 1) and "note: the fields S2.u2 use sign()" in out, out + err
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert any("another replay may end elsewhere" in note for note in summary["notes"])
+    plain = cli(capsys, "plan", ROBOTS / "biped.yaml", "--goal", "x=0.2", "--no-plots", "--out", tmp_path / "p")[1]
+    assert "sign()" not in plain
 
 
 def test_yaml_merge_keys_work_and_tags_are_refused(tmp_path, capsys):

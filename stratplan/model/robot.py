@@ -323,6 +323,12 @@ class Robot:
             raise UsageError(f"{what}: {len(values)} values for the {self.n} state coordinates ({', '.join(self.state)})")
         return dict(zip(self.state, values))
 
+    def discontinuous_fields(self, strata) -> list:
+        """``stratum.input`` of each field of these strata that uses sign(), which jumps where its
+        argument is 0: there the flow is not unique and a replay goes where round-off sends it."""
+        return [f"{s.name}.{name}" for s in strata for name, g in zip(s.inputs, s.fields)
+                if any(e.has(sympy.sign) for e in g)]
+
     def contact_values(self, x) -> dict:
         if self._contact_fn is None:
             return {}

@@ -201,6 +201,11 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
     for what, x in (("start", x_low), ("goal", goal_low)):
         _check_fields_defined(robot, bottom, x, what)  # before any bracket is computed
     strata = choose_strata(robot, bottom, bottom_problem)
+    rough = robot.discontinuous_fields(strata)
+    if rough:
+        notes.add(f"the fields {', '.join(rough)} use sign(), which jumps where its argument is 0: the method "
+                  "assumes smooth fields, and a move that starts there goes where round-off sends it (another "
+                  "replay may end elsewhere); a smooth field, tanh(x/eps) say, is safer")
     top = problem.order if isinstance(problem.order, int) else max(s.order for s in strata)
     scheme, rapid = resolve_switching(robot, strata, switching, top, notes)
     ext = choose_extended_system(robot, strata, bottom_problem, "exact" if scheme == "exact" else "blocks", notes)
