@@ -235,6 +235,20 @@ def test_a_stratum_with_one_input_and_the_sign_function_plan(tmp_path, capsys):
         "tanh(x/eps) say, is safer"]
 
 
+def test_brackets_undefined_at_the_start_say_so_quietly(tmp_path, capsys):
+    """(the fuzz) biped.yaml with x moved by acos(theta + 1): its derivative is undefined at theta = 0,
+    numpy's divide-by-zero warning reached the terminal, and the message said "Try --order 4" (which
+    ran into the time limit). Now one quiet line that names the undefined bracket."""
+    import yaml
+
+    doc = yaml.safe_load((ROBOTS / "biped.yaml").read_text())
+    doc["strata"][1]["fields"]["u1"]["x"] = "acos(theta + 1)"
+    path = robot(tmp_path, yaml.safe_dump(doc, sort_keys=False))
+    code, _, err = cli(capsys, "plan", path, "--goal", "x=0.2", "--iterations", "2", "--no-plots", "--out", tmp_path / "o")
+    one_line_error(code, err, "the extended system is not defined at t=0", "Some bracket of the fields is not defined")
+    assert "Warning" not in err and "Try --order" not in err
+
+
 def test_a_plan_through_a_jump_of_sign_says_another_replay_may_part_from_it(tmp_path, capsys):
     """(the fuzz) biped.yaml with S2's u2 moving x by sign(x): a move starting at x = 0 keeps x at 0 in
     the planner's replay and runs to -0.05 in the independent one, whose x was -7e-18 (the flow of a

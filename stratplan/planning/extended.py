@@ -192,8 +192,10 @@ class ExtendedSystem:
         return [hf.algebra for hf in self.hall]
 
     def matrix(self, x) -> np.ndarray:
-        """n x p matrix of the extended fields at x (Eq. 10)."""
-        return self._matrix(x)
+        """n x p matrix of the extended fields at x (Eq. 10); NaN or inf where a field is undefined
+        (callers test it; numpy's warning would reach the user's terminal)."""
+        with np.errstate(all="ignore"):
+            return self._matrix(x)
 
     def fictitious_inputs(self, x, xdot, t=None, degree: int | None = None):
         """Minimum-norm v with E(x) v = xdot (Eq. 4) over the fields of degree <= ``degree`` (default

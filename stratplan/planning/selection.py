@@ -100,6 +100,9 @@ def choose_extended_system(robot: Robot, strata, problem: PlanningProblem, switc
                 "brackets of lower degree span")
     else:
         verdict = "controllable there"
+    if not np.all(np.isfinite(ext.matrix(x))):  # a higher order does not help: its brackets are undefined too
+        hint = ("Some bracket of the fields is not defined there (a derivative of acos, asin or sqrt at the edge of "
+                "its domain, or a pole): choose a path or start that avoids this state, or fields defined around it")
     raise PlanningError(f"{ext.rank_message(x, t, hint=False)}; no order up to {searched} spans along the path; "
                         f"check-controllability at that state: {verdict}. {hint}")
 
