@@ -156,6 +156,9 @@ def test_bad_jobs_files(tmp_path):
     bad.write_text("id,robot,goal\na,robots/x.yaml,x=1\na,robots/x.yaml,x=2\n")
     with pytest.raises(SpecError, match="job id 'a' is used twice"):
         read_jobs(bad)
+    bad.write_text("id;robot;goal\na;robots/x.yaml;x=1\n")  # a European spreadsheet's CSV
+    with pytest.raises(SpecError, match=r"separated by commas \(this one uses ';'\)"):
+        read_jobs(bad)
 
 
 def test_jobs_set_tol_switching_and_profile(tmp_path):

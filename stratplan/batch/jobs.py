@@ -127,7 +127,9 @@ def read_jobs(path, allow_any_path: bool = False) -> list:
 def _read_csv_jobs(text, source, base, allow_any_path=False):
     reader = csv.DictReader(io.StringIO(text))
     if reader.fieldnames is None or "id" not in reader.fieldnames or "robot" not in reader.fieldnames:
-        raise SpecError(f"a CSV jobs file needs a header with at least id and robot ({','.join(JOB_COLUMNS)})",
+        apart = " separated by commas (this one uses ';')" if reader.fieldnames and len(reader.fieldnames) == 1 \
+            and ";" in reader.fieldnames[0] else ""
+        raise SpecError(f"a CSV jobs file needs a header with at least id and robot{apart} ({','.join(JOB_COLUMNS)})",
                         source, 1)
     unknown = [c for c in reader.fieldnames if c not in JOB_COLUMNS]
     if unknown:
