@@ -227,7 +227,11 @@ def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, to
     plots = _plots(no_plots, plots)
     with _robot_file(robot, param) as model:
         out_dir = Path(out) if out is not None else Path("outputs") / model.name / (task or "custom")
-        check_output_folder(out_dir)  # before the planning, not after it
+        try:  # before the planning, not after it
+            check_output_folder(out_dir)
+        except UsageError as exc:  # about --out, not the robot file the errors here are attached to
+            exc.source = exc.source or "--out"
+            raise
         result = run_plan(model, task, start=parse_assignments(start, "--start"),
                           goal=parse_assignments(goal, "--goal"), path=parse_assignments(path, "--path"),
                           segments=segments, order=order, tol=tol, iterations=iterations, switching=switching,

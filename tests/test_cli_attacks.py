@@ -431,7 +431,8 @@ def test_an_output_folder_that_is_a_link_is_refused_and_its_target_untouched(tmp
     (target / "notes.txt").write_text("keep")
     (tmp_path / "link").symlink_to(target)
     code, _, err = cli(capsys, "plan", ROBOTS / "car.yaml", "--goal", "y=1", "--out", tmp_path / "link", "--no-plots")
-    one_line_error(code, err, "is a symbolic link (to ", "give the folder itself")
+    one_line_error(code, err, "error: --out: the output folder", "is a symbolic link (to ", "give the folder itself")
+    assert "car.yaml" not in err  # the error is about --out, not the robot file
     assert sorted(p.name for p in target.iterdir()) == ["notes.txt"] and (tmp_path / "link").is_symlink()
     run = tmp_path / "run"
     assert cli(capsys, "plan", ROBOTS / "car.yaml", "--goal", "y=1", "--out", run, "--no-plots")[0] == 0
