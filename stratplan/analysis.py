@@ -8,7 +8,8 @@ import sympy
 
 from .lie.brackets import HallFields, bracket_is_zero, display_field, lie_bracket
 from .errors import PlanningError, UsageError
-from .model.robot import Robot, compile_vector
+from .model.compile import compile_vector
+from .model.robot import Robot
 
 __all__ = ["ControllabilityReport", "StratumClosure", "check_controllability", "DecouplingReport",
            "check_decoupling", "field_owners", "rank", "rank_margin", "directions", "normalized_columns",

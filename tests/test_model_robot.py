@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import sympy
 
-from stratplan.model.robot import compile_rows, compile_vector
+from stratplan.model.compile import compile_rows, compile_vector
 from stratplan.spec.expressions import CONSTANTS, FUNCTIONS
 
 

@@ -1,7 +1,7 @@
 """The robot model: strata with their control vector fields (paper Eq. 8), parameters substituted.
 
-Symbolic work happens here once per robot; numeric functions are compiled for the planner and the
-replay. Only sympy objects built by :mod:`stratplan.spec.expressions` reach ``lambdify``.
+Symbolic work happens here once per robot; numeric functions are compiled (:mod:`.compile`) for the
+planner and the replay. Only sympy objects built by :mod:`stratplan.spec.expressions` reach ``lambdify``.
 """
 from __future__ import annotations
 
@@ -15,71 +15,14 @@ from ..errors import SpecError, UsageError
 from ..lie.brackets import jacobian
 from ..spec.expressions import excerpt, number_problem, parse_real, to_number
 from .cache import SymbolicCache
+from .compile import compile_rows, compile_vector
 from .flows import FieldFlow, flow_structure
 from ..spec import RobotSpec, load_spec
 
-__all__ = ["Stratum", "Robot", "load_robot", "build_robot", "compile_vector", "compile_rows", "CONTACT_TOL"]
+__all__ = ["Stratum", "Robot", "load_robot", "build_robot", "CONTACT_TOL"]
 
 #: a contact touches when its expression is within this of 0
 CONTACT_TOL = 1e-9
-#: what compiled code sees: numpy's own namespace (``modules="numpy"`` would star-import numpy,
-#: loading its lazy submodules, numpy.testing among them: 0.1 s of every run); the same printer, the
-#: same code and the same functions
-_NUMPY = [{"numpy": np}, np]
-
-
-def compile_vector(exprs, symbols, cse: bool = True):
-    """Numeric function x -> np.ndarray for a list (or Matrix) of sympy expressions.
-
-    Compiled on first use (many compiled functions are never called). The symbols are renamed
-    ``_x0, _x1, ...`` first: the names of a robot file cannot begin with an underscore, so the
-    generated code never meets a user's name. ``f.many(X)`` evaluates at the rows of X at once.
-    ``cse=False`` compiles faster and evaluates slower: for functions called a few times."""
-    if not isinstance(exprs, sympy.MatrixBase):  # strict: never a string (Matrix would parse it as code)
-        exprs = [sympy.sympify(e, strict=True) for e in exprs]
-    matrix = sympy.Matrix(exprs)
-    shape = matrix.shape
-    compiled = {}
-
-    def code(kind):
-        if kind not in compiled:
-            dummies = [sympy.Symbol(f"_x{i}") for i in range(len(symbols))]
-            body = matrix.xreplace(dict(zip(symbols, dummies)))
-            body = body if kind == "matrix" else list(body)
-            compiled[kind] = sympy.lambdify([dummies], body, modules=_NUMPY, cse=cse, dummify=False)
-        return compiled[kind]
-
-    def evaluate(x):
-        return np.asarray(code("matrix")(x), dtype=float).reshape(shape)
-
-    def many(X):
-        """Values at the rows of X: an array of shape (len(X),) + shape."""
-        X = np.asarray(X, dtype=float)
-        out = np.empty((X.shape[0], len(matrix)))
-        for j, value in enumerate(code("flat")(X.T)):
-            out[:, j] = value
-        return out.reshape((X.shape[0],) + shape)
-
-    def rows(XT):
-        """The raw values at the columns of XT (one coordinate per row): a list with an array (or a
-        number, for a constant) per component; the cheapest call, for inner loops."""
-        return code("flat")(XT)
-
-    evaluate.many = many
-    evaluate.rows = rows
-    return evaluate
-
-
-def compile_rows(exprs, symbols):
-    """A function of one array per symbol (``f(*rows)``) giving a list with one array (or number)
-    per expression: the cheapest call, for the inner loops of :mod:`.flows`. Symbols are renamed
-    ``_a0, _a1, ...`` first, as in :func:`compile_vector`."""
-    dummies = [sympy.Symbol(f"_a{i}") for i in range(len(symbols))]
-    # strict: sympy objects and numbers only, never a string (a string would be parsed as code)
-    body = [sympy.sympify(e, strict=True).xreplace(dict(zip(symbols, dummies))) for e in exprs]
-    return sympy.lambdify(dummies, body, modules=_NUMPY, cse=True, dummify=False)
-
-
 @dataclass
 class Stratum:
     """One stratum S_I: where exactly the contacts in ``contacts`` touch.

@@ -212,7 +212,7 @@ def drawing_functions(robot):
     feet = getattr(robot.spec, "drawing", None)
     if not feet:
         return None
-    from ..model.robot import compile_vector
+    from ..model.compile import compile_vector
 
     out = {}
     for c, (ex, ey) in feet.items():

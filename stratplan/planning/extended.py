@@ -16,7 +16,7 @@ import sympy
 from ..analysis import normalized_columns
 from ..lie.brackets import HallFields, _sample_points
 from ..errors import PlanningError
-from ..model.robot import compile_vector
+from ..model.compile import compile_vector
 
 __all__ = ["Block", "stratum_block", "merged_block", "ExtendedColumn", "ExtendedSystem", "block_hall_fields",
            "RANK_RTOL"]

@@ -8,7 +8,7 @@ import numpy as np
 import sympy
 
 from ..lie.brackets import derivative
-from ..model.robot import compile_vector
+from ..model.compile import compile_vector
 
 __all__ = ["StraightPath", "ExpressionPath", "PathPiece", "ShiftedPath", "arc_length", "Tube"]
 

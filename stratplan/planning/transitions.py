@@ -14,7 +14,7 @@ import sympy
 
 from ..lie.brackets import bracket_is_zero, jacobian
 from ..errors import PlanningError
-from ..model.robot import compile_vector
+from ..model.compile import compile_vector
 
 __all__ = ["lift_input", "lower_contacts", "lift_to", "add_clearance", "DEFAULT_CLEARANCE"]
 
