@@ -340,17 +340,22 @@ def expand_cmd(robot):
     click.echo(expand_spec(load_spec(robot)), nl=False)
 
 
+def _one_line(text) -> str:
+    """A message as one line: control characters (a newline in a folder's name) written as escapes."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))
+
+
 def main(argv=None):
     """Entry point: run the command, turning every input error into one line and exit code 2."""
     try:
         cli.main(args=argv, prog_name="stratplan", standalone_mode=False)
     except StratplanError as exc:
-        click.echo(f"stratplan: error: {exc}", err=True)
+        click.echo(f"stratplan: error: {_one_line(exc)}", err=True)
         sys.exit(2)
     except click.exceptions.Exit as exc:
         sys.exit(exc.exit_code)
     except click.ClickException as exc:
-        click.echo(f"stratplan: error: {exc.format_message()} (see stratplan --help)", err=True)
+        click.echo(f"stratplan: error: {_one_line(exc.format_message())} (see stratplan --help)", err=True)
         sys.exit(2)
     except click.exceptions.Abort:
         click.echo("stratplan: aborted", err=True)
@@ -365,7 +370,7 @@ def main(argv=None):
     except Exception as exc:  # a bug, not bad input: one line, exit 3; STRATPLAN_DEBUG=1 shows it
         if os.environ.get("STRATPLAN_DEBUG"):
             raise
-        click.echo(f"stratplan: internal error: {type(exc).__name__}: {exc} (a bug: please report it; "
+        click.echo(f"stratplan: internal error: {type(exc).__name__}: {_one_line(exc)} (a bug: please report it; "
                    "STRATPLAN_DEBUG=1 shows the traceback)", err=True)
         sys.exit(3)
     sys.exit(0)

@@ -108,8 +108,10 @@ def cache_directory() -> Path | None:
     env = os.environ.get("STRATPLAN_CACHE")
     if env is not None:
         return None if env.strip().lower() in ("", "0", "off", "no", "false") else Path(env).expanduser()
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "stratplan"
+    xdg = os.environ.get("XDG_CACHE_HOME", "")
+    # the XDG rule: a relative path there is invalid and ignored (it made a cache folder in the current one)
+    base = Path(xdg) if os.path.isabs(xdg) else Path.home() / ".cache"
+    return base / "stratplan"
 
 
 @lru_cache(maxsize=1)

@@ -152,6 +152,19 @@ def test_an_open_limit_written_as_infinity_says_how_to_write_it(tmp_path, capsys
     one_line_error(code, err, "an open side is left empty (theta=:1.2)")
 
 
+def test_an_error_naming_a_path_with_a_newline_stays_one_line(tmp_path, capsys):
+    """A folder or robot file named with a newline split the one-line error in two (a script that
+    reads the last line of stderr then read half a message); control characters are escaped."""
+    folder = tmp_path / "we\nird"
+    folder.mkdir()
+    (folder / "foreign.txt").write_text("x")
+    code, _, err = cli(capsys, "plan", ROBOTS / "car.yaml", "--goal", "y=1", "--out", folder, "--no-plots")
+    one_line_error(code, err, "we\\nird holds files stratplan did not write")
+    broken = robot(tmp_path, "name: [\n", "ca\tr\n.yaml")
+    code, _, err = cli(capsys, "check-controllability", broken)
+    one_line_error(code, err, "ca\\tr\\n.yaml:")
+
+
 def test_the_python_api_checks_what_the_command_line_checks(tmp_path):
     """From a notebook: write_outputs(rate=-1) wrote an inputs.csv, rate=nan raised ValueError and
     rate="10" TypeError (only the CLI checked --rate); check_decoupling(strata=["smooth"]) raised

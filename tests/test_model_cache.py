@@ -91,6 +91,10 @@ def test_cache_location_and_switch(monkeypatch, tmp_path):
     monkeypatch.delenv("STRATPLAN_CACHE")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     assert cache_directory() == tmp_path / "xdg" / "stratplan"
+    # the XDG rule: a relative XDG_CACHE_HOME is ignored (it made a cache folder in the current folder)
+    monkeypatch.setenv("XDG_CACHE_HOME", "relative/dir")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert cache_directory() == tmp_path / "home" / ".cache" / "stratplan"
     assert SymbolicCache(None).save() is False
 
 
