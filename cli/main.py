@@ -67,6 +67,7 @@ def _params(text):
 def _limits(text):
     """``phi=-1.2:1.2, h1=0:`` -> {"phi": (-1.2, 1.2), "h1": (0.0, None)}."""
     from stratplan.planning.problem import parse_assignments, parse_numbers
+    from stratplan.spec.expressions import names_infinity
 
     out = {}
     for k, v in parse_assignments(text, "--limit").items():
@@ -77,7 +78,7 @@ def _limits(text):
             if not part.strip():
                 sides.append(None)
                 continue
-            if part.strip().lstrip("+-").lower() in ("inf", "infinity", "oo"):
+            if names_infinity(part):
                 raise UsageError(f"--limit {k}: an open side is left empty ({k}=:1.2), not {part.strip()}")
             sides.append(float(parse_numbers(f"{k}={part}", "--limit")[k]))
         out[k] = tuple(sides)

@@ -19,7 +19,7 @@ import sympy
 
 from ..errors import SpecError
 
-__all__ = ["FUNCTIONS", "CONSTANTS", "parse_expression", "parse_real", "validate_name", "to_number", "number_problem",
+__all__ = ["FUNCTIONS", "CONSTANTS", "parse_expression", "parse_real", "validate_name", "kind", "names_infinity", "to_number", "number_problem",
            "excerpt", "MAX_EXPRESSION_LENGTH"]
 
 FUNCTIONS = {
@@ -94,24 +94,29 @@ def validate_name(name, what: str = "name") -> str:
     return name
 
 
-def _kind(value, shown: bool = True) -> str:
-    """What a value is, in a user's words (never the reader's LocatedList), with an excerpt."""
+def names_infinity(value) -> bool:
+    """Whether a bound is written as infinity (-inf, .inf, oo): what a user writes for an open side."""
+    if isinstance(value, float):
+        return math.isinf(value)
+    return isinstance(value, str) and value.strip().lstrip("+-").lower() in ("inf", "infinity", "oo")
+
+
+def kind(value) -> str:
+    """What a value from a file or the API is, in a user's words (never the reader's LocatedList)."""
+    if isinstance(value, dict):
+        return "a mapping"
+    if isinstance(value, (list, tuple)):
+        return "a list"
     if value is None:
         return "nothing"
-    if isinstance(value, (list, tuple)):
-        name, plain = "a list", list(value)
-    elif isinstance(value, dict):
-        name, plain = "a mapping", dict(value)
-    else:
-        name, plain = type(value).__name__, value
-    return f"{name} {excerpt(repr(plain))}" if shown else name
+    return f"{type(value).__name__} {excerpt(repr(value))}"
 
 
 def to_number(value, what: str = "value") -> sympy.Rational | sympy.Float:
     """An exact sympy number from a YAML/CLI int or float, or any real number of the API (numpy's
     int64 and float32 too; bool is refused)."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise SpecError(f"{what} must be a number, got {_kind(value)}")
+        raise SpecError(f"{what} must be a number, got {kind(value)}")
     if type(value) not in (int, float):  # numpy scalars (float64 too), Fraction: as the Python number they equal
         value = int(value) if isinstance(value, numbers.Integral) else float(value)
     if isinstance(value, float) and not math.isfinite(value):
@@ -213,7 +218,7 @@ def parse_expression(value, symbols: dict) -> sympy.Expr:
     if isinstance(value, numbers.Real):
         return to_number(value, "constant")
     if not isinstance(value, str):
-        raise SpecError(f"expected a number or an expression string, got {_kind(value, False)}")
+        raise SpecError(f"expected a number or an expression string, got {kind(value)}")
     text = value.strip()
     if not text:
         raise SpecError("empty expression")

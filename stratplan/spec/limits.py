@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import sympy
 
+from .expressions import names_infinity
 from .validate import Validator
 
 __all__ = ["read_limits"]
@@ -23,8 +24,7 @@ def read_limits(r: Validator, doc, state, parameter_symbols) -> dict:
         if len(pair) != 2:
             raise r.err(f"limits of {name} must be [low, high] (null for an open side)", mark)
         for v, m in zip(pair, pair.marks):  # -inf, .inf: what a user writes for an open side
-            if (isinstance(v, float) and abs(v) == float("inf")) or \
-                    (isinstance(v, str) and v.strip().lstrip("+-").lower() in ("inf", "infinity", "oo")):
+            if names_infinity(v):
                 raise r.err(f"limits of {name}: an open side is null ([null, 1.2]), not {v}", m)
         bounds = tuple(None if v is None else r.expr(v, parameter_symbols, m, f"limits of {name}")
                        for v, m in zip(pair, pair.marks))

@@ -7,7 +7,7 @@ import math
 
 from ..errors import SpecError
 from .expressions import excerpt as cut
-from .expressions import parse_expression, validate_name
+from .expressions import kind, parse_expression, validate_name
 from .yaml_nodes import LocatedList, LocatedMap
 
 __all__ = ["Validator", "kind", "excerpt", "PATH_VARIABLE", "RESERVED_COLUMNS", "MAX_ORDER"]
@@ -103,13 +103,3 @@ class Validator:
 def excerpt(value, limit: int = 60) -> str:
     """A value as quoted in a message: its repr, cut to a short excerpt."""
     return cut(repr(value), limit)
-
-
-def kind(value):
-    if isinstance(value, dict):
-        return "a mapping"
-    if isinstance(value, list):
-        return "a list"
-    if value is None:
-        return "nothing"
-    return f"{type(value).__name__} {excerpt(value)}"
