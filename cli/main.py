@@ -2,12 +2,15 @@
 
 Exit codes: 0 success (controllable, decoupled, converged); 1 the answer is no (not controllable,
 not decoupled, not converged); 2 bad input, with one line on stderr and no traceback; 3 an internal
-error (a bug), also in one line.
+error (a bug), also in one line; 130 interrupted, 143 terminated (SIGTERM, in a batch), 141 the output's
+reader went away (SIGPIPE).
 """
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -40,8 +43,33 @@ class _about:
         return False
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM (a scheduler's time limit, ``kill``) in a batch: handled as Ctrl-C, so the workers stop."""
+
+
+def _terminated(signum, frame):
+    raise _Terminated()
+
+
+class _OutputFailed(Exception):
+    """Writing to the standard output or error failed (a closed pipe, a full disk)."""
+
+    def __init__(self, exc: OSError, err: bool):
+        super().__init__(exc.strerror or str(exc))
+        self.errno, self.stream = exc.errno, "standard error" if err else "standard output"
+
+
+def _say(text="", err=False, nl=True):
+    """click.echo, with a failed write raised as _OutputFailed for main() (click itself would exit 1,
+    which here means "no")."""
+    try:
+        click.echo(text, err=err, nl=nl)
+    except OSError as exc:
+        raise _OutputFailed(exc, err) from None
+
+
 def _warn(message):
-    click.echo(f"stratplan: warning: {message}", err=True)
+    _say(f"stratplan: warning: {message}", err=True)
 
 
 @contextlib.contextmanager
@@ -119,20 +147,20 @@ def check_controllability_cmd(robot, at, param, depth, as_json):
     with _about(robot):
         rep = controllability_report(robot, param, at, depth, warn=_warn)
     if as_json:
-        click.echo(json_text(rep))
+        _say(json_text(rep))
     else:
         point = ", ".join(f"{k}={v:g}" for k, v in rep["point"].items())
-        click.echo(f"{rep['robot']}: involutive closures at ({point})")
-        click.echo(f"  {'stratum':<14}{'contacts':<18}{'rank':>5}{'depth':>7}  note")
+        _say(f"{rep['robot']}: involutive closures at ({point})")
+        _say(f"  {'stratum':<14}{'contacts':<18}{'rank':>5}{'depth':>7}  note")
         for s in rep["strata"]:
             note = "complete" if s["complete"] else f"cut at depth {s['depth']}"
-            click.echo(f"  {s['stratum']:<14}{','.join(s['contacts']) or '-':<18}{s['rank']:>5}{s['depth']:>7}  {note}")
-        click.echo(f"  {'sum (Eq. 9)':<32}{rep['rank']:>5}  of dimension {rep['dimension']}; margin {rep['margin']:.2g} "
+            _say(f"  {s['stratum']:<14}{','.join(s['contacts']) or '-':<18}{s['rank']:>5}{s['depth']:>7}  {note}")
+        _say(f"  {'sum (Eq. 9)':<32}{rep['rank']:>5}  of dimension {rep['dimension']}; margin {rep['margin']:.2g} "
                    "(the smallest singular value of the unit directions: near 0, nearly rank-deficient)")
         if rep["controllable"]:
-            click.echo("controllable")
+            _say("controllable")
         else:
-            click.echo(f"NOT controllable: missing directions: {'; '.join(rep['missing'])}")
+            _say(f"NOT controllable: missing directions: {'; '.join(rep['missing'])}")
     sys.exit(0 if rep["controllable"] else 1)
 
 
@@ -147,13 +175,13 @@ def check_decoupling_cmd(robot, param, as_json):
     with _about(robot):
         rep = decoupling_report(robot, param, warn=_warn)
     if as_json:
-        click.echo(json_text(rep))
+        _say(json_text(rep))
     else:
         for m in rep["merged"]:
-            click.echo(f"merged {m['field']} = {m['owner']}")
+            _say(f"merged {m['field']} = {m['owner']}")
         for c in rep["couplings"]:
-            click.echo(f"[{c['a']}, {c['b']}] = ({', '.join(c['bracket'])})")
-        click.echo("decoupled" if rep["decoupled"] else f"NOT decoupled: {len(rep['couplings'])} non-zero bracket(s)")
+            _say(f"[{c['a']}, {c['b']}] = ({', '.join(c['bracket'])})")
+        _say("decoupled" if rep["decoupled"] else f"NOT decoupled: {len(rep['couplings'])} non-zero bracket(s)")
     sys.exit(0 if rep["decoupled"] else 1)
 
 
@@ -246,17 +274,17 @@ def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, to
         status = "converged" if result.converged else "NOT converged"
         timed = "" if result.problem.profile == "constant" and not result.problem.input_limits and \
             result.problem.move_duration == 1.0 else f" ({result.duration:.4g} s, {result.problem.profile})"
-        click.echo(f"{model.name}/{result.problem.task}: {status}, error {result.error:.3e}, "
+        _say(f"{model.name}/{result.problem.task}: {status}, error {result.error:.3e}, "
                    f"{len(result.moves)} moves{timed} in {result.iterations} passes over {result.problem.segments} "
                    f"segment(s), {result.switching} switching; outputs in {out_dir}")
         for note in result.notes:
-            click.echo(f"note: {note}")
+            _say(f"note: {note}")
         if named_plots:  # asked for by name: say why one was not drawn
             for name in plots:
                 if (why := not_drawn(result, name)) is not None:
-                    click.echo(f"note: no {name}.png: {why}")
+                    _say(f"note: no {name}.png: {why}")
     if result.stop is not None and quiet:
-        click.echo(f"stratplan: not converged: {result.stop['reason']}; {result.stop['hint']}", err=True)
+        _say(f"stratplan: not converged: {result.stop['reason']}; {result.stop['hint']}", err=True)
     sys.exit(0 if result.converged else 1)
 
 
@@ -271,25 +299,25 @@ def info_cmd(robot, param, as_json):
     with _about(robot):
         info = info_report(robot, param, warn=_warn)
     if as_json:
-        click.echo(json_text(info))
+        _say(json_text(info))
         return
-    click.echo(f"{info['robot']}: {len(info['state'])} states ({', '.join(info['state'])})")
+    _say(f"{info['robot']}: {len(info['state'])} states ({', '.join(info['state'])})")
     if info["parameters"]:
-        click.echo("parameters: " + ", ".join(f"{k}={v:g}" for k, v in info["parameters"].items()))
+        _say("parameters: " + ", ".join(f"{k}={v:g}" for k, v in info["parameters"].items()))
     if info["contacts"]:
-        click.echo("contacts: " + ", ".join(f"{k}: {v}" for k, v in info["contacts"].items()))
-    click.echo(f"inputs: {', '.join(info['inputs'])}")
+        _say("contacts: " + ", ".join(f"{k}: {v}" for k, v in info["contacts"].items()))
+    _say(f"inputs: {', '.join(info['inputs'])}")
     shown = len(info["strata"])
     more = f" (showing the {shown} around the bottom)" if shown < info["strata_total"] else ""
-    click.echo(f"strata: {info['strata_total']}{more}")
+    _say(f"strata: {info['strata_total']}{more}")
     for s in info["strata"]:
-        click.echo(f"  {s['name']}: contacts [{', '.join(s['contacts'])}], order {s['order']}, "
+        _say(f"  {s['name']}: contacts [{', '.join(s['contacts'])}], order {s['order']}, "
                    f"inputs {', '.join(s['inputs'])}")
         for e in s["hall_elements"]:
             merged = f"  (= {e['merged_into']})" if e.get("merged_into") else ""
-            click.echo(f"    {e['element']}: ({', '.join(e['field'])}){merged}")
+            _say(f"    {e['element']}: ({', '.join(e['field'])}){merged}")
         if s["zero_elements"]:
-            click.echo(f"    ({s['zero_elements']} more Hall elements vanish)")
+            _say(f"    ({s['zero_elements']} more Hall elements vanish)")
 
 
 @cli.command("batch", short_help="Run many plans from a CSV or YAML jobs file.")
@@ -315,6 +343,7 @@ def batch_cmd(jobs_file, workers, out, dask_scheduler, dask_local, no_plots, plo
     jobs = read_jobs(jobs_file, allow_any_path=allow_any_path)
     use_dask = dask_scheduler is not None or dask_local
     executor = DaskExecutor(dask_scheduler, workers) if use_dask else LocalExecutor(workers)
+    signal.signal(signal.SIGTERM, _terminated)  # stop the workers too, as Ctrl-C does
     try:
         report = run_batch(jobs, out, executor, plots=plots, progress=terminal_progress())
     finally:
@@ -322,12 +351,12 @@ def batch_cmd(jobs_file, workers, out, dask_scheduler, dask_local, no_plots, plo
             executor.close()
     rows = report["rows"]
     if report["skipped"]:
-        click.echo(f"skipped {len(report['skipped'])} up-to-date job(s): {', '.join(report['skipped'])}")
+        _say(f"skipped {len(report['skipped'])} up-to-date job(s): {', '.join(report['skipped'])}")
     for r in rows:
         if r["status"] != "ok":
-            click.echo(f"{r['id']}: {r['status']}: {r['message']}")
+            _say(f"{r['id']}: {r['status']}: {r['message']}")
     ok = sum(r["status"] == "ok" for r in rows)
-    click.echo(f"{ok} of {len(rows)} jobs ok; results in {Path(out) / 'results.csv'}")
+    _say(f"{ok} of {len(rows)} jobs ok; results in {Path(out) / 'results.csv'}")
     sys.exit(0 if ok == len(rows) else 1)
 
 
@@ -338,7 +367,7 @@ def expand_cmd(robot):
     from stratplan.spec.expand import expand_spec
     from stratplan.spec import load_spec
 
-    click.echo(expand_spec(load_spec(robot)), nl=False)
+    _say(expand_spec(load_spec(robot)), nl=False)
 
 
 def _one_line(text) -> str:
@@ -346,34 +375,42 @@ def _one_line(text) -> str:
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))
 
 
+def _exit(code: int, message: str | None = None):
+    """Exit with ``code`` after one line on stderr (skipped when stderr itself cannot be written)."""
+    if message is not None:
+        with contextlib.suppress(OSError):
+            click.echo(f"stratplan: {message}", err=True)
+    sys.exit(code)
+
+
 def main(argv=None):
     """Entry point: run the command, turning every input error into one line and exit code 2."""
     try:
         cli.main(args=argv, prog_name="stratplan", standalone_mode=False)
     except StratplanError as exc:
-        click.echo(f"stratplan: error: {_one_line(exc)}", err=True)
-        sys.exit(2)
+        _exit(2, f"error: {_one_line(exc)}")
     except click.exceptions.Exit as exc:
         sys.exit(exc.exit_code)
     except click.ClickException as exc:
-        click.echo(f"stratplan: error: {_one_line(exc.format_message())} (see stratplan --help)", err=True)
-        sys.exit(2)
-    except click.exceptions.Abort:
-        click.echo("stratplan: aborted", err=True)
-        sys.exit(2)
-    except KeyboardInterrupt:
-        click.echo("stratplan: interrupted", err=True)
-        sys.exit(130)
+        _exit(2, f"error: {_one_line(exc.format_message())} (see stratplan --help)")
+    except (click.exceptions.Abort, KeyboardInterrupt) as exc:  # click turns Ctrl-C into Abort (no prompts here)
+        if isinstance(exc, _Terminated) or isinstance(exc.__cause__, _Terminated):
+            _exit(128 + signal.SIGTERM, "terminated")
+        _exit(130, "interrupted")
+    except _OutputFailed as exc:
+        if exc.errno == errno.EPIPE:  # a reader that stopped early (| head): quiet, as a Unix tool killed by SIGPIPE
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())  # nothing left to flush at exit
+            _exit(141)
+        _exit(2, f"error: cannot write to {exc.stream}: {_one_line(exc)}")
     except MemoryError:  # a request too large for this machine, not a bug: nothing was written
-        click.echo("stratplan: error: out of memory: the request is too large for this machine; lower --order "
-                   "or --depth, or use a model with fewer states, inputs or strata", err=True)
-        sys.exit(2)
+        _exit(2, "error: out of memory: the request is too large for this machine; lower --order or --depth, "
+                 "or use a model with fewer states, inputs or strata")
     except Exception as exc:  # a bug, not bad input: one line, exit 3; STRATPLAN_DEBUG=1 shows it
         if os.environ.get("STRATPLAN_DEBUG"):
             raise
-        click.echo(f"stratplan: internal error: {type(exc).__name__}: {_one_line(exc)} (a bug: please report it; "
-                   "STRATPLAN_DEBUG=1 shows the traceback)", err=True)
-        sys.exit(3)
+        _exit(3, f"internal error: {type(exc).__name__}: {_one_line(exc)} (a bug: please report it; "
+                 "STRATPLAN_DEBUG=1 shows the traceback)")
     sys.exit(0)
 
 

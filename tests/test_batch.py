@@ -314,3 +314,79 @@ def test_a_robot_file_edited_while_its_job_runs_is_not_recorded_as_up_to_date(tm
     assert report["skipped"] == [] and results(tmp_path / "b")["a"]["status"] == "ok"
     _, error, _ = replayed_error(tmp_path / "b" / "a", robot, goal={"y": 0.5})
     assert error < 1e-6
+
+
+def _children(pid):
+    """Pids of the processes whose parent is ``pid`` (Linux's /proc)."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        try:
+            if entry.name.isdigit() and (entry / "stat").read_text().rsplit(")", 1)[1].split()[1] == str(pid):
+                out.append(int(entry.name))
+        except (OSError, IndexError):
+            pass
+    return out
+
+
+def _alive(pid):
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def _started_batch(tmp_path, jobs=40):
+    """A batch of small hexapod jobs on 2 workers, returned once both workers run."""
+    import time
+
+    (tmp_path / "robots").symlink_to(ROOT / "robots")
+    rows = "".join(f'j{i},robots/hexapod.yaml,"x={0.1 + 0.01 * i:.2f},y=0.1"\n' for i in range(jobs))
+    (tmp_path / "jobs.csv").write_text("id,robot,goal\n" + rows)
+    cmd = [sys.executable, "-m", "stratplan.cli.main", "batch", tmp_path / "jobs.csv", "--jobs", "2",
+           "--out", tmp_path / "out", "--no-plots"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while len(_children(p.pid)) < 2 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    workers = _children(p.pid)
+    assert len(workers) >= 2, "the batch did not start its workers"
+    return p, workers
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("name, code, said", [("SIGINT", 130, "interrupted"), ("SIGTERM", 143, "terminated")])
+def test_an_interrupted_batch_stops_its_workers_at_once(tmp_path, name, code, said):
+    """Ctrl-C (or a scheduler's SIGTERM) waited for every queued job before it exited, and a SIGTERM
+    left the workers running the queue; now both stop the workers, record the finished jobs and exit."""
+    import signal
+    import time
+
+    p, workers = _started_batch(tmp_path)
+    time.sleep(0.5)
+    p.send_signal(getattr(signal, name))
+    t = time.monotonic()
+    _, err = p.communicate(timeout=60)
+    assert time.monotonic() - t < 10 and p.returncode == code and err.strip().endswith(f"stratplan: {said}")
+    assert "Traceback" not in err
+    time.sleep(0.5)
+    assert not any(_alive(w) for w in workers)
+    done = {d.name for d in (tmp_path / "out").iterdir() if (d / "job.json").exists()}
+    assert len(done) < 40 and set(results(tmp_path / "out")) <= done  # results.csv: finished jobs only
+    p = subprocess.run([sys.executable, "-m", "stratplan.cli.main", "batch", tmp_path / "jobs.csv", "--jobs", "2",
+                        "--out", tmp_path / "out", "--no-plots"], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0 and len(results(tmp_path / "out")) == 40  # a rerun finishes the rest
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_workers_of_a_killed_batch_do_not_wait_forever(tmp_path):
+    """kill -9 of the batch left its workers waiting for jobs forever."""
+    import time
+
+    p, workers = _started_batch(tmp_path)
+    p.kill()
+    p.communicate(timeout=60)
+    deadline = time.monotonic() + 10
+    while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not any(_alive(w) for w in workers)

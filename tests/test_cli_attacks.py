@@ -614,3 +614,19 @@ def test_jobs_files_a_user_writes(tmp_path, capsys):
     jobs.write_text(f"id,robot,goal\nfar,{tmp_path / 'robots' / 'unicycle.yaml'},y=0.2\n")
     code, out, _ = cli(capsys, "batch", jobs, "--out", tmp_path / "e", "--no-plots", "--allow-any-path", "--jobs", "1")
     assert code == 0, out
+
+
+def test_a_closed_or_full_standard_output():
+    """`stratplan info robot | head -1` exited 1 (our "no") when head closed the pipe, and output to a
+    full disk was an internal error: now 141 without a word (as a tool killed by SIGPIPE), and exit 2
+    with one line."""
+    cmd = [sys.executable, "-m", "stratplan.cli.main", "info", str(ROOT / "robots" / "hexapod.yaml")]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.close()
+    assert p.wait(timeout=120) == 141 and p.stderr.read() == b""
+    p.stderr.close()
+    if os.path.exists("/dev/full"):
+        with open("/dev/full", "w") as full:
+            p = subprocess.run(cmd, stdout=full, stderr=subprocess.PIPE, text=True, timeout=120)
+        assert p.returncode == 2
+        assert p.stderr == "stratplan: error: cannot write to standard output: No space left on device\n"

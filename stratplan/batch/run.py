@@ -5,8 +5,11 @@ from __future__ import annotations
 import csv
 import io
 import json
+import logging
 import os
+import signal
 import sys
+import threading
 import time
 import traceback
 from pathlib import Path
@@ -22,6 +25,8 @@ RESULT_COLUMNS = ["id", "status", "error", "iterations", "moves", "seconds", "me
 OUTPUT_FILES = ("controls.csv", "trajectory.csv", "summary.json", "job.json")
 #: results.csv is rewritten at most this often while jobs finish (and once at the end)
 RESULTS_EVERY = 0.5
+#: seconds between a worker's checks that its batch is still running
+ORPHAN_CHECK = 1.0
 
 
 def saved_row(job: Job, out: Path, plots=()) -> dict | None:
@@ -145,10 +150,39 @@ class LocalExecutor:
             return
         from concurrent.futures import ProcessPoolExecutor, as_completed  # here: a single plan needs neither
 
-        with ProcessPoolExecutor(max_workers=self.workers) as pool:
+        pool = ProcessPoolExecutor(max_workers=self.workers, initializer=_worker_setup)
+        try:
             futures = [pool.submit(fn, *item) for item in items]
             for f in as_completed(futures):
                 yield f.result()
+        except BaseException:  # Ctrl-C (or the caller stopped): drop the queued jobs, stop the running ones
+            # a job's folder is written whole or not at all, so a worker stopped midway leaves no half job;
+            # without this a Ctrl-C waited for every job to run (the pool has no public way to stop them,
+            # and shutdown forgets its processes)
+            workers = list((getattr(pool, "_processes", None) or {}).values())
+            pool.shutdown(wait=False, cancel_futures=True)
+            for process in workers:
+                process.terminate()
+            raise
+        finally:
+            pool.shutdown(wait=True)
+
+
+def _worker_setup():
+    """In each worker: Ctrl-C is the batch's to handle (it stops the workers), not each job's; and a
+    worker whose batch was killed (kill -9, which nothing can catch) ends within a second instead of
+    waiting for jobs forever."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # the batch stops a worker with SIGTERM (a fork keeps its handler)
+
+    parent = os.getppid()  # the batch, or the fork server that dies with it (start methods other than fork)
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(ORPHAN_CHECK)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="stratplan-parent-watch").start()
 
 
 class DaskExecutor:
@@ -162,7 +196,8 @@ class DaskExecutor:
         self._cluster = None
         if address is None:
             self._cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                         processes=processes, dashboard_address=None)
+                                         processes=processes, dashboard_address=None,
+                                         silence_logs=logging.ERROR)  # not a warning per job cancelled by Ctrl-C
             self.client = Client(self._cluster)
         else:
             if not isinstance(address, str) or not address.strip():
@@ -179,8 +214,12 @@ class DaskExecutor:
         from dask.distributed import as_completed as dask_completed
 
         futures = [self.client.submit(fn, *item, pure=False) for item in items]
-        for f in dask_completed(futures):
-            yield f.result()
+        try:
+            for f in dask_completed(futures):
+                yield f.result()
+        except BaseException:  # Ctrl-C (or the caller stopped): the cluster drops what is left
+            self.client.cancel(futures)
+            raise
 
     def close(self):
         self.client.close()
@@ -236,15 +275,22 @@ def run_batch(jobs, out_dir, executor=None, plots=True, progress=None) -> dict:
 
     if progress:
         progress(done, len(jobs))
-    for row in executor.run(run_job, [(job, str(out), plots) for job in todo]):
-        row.pop("traceback", None)
-        rows[row["id"]] = row
-        done += 1
-        if time.perf_counter() - last > RESULTS_EVERY:
-            record()
-            last = time.perf_counter()
-        if progress:
-            progress(done, len(jobs))
+    finished = executor.run(run_job, [(job, str(out), plots) for job in todo])
+    try:
+        for row in finished:
+            row.pop("traceback", None)
+            rows[row["id"]] = row
+            done += 1
+            if time.perf_counter() - last > RESULTS_EVERY:
+                record()
+                last = time.perf_counter()
+            if progress:
+                progress(done, len(jobs))
+    except KeyboardInterrupt:  # the jobs finished so far, in results.csv; a rerun resumes
+        record()
+        raise
+    finally:  # now, not when the traceback goes: the executor stops its workers as it closes
+        finished.close()
     ordered = record()
     if plots:
         from ..outputs.plots import batch_summary_png
