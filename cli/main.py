@@ -83,7 +83,8 @@ def _robot_file(path, param):
         if model.cache.refused:
             _warn(model.cache.refused)
         yield model
-    model.save_cache()
+    if not model.save_cache() and model.cache.unwritten:
+        _warn(f"{model.cache.unwritten}; the symbolic work is done again on every run")
 
 
 def _params(text):

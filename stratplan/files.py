@@ -199,13 +199,15 @@ def read_private(path: Path, max_bytes: int) -> bytes | None:
         os.close(fd)
 
 
-def write_private(path: Path, text: str) -> bool:
-    """Write a cache file whole into its private folder (created 0700); False when the folder may not
-    be used or the write fails (a full disk leaves the previous file as it was)."""
+def write_private(path: Path, text: str) -> str | None:
+    """Write a cache file whole into its private folder (created 0700). Returns None when written,
+    else why not (the folder may not be used, or the write failed: a full disk leaves the previous
+    file as it was)."""
     try:
         path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
-        if folder_problem(path.parent) is not None:
-            return False
+        problem = folder_problem(path.parent)
+        if problem is not None:
+            return problem
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".json")
         try:
             with os.fdopen(fd, "w", encoding="utf-8") as f:
@@ -214,10 +216,10 @@ def write_private(path: Path, text: str) -> bool:
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
             raise
-    except OSError:
-        return False
+    except OSError as exc:
+        return f"the cache folder {path.parent} cannot be written ({exc.strerror or exc})"
     prune(path.parent)
-    return True
+    return None
 
 
 def cache_file(folder: Path, name: str, parts, kind: str | None = None, digits: int = 20) -> Path:

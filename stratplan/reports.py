@@ -78,7 +78,8 @@ def _report(kind, path, options, compute, warn):
     if robot.cache.refused and warn is not None:
         warn(robot.cache.refused)
     data = compute(robot)
-    robot.save_cache()
+    if not robot.save_cache() and robot.cache.unwritten and warn is not None:
+        warn(f"{robot.cache.unwritten}; the symbolic work is done again on every run")
     try:  # as data (numpy's numbers as Python's), so that a computed and a recalled report are equal
         body = json.dumps({"format": MEMO_FORMAT, "kind": kind, "report": data}, allow_nan=False)
     except (ValueError, TypeError):

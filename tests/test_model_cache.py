@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from stratplan import load_robot, plan
 from stratplan.model.cache import SymbolicCache, cache_directory
 
@@ -264,7 +265,7 @@ def test_the_cache_folder_is_pruned_least_recently_used_first(tmp_path):
                            "a-0123456789abcdef0123.json.bak", name[0], *name[6:]])
     assert prune(folder, max_bytes=250, now=now) == [name[8], name[7], name[6]]  # 102 bytes each
     assert sorted(p.name for p in folder.glob("robot?-*")) == [name[0], name[9]]
-    assert write_private(folder / f"new-{1:024x}.json", "{}")  # every write prunes (the defaults: nothing here)
+    assert write_private(folder / f"new-{1:024x}.json", "{}") is None  # every write prunes (the defaults: nothing here)
     assert (folder / f"new-{1:024x}.json").exists() and (folder / "settings.json").exists()
 
 
@@ -292,3 +293,26 @@ def test_a_cache_file_that_cannot_be_touched_is_still_read(tmp_path, monkeypatch
     monkeypatch.setattr(files.os, "utime", refuse)
     monkeypatch.setattr(files.os, "supports_fd", files.os.supports_fd | {refuse})
     assert files.read_private(f, 1000) == b'{"format": 0}'
+
+
+def test_a_cache_that_cannot_be_written_is_said_once(tmp_path, monkeypatch, capsys):
+    """A read-only or full cache folder was skipped without a word, so every run repeated the symbolic
+    work and nobody knew why; now one warning says so (a plan and a check), and the run succeeds."""
+    import errno
+    import stratplan.files as files
+    from stratplan.cli.main import main
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setenv("STRATPLAN_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(files.tempfile, "mkstemp", full)
+    robot = str(ROOT / "robots" / "unicycle.yaml")
+    for argv in (["plan", robot, "--goal", "y=0.2", "--out", str(tmp_path / "o"), "--no-plots", "--quiet"],
+                 ["check-controllability", robot]):
+        with pytest.raises(SystemExit) as stop:
+            main(argv)
+        err = capsys.readouterr().err
+        assert stop.value.code == 0 and err.count("\n") == 1, err
+        assert err == (f"stratplan: warning: the cache folder {tmp_path / 'cache'} cannot be written (No space left "
+                       "on device); the symbolic work is done again on every run\n")

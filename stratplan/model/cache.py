@@ -176,6 +176,8 @@ class SymbolicCache:
         self.loaded = False
         #: why the disk cache is not used (an unsafe folder), or None
         self.refused = None
+        #: why the last save could not write the file (a read-only or full disk), or None
+        self.unwritten = None
         if path is not None:
             self._load()
 
@@ -243,7 +245,8 @@ class SymbolicCache:
                               allow_nan=False)
         except (ValueError, RecursionError, TypeError):
             return False
-        if not write_private(self.path, text):
+        self.unwritten = write_private(self.path, text)
+        if self.unwritten is not None:
             return False
         self.misses = 0
         return True
