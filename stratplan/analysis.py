@@ -172,6 +172,23 @@ def _check_defined_at(robot: Robot, stratum, at: dict, x0):
                                 "with --at")
 
 
+def _longest(batch) -> float:
+    return float(np.linalg.norm(batch, axis=1).max()) if len(batch) else 0.0
+
+
+def _units(batch, field_scale: float) -> list:
+    """The brackets of one degree at a point as unit directions, those shorter than ZERO_FRACTION of
+    the longest of that degree or of the longest field (``field_scale``) dropped as zero: rounding in a
+    bracket of degree d is relative to the brackets of degree d. (Relative to the longest over all
+    degrees, a unit field of a car steered near pi/2 was dropped beside brackets of size sec(phi)^8,
+    and the check said the steering direction was missing.)"""
+    if len(batch) == 0:
+        return []
+    norms = np.linalg.norm(batch, axis=1)
+    keep = norms > ZERO_FRACTION * max(float(norms.max()), field_scale)
+    return list(batch[keep] / norms[keep, None])
+
+
 def closure_at(robot: Robot, stratum, x0, depth: int) -> StratumClosure:
     """Rank at x0 of the involutive closure of the stratum's distribution, from its P. Hall basis
     degree by degree up to ``depth``. Stops early, with the closure complete, when the rank is full,
@@ -181,6 +198,7 @@ def closure_at(robot: Robot, stratum, x0, depth: int) -> StratumClosure:
                     memo_key=tuple((stratum.name, i) for i in stratum.inputs))
     generic = np.random.default_rng(3).uniform(-1.1, 1.1, size=(3, robot.n))
     vectors, at_generic, count, complete, d = [], [[] for _ in generic], 0, False, 1
+    field_scale, generic_scale = 0.0, [0.0] * len(generic)  # the longest field (degree 1) there
     ranks = (0, (0,) * len(generic))
     for d in range(1, depth + 1):
         hf.extend_to(d)
@@ -198,10 +216,15 @@ def closure_at(robot: Robot, stratum, x0, depth: int) -> StratumClosure:
             raise PlanningError(f"the field {hf.label(bad[0])} of stratum {stratum.name!r} is not defined at "
                                 f"this point ({state}): it is infinite or undefined there, so no rank can be "
                                 "given; choose another point with --at")
-        vectors += list(here)
+        vectors += _units(here, field_scale)
+        if d == 1:
+            field_scale = _longest(here)
         with np.errstate(all="ignore"):
-            for vs, p in zip(at_generic, generic):
-                vs += [v for v in np.asarray(f(p), float).T if np.all(np.isfinite(v))]
+            for k, (vs, p) in enumerate(zip(at_generic, generic)):
+                there = np.array([v for v in np.asarray(f(p), float).T if np.all(np.isfinite(v))]).reshape(-1, robot.n)
+                vs += _units(there, generic_scale[k])
+                if d == 1:
+                    generic_scale[k] = _longest(there)
         count += len(new)
         now = (rank(vectors, robot.n), tuple(rank(vs, robot.n) for vs in at_generic))
         if now[0] == robot.n or (d > 1 and now == ranks):

@@ -69,3 +69,41 @@ def test_the_missing_directions_of_many_vectors_need_no_square_matrix_of_them():
     np.testing.assert_allclose(missing @ basis[:, :4], 0, atol=1e-9)
     assert np.linalg.matrix_rank(missing) == 2  # (in echelon form, for describing them)
     assert complement(vectors[:3], 6).shape == (3, 6)  # fewer vectors than the dimension: as before
+
+
+@pytest.mark.parametrize("phi", [1.5, 1.57, 1.5707])
+def test_a_unit_field_beside_huge_brackets_is_not_called_zero(phi):
+    """The car with a trailer steered near pi/2: the steering field (length 1) was called zero next to
+    brackets of length sec(phi)^8 ~ 1e25, and the check said 'NOT controllable: missing directions:
+    phi', the very direction the steering field gives. Zero is now judged within a bracket degree."""
+    spec = parse_spec("""
+name: car_trailer
+parameters: {L: 1, d: 1}
+state: [x, y, theta, phi, theta1]
+strata:
+  - name: smooth
+    fields:
+      drive: [cos(theta), sin(theta), tan(phi)/L, 0, sin(theta - theta1)/d]
+      steer: [0, 0, 0, 1, 0]
+""", "car_trailer.yaml")
+    rep = check_controllability(build_robot(spec, {}, cache=False), at={"phi": phi})
+    assert rep.controllable and rep.rank == 5 and rep.margin > 0
+
+
+def test_a_field_that_vanishes_only_by_rounding_is_still_zero():
+    """The other side of the rule: at z = pi/2, cos(z) is 6e-17, not 0; a field that is zero there
+    but for rounding must not add a direction beside one of length 1."""
+    import math
+
+    spec = parse_spec("""
+name: vanishing
+state: [x, y, z]
+strata:
+  - name: smooth
+    fields:
+      a: [1, 0, 0]
+      b: [0, cos(z), 0]
+""", "vanishing.yaml")
+    robot = build_robot(spec, {}, cache=False)
+    assert check_controllability(robot, at={"z": 0.0}).rank == 2
+    assert check_controllability(robot, at={"z": math.pi / 2}).rank == 1
