@@ -145,13 +145,36 @@ def test_a_tube_adds_segments_until_it_holds(tmp_path):
     assert summary["tube"] == 0.15 and summary["max_path_deviation"] <= 0.15 + 1e-9
 
 
+def cli_on_a_steady_clock(monkeypatch, capsys, *args, readings_per_second=400):
+    """The command in-process, the planner's clock advancing 1/readings_per_second at each reading: a
+    time limit then ends a plan after the same passes on any machine (with the real clock a slow
+    runner reached a 0.3 s limit before its first pass, and the test of "the best plan is kept" failed)."""
+    import types
+
+    from stratplan.cli.main import main
+    from stratplan.planning import refinement
+
+    now = [0.0]
+
+    def perf_counter():
+        now[0] += 1.0 / readings_per_second
+        return now[0]
+
+    monkeypatch.setattr(refinement, "time", types.SimpleNamespace(perf_counter=perf_counter))
+    with pytest.raises(SystemExit) as stop:
+        main([str(a) for a in args])
+    out = capsys.readouterr()
+    return types.SimpleNamespace(returncode=stop.value.code, stdout=out.out, stderr=out.err)
+
+
 @pytest.mark.parametrize("robot, goal, option, value, reason", [
     ("unicycle", {"y": 50}, "--max-moves", "40", "moves"),
     ("car_trailer", {"theta": "pi", "theta1": "pi"}, "--time-limit", "0.3", "time limit")])
-def test_budgets_end_with_the_best_plan(tmp_path, robot, goal, option, value, reason):
+def test_budgets_end_with_the_best_plan(tmp_path, monkeypatch, capsys, robot, goal, option, value, reason):
     path = ROBOTS / f"{robot}.yaml"
-    p = cli("plan", path, "--goal", ",".join(f"{k}={v}" for k, v in goal.items()), option, value, "--out", tmp_path,
+    args = ("plan", path, "--goal", ",".join(f"{k}={v}" for k, v in goal.items()), option, value, "--out", tmp_path,
             "--no-plots")
+    p = cli_on_a_steady_clock(monkeypatch, capsys, *args) if option == "--time-limit" else cli(*args)
     assert p.returncode == 1 and reason in p.stdout
     summary = json.loads((tmp_path / "summary.json").read_text())
     final, err, _ = replayed_error(tmp_path, path, goal=goal)
@@ -164,10 +187,11 @@ def test_budgets_end_with_the_best_plan(tmp_path, robot, goal, option, value, re
         assert 0 < summary["moves"] <= int(value)
 
 
-def test_a_stop_at_a_higher_order_than_spans_says_so(tmp_path):
+def test_a_stop_at_a_higher_order_than_spans_says_so(tmp_path, monkeypatch, capsys):
     """The trailer at order 5 (4 spans) stalls on its degree-5 corrections: the hint names the order
     that spans, and the best plan found replays to the error it reports."""
-    p = cli("plan", TRAILER, "--goal", "y=0.5", "--order", "5", "--time-limit", "1", "--out", tmp_path, "--no-plots")
+    p = cli_on_a_steady_clock(monkeypatch, capsys, "plan", TRAILER, "--goal", "y=0.5", "--order", "5",
+                              "--time-limit", "0.5", "--out", tmp_path, "--no-plots")
     assert p.returncode == 1
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert "time limit" in summary["stopped"]["reason"]
