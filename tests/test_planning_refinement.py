@@ -278,3 +278,28 @@ def test_the_tube_measures_the_distance_to_the_path_between_its_points(s, off, c
     assert tube.deviation(X) == pytest.approx(abs(off), abs=1e-12)
     beyond = np.array([[2.0 + abs(off), 0.0, 0.0]])  # past the end: the distance to the end point
     assert tube.deviation(beyond) == pytest.approx(abs(off), abs=1e-12)
+
+
+def test_passes_that_do_not_contract_even_when_short_say_so(tmp_path):
+    """A car with two trailers (order 5): even steps of 5e-4 end farther from their targets than they
+    began (a pass's error grows like step^1.2 here, with a large constant). The hint used to suggest
+    more --segments or a nearer goal, which do not help; it now says why they do not."""
+    robot_file = tmp_path / "two_trailers.yaml"
+    robot_file.write_text("""
+name: car_two_trailers
+parameters: {L: 1, d1: 1, d2: 1}
+state: [x, y, theta, phi, theta1, theta2]
+order: 5
+strata:
+  - name: smooth
+    fields:
+      drive: [cos(theta), sin(theta), tan(phi)/L, 0, sin(theta - theta1)/d1, cos(theta - theta1)*sin(theta1 - theta2)/d2]
+      steer: [0, 0, 0, 1, 0, 0]
+""")
+    result = plan(load_robot(robot_file), goal={"y": 0.5}, max_moves=5000)
+    assert not result.converged
+    hint = result.stop["hint"]
+    assert "times as far from their targets as they began" in hint and "do not help" in hint, hint
+    write_outputs(result, tmp_path / "out", plots=False)
+    _, err, _ = replayed_error(tmp_path / "out", robot_file, goal={"y": 0.5})
+    assert err == pytest.approx(result.error, abs=1e-9) and err <= 0.5  # the best plan, never worse than none

@@ -52,6 +52,8 @@ AIM_GROW = 2.0
 GROW_CAP = 0.9
 #: the trust radius may not fall below this fraction of the path's length (or 1e-9)
 MIN_STEP = 1e-7
+#: a pass that does not contract at a step this short (a fraction of the path's length) is not cured by shorter ones
+WEAK_STEP = 0.01
 DEFAULT_MAX_MOVES = 100_000
 #: seconds of planning (the symbolic preparation is not counted)
 DEFAULT_TIME_LIMIT = 30.0
@@ -117,6 +119,7 @@ class Refinement:
         self.correction = None  # (aim - target, step length) of the last corrected pass
         self.rejected_step = np.inf  # the length of the last step thrown away
         self.stop = None
+        self.weak = None  # (step, error / distance) of the last pass thrown away for not contracting
         self.shortfall = None  # the first segment whose passes ran out above tol: reason and hint
         self.violation = None  # with fixed segments: the first limit or tube a kept pass left
         self.length = max(arc_length(path, samples=257), 1e-12)
@@ -314,6 +317,8 @@ class Refinement:
             if kept is None:
                 self.correction = None
                 reason = att.failure or ("no contraction: ended {:.3g} from a target {:.3g} away".format(att.error, e0))
+                if att.failure is None and e0 > 0:
+                    self.weak = (step, att.error / e0)
                 self.reject(att, target, seg, it, step, reason)
                 reasons.append(reason)
                 radius = step / 2
@@ -378,8 +383,7 @@ class Refinement:
         return (f"no step along segment {seg} of {self.segments} helps, even one of {self.floor:.2g} "
                 f"(the last: {last})")
 
-    @staticmethod
-    def _hint(reasons) -> str:
+    def _hint(self, reasons) -> str:
         last = reasons[-1]
         if last.startswith("limit"):
             return "a limit blocks the way: widen it (limits: or --limit) or choose a goal or path that stays inside"
@@ -389,4 +393,10 @@ class Refinement:
             return "the system loses rank or a field is undefined near there: choose a goal or path away from it"
         if last.startswith("replay"):
             return "a field is singular or blows up along the way: choose a goal or path away from it"
+        step, ratio = self.weak or (np.inf, 0.0)
+        if last.startswith("no contraction") and step <= WEAK_STEP * self.length:
+            return (f"even steps of {step:.2g} end {ratio:.2g} times as far from their targets as they began (a pass "
+                    "is kept when it halves that): here a pass's error shrinks hardly faster than its step, so more "
+                    "--segments or a nearer goal do not help; try a higher --order, or state coordinates in which "
+                    "the fields are nearer to polynomial")
         return "try a higher --order, more --segments, or a nearer goal"
