@@ -1,4 +1,8 @@
 """The stratified extended system (planning.extended): which fields are merged, and which are not."""
+from pathlib import Path
+
+import pytest
+from stratplan import load_robot, plan
 from stratplan.model import build_robot
 from stratplan.planning.selection import extended_system
 from stratplan.spec import parse_spec
@@ -34,3 +38,17 @@ def test_fields_that_differ_slightly_stay_apart():
     for near in ("0.01", "0.001*x", "1e-6"):
         labels = columns(TWO_FEET.replace("NEAR", near))
         assert "down:u1" in labels and "up:u1" in labels, near
+
+
+def test_a_rank_lost_to_the_size_of_the_fields_is_called_so():
+    """Started at phi = 1.57 the trailer's brackets reach 1e13 and its steering field (length 1)
+    counts as zero beside them: the message said 'missing directions: phi', the steering field's own
+    direction. It now says the rank is lost to scale, which fields drowned, and where to go instead."""
+    from stratplan.errors import StratplanError
+
+    robot = load_robot(Path(__file__).resolve().parent / "robots" / "car_trailer_plain.yaml")
+    with pytest.raises(StratplanError) as err:
+        plan(robot, start={"phi": 1.57}, goal={"y": 0.3})
+    text = str(err.value)
+    assert "loses rank numerically" in text and "smooth:steer count as zero beside" in text, text
+    assert "missing directions: phi" not in text and "farther from the pole" in text

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import sympy
 
-from ..analysis import normalized_columns
+from ..analysis import ZERO_FRACTION, normalized_columns
 from ..lie.brackets import HallFields, _sample_points
 from ..errors import PlanningError
 from ..model.compile import compile_vector
@@ -309,10 +309,30 @@ class ExtendedSystem:
         state = ", ".join(f"{k}={v:.4g}" for k, v in zip(self.robot.state, x))
         if not np.all(np.isfinite(E)):
             return f"the extended system is not defined{where} (state {state}); choose another path"
+        drowned = self._drowned_columns(E)
+        if drowned:
+            norms = np.linalg.norm(E, axis=0)
+            return (f"the extended system loses rank numerically{where} (state {state}): its fields differ in size "
+                    f"by a factor of {norms.max() / norms[drowned].min():.1g} there (near a pole of a field), so "
+                    f"{', '.join(self.columns[j].label for j in drowned[:4])} count as zero beside "
+                    f"{self.columns[int(np.argmax(norms))].label}; choose a goal or path farther from the pole")
         missing = "; ".join(describe_direction(v, self.robot.state) for v in complement(E.T, self.robot.n))
         text = (f"the extended system loses rank{where} (rank {rank(E.T, self.robot.n)} of {self.robot.n}, "
                 f"state {state}); missing directions: {missing}")
         return text + (". Choose another path or a higher --order" if hint else "")
+
+    def _drowned_columns(self, E) -> list:
+        """Columns of E (n x p at one point) that the rank test calls zero beside the longest column,
+        though they are not zero beside the columns of their own degree and the fields: a rank lost to
+        scale, not to direction (a car steered near pi/2: a unit field beside brackets of 1e25)."""
+        norms = np.linalg.norm(E, axis=0)
+        fields = norms[self.column_degree == 1].max(initial=0.0)
+        out = []
+        for j, (size, d) in enumerate(zip(norms, self.column_degree)):
+            own = max(norms[self.column_degree == d].max(), fields)
+            if ZERO_FRACTION * own < size <= ZERO_FRACTION * norms.max():
+                out.append(j)
+        return out
 
     def split_many(self, V):
         """:meth:`split` for rows of V: per stratum, an array (rows, Hall basis)."""
