@@ -344,7 +344,8 @@ def batch_cmd(jobs_file, workers, out, dask_scheduler, dask_local, no_plots, plo
     jobs = read_jobs(jobs_file, allow_any_path=allow_any_path)
     use_dask = dask_scheduler is not None or dask_local
     executor = DaskExecutor(dask_scheduler, workers) if use_dask else LocalExecutor(workers)
-    signal.signal(signal.SIGTERM, _terminated)  # stop the workers too, as Ctrl-C does
+    with contextlib.suppress(ValueError):  # (only the main thread may set it: main() run from a thread)
+        signal.signal(signal.SIGTERM, _terminated)  # stop the workers too, as Ctrl-C does
     try:
         report = run_batch(jobs, out, executor, plots=plots, progress=terminal_progress())
     finally:
