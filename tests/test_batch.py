@@ -338,6 +338,7 @@ def _alive(pid):
 
 def _started_batch(tmp_path, jobs=40):
     """A batch of small hexapod jobs on 2 workers, returned once both workers run."""
+    import signal
     import time
 
     (tmp_path / "robots").symlink_to(ROOT / "robots")
@@ -345,7 +346,10 @@ def _started_batch(tmp_path, jobs=40):
     (tmp_path / "jobs.csv").write_text("id,robot,goal\n" + rows)
     cmd = [sys.executable, "-m", "stratplan.cli.main", "batch", tmp_path / "jobs.csv", "--jobs", "2",
            "--out", tmp_path / "out", "--no-plots"]
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # Ctrl-C's default action in the batch even where this run ignores SIGINT (a job started in the
+    # background of a shell: Python then installs no handler of its own, and SIGINT would do nothing)
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 60
     while len(_children(p.pid)) < 2 and time.monotonic() < deadline:
         time.sleep(0.05)
