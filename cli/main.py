@@ -84,7 +84,7 @@ def _robot_file(path, param):
             _warn(model.cache.refused)
         yield model
     if not model.save_cache() and model.cache.unwritten:
-        _warn(f"{model.cache.unwritten}; the symbolic work is done again on every run")
+        _warn(model.cache.unwritten)
 
 
 def _params(text):

@@ -79,7 +79,7 @@ def _report(kind, path, options, compute, warn):
         warn(robot.cache.refused)
     data = compute(robot)
     if not robot.save_cache() and robot.cache.unwritten and warn is not None:
-        warn(f"{robot.cache.unwritten}; the symbolic work is done again on every run")
+        warn(robot.cache.unwritten)
     try:  # as data (numpy's numbers as Python's), so that a computed and a recalled report are equal
         body = json.dumps({"format": MEMO_FORMAT, "kind": kind, "report": data}, allow_nan=False)
     except (ValueError, TypeError):

@@ -176,7 +176,7 @@ class SymbolicCache:
         self.loaded = False
         #: why the disk cache is not used (an unsafe folder), or None
         self.refused = None
-        #: why the last save could not write the file (a read-only or full disk), or None
+        #: why the last save could not write the file (a read-only or full disk) and what it costs, or None
         self.unwritten = None
         if path is not None:
             self._load()
@@ -245,8 +245,9 @@ class SymbolicCache:
                               allow_nan=False)
         except (ValueError, RecursionError, TypeError):
             return False
-        self.unwritten = write_private(self.path, text)
-        if self.unwritten is not None:
+        why = write_private(self.path, text)
+        if why is not None:
+            self.unwritten = f"{why}; the symbolic work is done again on every run"
             return False
         self.misses = 0
         return True
