@@ -172,20 +172,30 @@ def _check_defined_at(robot: Robot, stratum, at: dict, x0):
                                 "with --at")
 
 
+def zero_within_degree(norms, degrees, fields: float | None = None) -> np.ndarray:
+    """Which of the brackets with lengths ``norms`` (at one point) and bracket ``degrees`` are zero: no
+    longer than ZERO_FRACTION of the longest of their degree or of the longest field (degree 1, or
+    ``fields`` when given). Rounding in a bracket of degree d is relative to the brackets of degree d;
+    relative to the longest over all degrees, a unit field of a car steered near pi/2 was called zero
+    beside brackets of size sec(phi)^8, and the check said the steering direction was missing."""
+    norms, degrees = np.asarray(norms, float), np.asarray(degrees)
+    if fields is None:
+        fields = norms[degrees == 1].max(initial=0.0)
+    longest = {d: max(norms[degrees == d].max(), fields) for d in np.unique(degrees)}
+    return norms <= ZERO_FRACTION * np.array([longest[d] for d in degrees])
+
+
 def _longest(batch) -> float:
     return float(np.linalg.norm(batch, axis=1).max()) if len(batch) else 0.0
 
 
-def _units(batch, field_scale: float) -> list:
-    """The brackets of one degree at a point as unit directions, those shorter than ZERO_FRACTION of
-    the longest of that degree or of the longest field (``field_scale``) dropped as zero: rounding in a
-    bracket of degree d is relative to the brackets of degree d. (Relative to the longest over all
-    degrees, a unit field of a car steered near pi/2 was dropped beside brackets of size sec(phi)^8,
-    and the check said the steering direction was missing.)"""
+def _units(batch, degree: int, fields: float) -> list:
+    """The brackets of one degree at a point as unit directions, the zero ones (:func:`zero_within_degree`,
+    beside the longest field ``fields``) dropped."""
     if len(batch) == 0:
         return []
     norms = np.linalg.norm(batch, axis=1)
-    keep = norms > ZERO_FRACTION * max(float(norms.max()), field_scale)
+    keep = ~zero_within_degree(norms, np.full(len(norms), degree), fields)
     return list(batch[keep] / norms[keep, None])
 
 
@@ -216,13 +226,13 @@ def closure_at(robot: Robot, stratum, x0, depth: int) -> StratumClosure:
             raise PlanningError(f"the field {hf.label(bad[0])} of stratum {stratum.name!r} is not defined at "
                                 f"this point ({state}): it is infinite or undefined there, so no rank can be "
                                 "given; choose another point with --at")
-        vectors += _units(here, field_scale)
+        vectors += _units(here, d, field_scale)
         if d == 1:
             field_scale = _longest(here)
         with np.errstate(all="ignore"):
             for k, (vs, p) in enumerate(zip(at_generic, generic)):
                 there = np.array([v for v in np.asarray(f(p), float).T if np.all(np.isfinite(v))]).reshape(-1, robot.n)
-                vs += _units(there, generic_scale[k])
+                vs += _units(there, d, generic_scale[k])
                 if d == 1:
                     generic_scale[k] = _longest(there)
         count += len(new)

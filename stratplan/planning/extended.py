@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import sympy
 
-from ..analysis import ZERO_FRACTION, normalized_columns
+from ..analysis import ZERO_FRACTION, normalized_columns, zero_within_degree
 from ..lie.brackets import HallFields, _sample_points
 from ..errors import PlanningError
 from ..model.compile import compile_vector
@@ -326,13 +326,8 @@ class ExtendedSystem:
         though they are not zero beside the columns of their own degree and the fields: a rank lost to
         scale, not to direction (a car steered near pi/2: a unit field beside brackets of 1e25)."""
         norms = np.linalg.norm(E, axis=0)
-        fields = norms[self.column_degree == 1].max(initial=0.0)
-        out = []
-        for j, (size, d) in enumerate(zip(norms, self.column_degree)):
-            own = max(norms[self.column_degree == d].max(), fields)
-            if ZERO_FRACTION * own < size <= ZERO_FRACTION * norms.max():
-                out.append(j)
-        return out
+        drowned = ~zero_within_degree(norms, self.column_degree) & (norms <= ZERO_FRACTION * norms.max())
+        return [int(j) for j in np.flatnonzero(drowned)]
 
     def split_many(self, V):
         """:meth:`split` for rows of V: per stratum, an array (rows, Hall basis)."""
