@@ -157,7 +157,7 @@ def check_controllability_cmd(robot, at, param, depth, as_json):
             note = "complete" if s["complete"] else f"cut at depth {s['depth']}"
             _say(f"  {s['stratum']:<14}{','.join(s['contacts']) or '-':<18}{s['rank']:>5}{s['depth']:>7}  {note}")
         _say(f"  {'sum (Eq. 9)':<32}{rep['rank']:>5}  of dimension {rep['dimension']}; margin {rep['margin']:.2g} "
-                   "(the smallest singular value of the unit directions: near 0, nearly rank-deficient)")
+             "(the smallest singular value of the unit directions: near 0, nearly rank-deficient)")
         if rep["controllable"]:
             _say("controllable")
         else:
@@ -276,8 +276,8 @@ def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, to
         timed = "" if result.problem.profile == "constant" and not result.problem.input_limits and \
             result.problem.move_duration == 1.0 else f" ({result.duration:.4g} s, {result.problem.profile})"
         _say(f"{model.name}/{result.problem.task}: {status}, error {result.error:.3e}, "
-                   f"{len(result.moves)} moves{timed} in {result.iterations} passes over {result.problem.segments} "
-                   f"segment(s), {result.switching} switching; outputs in {out_dir}")
+             f"{len(result.moves)} moves{timed} in {result.iterations} passes over {result.problem.segments} "
+             f"segment(s), {result.switching} switching; outputs in {out_dir}")
         for note in result.notes:
             _say(f"note: {note}")
         if named_plots:  # asked for by name: say why one was not drawn
@@ -313,7 +313,7 @@ def info_cmd(robot, param, as_json):
     _say(f"strata: {info['strata_total']}{more}")
     for s in info["strata"]:
         _say(f"  {s['name']}: contacts [{', '.join(s['contacts'])}], order {s['order']}, "
-                   f"inputs {', '.join(s['inputs'])}")
+             f"inputs {', '.join(s['inputs'])}")
         for e in s["hall_elements"]:
             merged = f"  (= {e['merged_into']})" if e.get("merged_into") else ""
             _say(f"    {e['element']}: ({', '.join(e['field'])}){merged}")
