@@ -13,7 +13,7 @@ from .model.robot import Robot
 
 __all__ = ["ControllabilityReport", "StratumClosure", "check_controllability", "DecouplingReport",
            "check_decoupling", "field_owners", "rank", "rank_margin", "directions", "normalized_columns",
-           "describe_direction", "MAX_BRACKETS"]
+           "describe_direction", "computable", "MAX_BRACKETS", "LARGEST_VALUE"]
 
 #: analysis stops adding brackets past this many non-zero ones per stratum
 MAX_BRACKETS = 3000
@@ -23,6 +23,15 @@ MAX_DECOUPLING_STRATA = 256
 
 #: a vector shorter than this fraction of the longest one at the same point counts as zero
 ZERO_FRACTION = 1e-12
+#: a field or bracket with a component past this size is treated as not defined there: its square (a
+#: norm, a least-squares solve) would overflow; rescaling the robot's units brings it back
+LARGEST_VALUE = 1e150
+
+
+def computable(a, axis=None):
+    """Whether the values ``a`` are finite and below :data:`LARGEST_VALUE` in size (along ``axis``)."""
+    with np.errstate(invalid="ignore"):
+        return np.all(np.abs(a) < LARGEST_VALUE, axis=axis)
 
 
 def directions(vectors, n: int) -> np.ndarray:
@@ -220,18 +229,19 @@ def closure_at(robot: Robot, stratum, x0, depth: int) -> StratumClosure:
         f = compile_vector(sympy.Matrix.hstack(*[hf.fields[i] for i in new]), robot.x, cse=False)
         with np.errstate(all="ignore"):
             here = np.asarray(f(x0), float).T
-        bad = [i for i, v in zip(new, here) if not np.all(np.isfinite(v))]
+        bad = [i for i, v in zip(new, here) if not computable(v)]
         if bad:
             state = ", ".join(f"{k}={v:.4g}" for k, v in zip(robot.state, x0))
             raise PlanningError(f"the field {hf.label(bad[0])} of stratum {stratum.name!r} is not defined at "
-                                f"this point ({state}): it is infinite or undefined there, so no rank can be "
-                                "given; choose another point with --at")
+                                f"this point ({state}): it is infinite, undefined or past {LARGEST_VALUE:g} in "
+                                "size there, so no rank can be given; choose another point with --at, or "
+                                "rescale the robot's units")
         vectors += _units(here, d, field_scale)
         if d == 1:
             field_scale = _longest(here)
         with np.errstate(all="ignore"):
             for k, (vs, p) in enumerate(zip(at_generic, generic)):
-                there = np.array([v for v in np.asarray(f(p), float).T if np.all(np.isfinite(v))]).reshape(-1, robot.n)
+                there = np.array([v for v in np.asarray(f(p), float).T if computable(v)]).reshape(-1, robot.n)
                 vs += _units(there, d, generic_scale[k])
                 if d == 1:
                     generic_scale[k] = _longest(there)

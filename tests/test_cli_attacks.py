@@ -630,3 +630,28 @@ def test_a_closed_or_full_standard_output():
             p = subprocess.run(cmd, stdout=full, stderr=subprocess.PIPE, text=True, timeout=120)
         assert p.returncode == 2
         assert p.stderr == "stratplan: error: cannot write to standard output: No space left on device\n"
+
+
+@pytest.mark.parametrize("size", ["1e300", "1e200"])
+def test_fields_too_large_to_compute_with_are_named(tmp_path, capsys, size):
+    """(stop 23) the unicycle's turn field written as [0, 0, 1e300]: its brackets hold 10^600, an exact
+    integer that Python cannot multiply by a float, and the plan ended "internal error: OverflowError";
+    check-controllability said "NOT controllable: missing x; y; theta" (the norms overflowed to inf).
+    At 1e200 the squares overflow the same way. Now both name the field and ask to rescale."""
+    path = robot(tmp_path, UNICYCLE.replace("turn: [0, 0, 1]", f"turn: [0, 0, {size}]"))
+    code, _, err = cli(capsys, "plan", path, "--task", "parallel_park", "--no-plots", "--out", tmp_path / "o")
+    one_line_error(code, err, "the field turn of stratum 'smooth' is not defined at the start", "rescale")
+    code, _, err = cli(capsys, "check-controllability", path)
+    one_line_error(code, err, "stratum 'smooth' is not defined at this point", "rescale the robot's units")
+    assert not (tmp_path / "o").exists()
+
+
+def test_fields_that_span_only_by_a_hair_say_nearly_singular(tmp_path, capsys):
+    """(stop 23) drive moving x by exp(exp(exp(exp(theta)))): the unit directions span with a margin
+    of 3e-9, under the planner's 1e-8, and the message read "loses rank (rank 3 of 3 ...); missing
+    directions: ;", which contradicts itself. Now it says how near to singular the system is."""
+    path = robot(tmp_path, UNICYCLE.replace("drive: [cos(theta), sin(theta), 0]",
+                                            "drive: [exp(exp(exp(exp(theta)))), sin(theta), 0]"))
+    code, _, err = cli(capsys, "plan", path, "--task", "parallel_park", "--no-plots", "--out", tmp_path / "o")
+    one_line_error(code, err, "the extended system is nearly singular at t=0", "of the largest, below the 1e-08")
+    assert "missing directions: ;" not in err

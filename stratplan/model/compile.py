@@ -11,6 +11,16 @@ __all__ = ["compile_vector", "compile_rows"]
 #: loading its lazy submodules, numpy.testing among them: 0.1 s of every run); the same printer, the
 #: same code and the same functions
 _NUMPY = [{"numpy": np}, np]
+#: exact numbers larger than this are printed as floats (inf beyond double range): Python refuses to
+#: multiply a float by an integer literal past 1.8e308 (OverflowError), as the brackets of a field
+#: written with 1e300 in it would ask; a float gives inf, which the rank tests report
+_DOUBLE_RANGE = sympy.Integer(10) ** 300
+
+
+def _in_double_range(body):
+    """``body`` (a sympy object) with its exact numbers beyond :data:`_DOUBLE_RANGE` made floats."""
+    huge = {a: sympy.Float(a) for a in body.atoms(sympy.Rational) if abs(a) > _DOUBLE_RANGE}
+    return body.xreplace(huge) if huge else body
 
 
 def compile_vector(exprs, symbols, cse: bool = True):
@@ -29,7 +39,7 @@ def compile_vector(exprs, symbols, cse: bool = True):
     def code(kind):
         if kind not in compiled:
             dummies = [sympy.Symbol(f"_x{i}") for i in range(len(symbols))]
-            body = matrix.xreplace(dict(zip(symbols, dummies)))
+            body = _in_double_range(matrix.xreplace(dict(zip(symbols, dummies))))
             body = body if kind == "matrix" else list(body)
             compiled[kind] = sympy.lambdify([dummies], body, modules=_NUMPY, cse=cse, dummify=False)
         return compiled[kind]
@@ -61,5 +71,5 @@ def compile_rows(exprs, symbols):
     ``_a0, _a1, ...`` first, as in :func:`compile_vector`."""
     dummies = [sympy.Symbol(f"_a{i}") for i in range(len(symbols))]
     # strict: sympy objects and numbers only, never a string (a string would be parsed as code)
-    body = [sympy.sympify(e, strict=True).xreplace(dict(zip(symbols, dummies))) for e in exprs]
+    body = [_in_double_range(sympy.sympify(e, strict=True).xreplace(dict(zip(symbols, dummies)))) for e in exprs]
     return sympy.lambdify(dummies, body, modules=_NUMPY, cse=True, dummify=False)

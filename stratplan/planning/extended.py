@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import sympy
 
-from ..analysis import ZERO_FRACTION, normalized_columns, zero_within_degree
+from ..analysis import LARGEST_VALUE, ZERO_FRACTION, computable, normalized_columns, zero_within_degree
 from ..lie.brackets import HallFields, _sample_points
 from ..errors import PlanningError
 from ..model.compile import compile_vector
@@ -218,9 +218,8 @@ class ExtendedSystem:
             E = E[:, :, use]
         V = np.zeros((X.shape[0], len(self.columns)))
         with np.errstate(all="ignore"):
-            if not np.isfinite(E.sum()):
-                finite = np.all(np.isfinite(E), axis=(1, 2))
-                return V, int(np.argmin(finite)) if not finite.all() else 0
+            if not np.abs(E).max(initial=0.0) < LARGEST_VALUE:
+                return V, int(np.argmin(computable(E, axis=(1, 2))))
             if E.shape[2] < n:
                 return V, 0
             vs = self._square_solve(E, Xdot) if E.shape[2] == n else None
@@ -291,7 +290,7 @@ class ExtendedSystem:
             return memo[key][1]
         with np.errstate(all="ignore"):
             E = self._matrix.many(X)[:, :, use]
-            bad = ~np.all(np.isfinite(E), axis=(1, 2))
+            bad = ~computable(E, axis=(1, 2))
             bad |= _rank_lost(np.linalg.svd(normalized_columns(np.where(bad[:, None, None], 0.0, E)),
                                             compute_uv=False), n)
         failure = None
@@ -302,13 +301,14 @@ class ExtendedSystem:
         return failure
 
     def rank_message(self, x, t=None, hint: bool = True) -> str:
-        from ..analysis import complement, describe_direction, rank
+        from ..analysis import complement, describe_direction, rank, rank_margin
 
         E = self.matrix(x)
         where = f" at t={t:.4g}" if t is not None else ""
         state = ", ".join(f"{k}={v:.4g}" for k, v in zip(self.robot.state, x))
-        if not np.all(np.isfinite(E)):
-            return f"the extended system is not defined{where} (state {state}); choose another path"
+        if not computable(E):
+            return (f"the extended system is not defined{where} (state {state}): a field or bracket is infinite, "
+                    f"undefined or past {LARGEST_VALUE:g} in size there; choose another path")
         drowned = self._drowned_columns(E)
         if drowned:
             norms = np.linalg.norm(E, axis=0)
@@ -317,6 +317,11 @@ class ExtendedSystem:
                     f"{', '.join(self.columns[j].label for j in drowned[:4])} count as zero beside "
                     f"{self.columns[int(np.argmax(norms))].label}; choose a goal or path farther from the pole")
         missing = "; ".join(describe_direction(v, self.robot.state) for v in complement(E.T, self.robot.n))
+        if not missing:  # spanning, but too ill-conditioned for Eq. 4 to be solved accurately
+            text = (f"the extended system is nearly singular{where} (state {state}): the smallest singular value "
+                    f"of its unit directions is {rank_margin(E.T, self.robot.n):.2g} of the largest, below the "
+                    f"{RANK_RTOL:g} the planner needs to solve for fictitious inputs")
+            return text + (". Choose another path or a higher --order" if hint else "")
         text = (f"the extended system loses rank{where} (rank {rank(E.T, self.robot.n)} of {self.robot.n}, "
                 f"state {state}); missing directions: {missing}")
         return text + (". Choose another path or a higher --order" if hint else "")

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ..analysis import LARGEST_VALUE, computable
 from ..errors import UsageError
 from ..model.robot import Robot
 from ..replay import replay_moves
@@ -287,11 +288,12 @@ def _check_fields_defined(robot, stratum, x, what):
 
     with np.errstate(all="ignore"):
         G = np.asarray(stratum.field_matrix(x), float)
-    bad = np.flatnonzero(~np.all(np.isfinite(G), axis=0))
+    bad = np.flatnonzero(~computable(G, axis=0))
     if len(bad):
         state = ", ".join(f"{k}={v:.4g}" for k, v in zip(robot.state, x))
         raise PlanningError(f"the field {stratum.inputs[bad[0]]} of stratum {stratum.name!r} is not defined at the "
-                            f"{what} ({state}): it is infinite or undefined there; choose another {what}")
+                            f"{what} ({state}): it is infinite, undefined or past {LARGEST_VALUE:g} in size there; "
+                            f"choose another {what}, or rescale the robot's units")
 
 
 def _best_prefix(walk, goal, x):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..analysis import computable
 from ..errors import PlanningError, StratplanError, UsageError
 from ..lie.algebra import nilpotent_dimension
 from ..model.robot import Robot
@@ -100,9 +101,10 @@ def choose_extended_system(robot: Robot, strata, problem: PlanningProblem, switc
                 "brackets of lower degree span")
     else:
         verdict = "controllable there"
-    if not np.all(np.isfinite(ext.matrix(x))):  # a higher order does not help: its brackets are undefined too
+    if not computable(ext.matrix(x)):  # a higher order does not help: its brackets are undefined too
         hint = ("Some bracket of the fields is not defined there (a derivative of acos, asin or sqrt at the edge of "
-                "its domain, or a pole): choose a path or start that avoids this state, or fields defined around it")
+                "its domain, or a pole) or too large to compute with: choose a path or start that avoids this "
+                "state, or fields defined around it, or rescale the robot's units")
     raise PlanningError(f"{ext.rank_message(x, t, hint=False)}; no order up to {searched} spans along the path; "
                         f"check-controllability at that state: {verdict}. {hint}")
 
