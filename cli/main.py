@@ -161,7 +161,10 @@ def check_controllability_cmd(robot, at, param, depth, as_json):
         if rep["controllable"]:
             _say("controllable")
         else:
-            _say(f"NOT controllable: missing directions: {'; '.join(rep['missing'])}")
+            cut = [s["depth"] for s in rep["strata"] if not s["complete"]]
+            deeper = (f" (a closure was cut at depth {max(cut)}: deeper brackets may add them; try --depth "
+                      f"{min(12, 2 * max(cut))})" if cut and max(cut) < 12 else "")
+            _say(f"NOT controllable: missing directions: {'; '.join(rep['missing'])}{deeper}")
     sys.exit(0 if rep["controllable"] else 1)
 
 

@@ -212,7 +212,8 @@ def closure_at(robot: Robot, stratum, x0, depth: int) -> StratumClosure:
     """Rank at x0 of the involutive closure of the stratum's distribution, from its P. Hall basis
     degree by degree up to ``depth``. Stops early, with the closure complete, when the rank is full,
     when a whole degree vanishes (nilpotent), or when a degree adds no direction at x0 nor at random
-    points (the distribution spanned so far is then involutive there)."""
+    points and x0 has the rank of the random points (the distribution spanned so far is then
+    involutive there)."""
     hf = HallFields(stratum.fields, robot.x, depth, stratum.inputs, upto=1, memo=robot.cache,
                     memo_key=tuple((stratum.name, i) for i in stratum.inputs))
     generic = np.random.default_rng(3).uniform(-1.1, 1.1, size=(3, robot.n))
@@ -247,7 +248,9 @@ def closure_at(robot: Robot, stratum, x0, depth: int) -> StratumClosure:
                     generic_scale[k] = _longest(there)
         count += len(new)
         now = (rank(vectors, robot.n), tuple(rank(vs, robot.n) for vs in at_generic))
-        if now[0] == robot.n or (d > 1 and now == ranks):
+        # a degree that adds nothing anywhere ends the closure, unless x0 is a singular point of the
+        # distribution (lower rank there than around it): deeper brackets may still add there
+        if now[0] == robot.n or (d > 1 and now == ranks and now[0] >= max(now[1], default=0)):
             complete = True
             break
         ranks = now

@@ -107,3 +107,27 @@ strata:
     robot = build_robot(spec, {}, cache=False)
     assert check_controllability(robot, at={"z": 0.0}).rank == 2
     assert check_controllability(robot, at={"z": math.pi / 2}).rank == 1
+
+
+def test_a_point_where_the_brackets_vanish_longer_than_around_it_is_looked_at_deeper(tmp_path, capsys):
+    """(stop 23) b = d/dy + x^3 d/dz: [a, b] and [a, [a, b]] vanish at x = 0 and not around it, and
+    [a, [a, [a, b]]] = 6 d/dz. The closure stopped at degree 3 as 'complete' (nothing new at 0 nor at
+    random points, which had full rank since degree 2), a false 'NOT controllable'. A point of lower
+    rank than around it is now looked at deeper; cut by the depth, the CLI says to look deeper."""
+    spec = parse_spec("name: cubic\nstate: [x, y, z]\nstrata:\n  - name: s\n    fields:\n"
+                      "      a: [1, 0, 0]\n      b: [0, 1, x**3]\n", "cubic.yaml")
+    robot = build_robot(spec, {}, cache=False)
+    rep = check_controllability(robot, depth=4)
+    assert rep.controllable and rep.strata[0].degree == 4 and rep.strata[0].complete
+    cut = check_controllability(robot)  # the default depth is the dimension, 3
+    assert not cut.controllable and cut.missing == ["z"] and not cut.strata[0].complete
+    path = tmp_path / "cubic.yaml"
+    path.write_text("name: cubic\nstate: [x, y, z]\nstrata:\n  - name: s\n    fields:\n"
+                    "      a: [1, 0, 0]\n      b: [0, 1, x**3]\n")
+    from stratplan.cli.main import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["check-controllability", str(path)])
+    assert exc.value.code == 1
+    assert capsys.readouterr().out.splitlines()[-1] == ("NOT controllable: missing directions: z (a closure was cut at depth 3: "
+                                            "deeper brackets may add them; try --depth 6)")
