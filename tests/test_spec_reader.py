@@ -59,3 +59,15 @@ def test_alias_bomb_is_refused():
         f"{chr(98 + i)}: &{chr(98 + i)} [*{chr(97 + i)},*{chr(97 + i)},*{chr(97 + i)},*{chr(97 + i)},*{chr(97 + i)},*{chr(97 + i)},*{chr(97 + i)},*{chr(97 + i)},*{chr(97 + i)}]\n"
         for i in range(8))
     assert "alias bomb" in err(bomb)
+
+
+@pytest.mark.parametrize("written, value", [("1e-3", "1/1000"), ("-2E+2", "-200"), ("'0.25'", "1/4"), ("5.", "5")])
+def test_a_parameter_in_exponent_notation_is_a_number(written, value):
+    """(stop 23) YAML 1.1 reads 1e-3 (no dot) as text, and 'parameters: {k: 1e-3}' was refused with
+    "parameter 'k' must be a number, got str '1e-3'". A decimal written as text is now the number."""
+    import sympy
+
+    robot = build_robot(parse_spec(GOOD.replace("{k: 2}", f"{{k: {written}}}"), "robot.yaml"), cache=False)
+    assert robot.parameters["k"] == sympy.Rational(value)
+    assert "must be a number" in err(GOOD.replace("{k: 2}", "{k: '1e-3x'}"))
+    assert "must be finite" in err(GOOD.replace("{k: 2}", "{k: 1e400}"))

@@ -313,9 +313,11 @@ class ExtendedSystem:
         if drowned:
             norms = np.linalg.norm(E, axis=0)
             return (f"the extended system loses rank numerically{where} (state {state}): its fields differ in size "
-                    f"by a factor of {norms.max() / norms[drowned].min():.1g} there (near a pole of a field), so "
+                    f"by a factor of {norms.max() / norms[drowned].min():.1g} there (near a pole of a field, or parameters "
+                    f"of very different sizes), so "
                     f"{', '.join(self.columns[j].label for j in drowned[:4])} count as zero beside "
-                    f"{self.columns[int(np.argmax(norms))].label}; choose a goal or path farther from the pole")
+                    f"{self.columns[int(np.argmax(norms))].label}; choose a goal or path farther from the pole, or "
+                    "rescale the parameters")
         missing = "; ".join(describe_direction(v, self.robot.state) for v in complement(E.T, self.robot.n))
         if not missing:  # spanning, but too ill-conditioned for Eq. 4 to be solved accurately
             text = (f"the extended system is nearly singular{where} (state {state}): the smallest singular value "

@@ -39,6 +39,8 @@ MAX_EXPONENT = 64
 MAX_POWER_NESTING = 3
 
 _NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
+#: a decimal number written as text: YAML 1.1 reads ``1e-3`` (no dot) as a string
+_DECIMAL = re.compile(r"\s*[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?\s*\Z")
 _BUILTINS = {n for n in dir(builtins) if not n.startswith("_")} | {"numpy", "math", "sympy", "mpmath"}
 
 
@@ -114,7 +116,9 @@ def kind(value) -> str:
 
 def to_number(value, what: str = "value") -> sympy.Rational | sympy.Float:
     """An exact sympy number from a YAML/CLI int or float, or any real number of the API (numpy's
-    int64 and float32 too; bool is refused)."""
+    int64 and float32 too; bool is refused), or a decimal written as text (YAML's ``1e-3``)."""
+    if isinstance(value, str) and _DECIMAL.match(value):
+        value = float(value)
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise SpecError(f"{what} must be a number, got {kind(value)}")
     if type(value) not in (int, float):  # numpy scalars (float64 too), Fraction: as the Python number they equal
