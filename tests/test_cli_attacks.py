@@ -655,3 +655,15 @@ def test_fields_that_span_only_by_a_hair_say_nearly_singular(tmp_path, capsys):
     code, _, err = cli(capsys, "plan", path, "--task", "parallel_park", "--no-plots", "--out", tmp_path / "o")
     one_line_error(code, err, "the extended system is nearly singular at t=0", "of the largest, below the 1e-08")
     assert "missing directions: ;" not in err
+
+
+def test_a_tube_without_a_path_is_an_input_error(tmp_path, capsys):
+    """(stop 23) --tube with --goal was dropped without a word (summary.json: tube null), so even
+    --tube 1e-300 'converged'. A tube bounds the distance from a path; a goal has none."""
+    code, _, err = cli(capsys, "plan", ROBOTS / "unicycle.yaml", "--goal", "y=1", "--tube", "1e-3", "--no-plots",
+                       "--out", tmp_path / "o")
+    one_line_error(code, err, "--tube bounds the distance from a path", "give a --path")
+    assert not (tmp_path / "o").exists()
+    path = robot(tmp_path, UNICYCLE + "  tubed:\n    goal: {y: 1}\n    tube: 0.1\n")
+    code, _, err = cli(capsys, "plan", path, "--task", "tubed", "--no-plots", "--out", tmp_path / "o")
+    one_line_error(code, err, "the tube of task 'tubed' bounds the distance from a path")

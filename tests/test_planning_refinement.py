@@ -303,3 +303,17 @@ strata:
     write_outputs(result, tmp_path / "out", plots=False)
     _, err, _ = replayed_error(tmp_path / "out", robot_file, goal={"y": 0.5})
     assert err == pytest.approx(result.error, abs=1e-9) and err <= 0.5  # the best plan, never worse than none
+
+
+def test_time_spent_on_too_many_segments_asks_for_fewer(tmp_path, monkeypatch, capsys):
+    """(stop 23) the unicycle parallel parking in 100,000 segments ran 30 s and was told to "give more
+    --segments": every pass was kept, and the time went to the segments. Now it asks for fewer."""
+    unicycle = ROBOTS / "unicycle.yaml"
+    p = cli_on_a_steady_clock(monkeypatch, capsys, "plan", unicycle, "--goal", "y=1", "--segments", "2000",
+                              "--time-limit", "3", "--out", tmp_path, "--no-plots")
+    assert p.returncode == 1, p.stderr
+    stopped = json.loads((tmp_path / "summary.json").read_text())["stopped"]
+    assert stopped["reason"].startswith("the time limit of 3 s ran out at segment ") and "of 2000" in stopped["reason"]
+    assert "give fewer --segments" in stopped["hint"] and "more --segments" not in stopped["hint"]
+    _, err, _ = replayed_error(tmp_path, unicycle, goal={"y": 1})
+    assert err < 1.0  # the best plan found is written and replays to some progress

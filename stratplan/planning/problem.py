@@ -255,7 +255,12 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
                       "iterations", integer(1, 1000), "an integer from 1 to 1000")
     fixed = bool(pick(fixed_segments, spec_task.fixed_segments if spec_task else None, False, "fixed-segments",
                       lambda v: isinstance(v, bool)))
+    tube_given = tube is not None
     tube = pick(tube, spec_task.tube if spec_task else None, None, "tube", positive, "a positive number")
+    if tube is not None and not path_v:  # a goal's straight line is an aim, not a path to follow
+        what = "--tube" if tube_given else f"the tube of task {task!r}"
+        raise UsageError(f"{what} bounds the distance from a path, and this plan has a goal only: give a --path, "
+                         "or leave the tube out")
     max_moves = pick(max_moves, None, DEFAULT_MAX_MOVES, "max-moves", integer(1, 10**8), "an integer from 1 to 1e8")
     time_limit = pick(time_limit, None, DEFAULT_TIME_LIMIT, "time-limit", lambda v: positive(v) and v <= 86400,
                       "seconds above 0, at most 86400")

@@ -131,8 +131,7 @@ class Refinement:
         that fails (its failure says why)."""
         self.trials += 1
         if time.perf_counter() - self.started > self.opt.time_limit:
-            raise _Stop(f"the time limit of {self.opt.time_limit:g} s ran out",
-                        "raise --time-limit, or give more --segments or a nearer goal")
+            raise self._out_of_time(segment)
         tp = time.perf_counter()
         try:
             step = self.make_step(gamma, x)
@@ -382,6 +381,19 @@ class Refinement:
         last = reasons[-1]
         return (f"no step along segment {seg} of {self.segments} helps, even one of {self.floor:.2g} "
                 f"(the last: {last})")
+
+    def _out_of_time(self, segment) -> _Stop:
+        """The stop at the time limit; when nearly every pass was kept, the time went to the number of
+        segments (each needs its passes), and fewer of them is what helps."""
+        kept = sum(p.accepted for p in self.passes)
+        thrown = len(self.passes) - kept
+        reason = f"the time limit of {self.opt.time_limit:g} s ran out"
+        if self.segments > 1:
+            reason += f" at segment {segment} of {self.segments}"
+        if self.segments > 1 and kept >= 8 and thrown <= kept // 4:
+            return _Stop(reason, f"raise --time-limit, or give fewer --segments: {kept} passes were kept and {thrown} "
+                                 f"thrown away, so the time went to the {self.segments} segments, each with its own passes")
+        return _Stop(reason, "raise --time-limit, or give more --segments or a nearer goal")
 
     def _hint(self, reasons) -> str:
         last = reasons[-1]
