@@ -24,7 +24,7 @@ TESTS = ["tests/test_planning_extended.py", "tests/test_lie_algebra.py", "tests/
          "tests/test_planning_moves.py", "tests/test_planning_planner.py", "tests/test_model_flows.py",
          "tests/test_replay.py", "tests/test_planning_transitions.py", "tests/test_robots.py",
          "tests/test_planning_refinement.py", "tests/test_planning_polish.py", "tests/test_planning_timing.py",
-         "tests/test_spec_expressions.py", "tests/test_model_cache.py", "tests/test_cli.py"]
+         "tests/test_spec_expressions.py", "tests/test_model_cache.py", "tests/test_cli.py", "tests/test_analysis.py"]
 
 #: (name, file, the text replaced, its replacement): each a fault a plausible bug would make
 MUTANTS = [
@@ -130,6 +130,22 @@ MUTANTS = [
     ("cache: powers read back as products", "stratplan/model/cache.py", "return sympy.Pow(*parts)", "return sympy.Mul(*parts)"),
     ("refinement: a segment's end judged at ten times tol", "stratplan/planning/refinement.py",
      "if traversed and (err_end <= self.opt.tol or", "if traversed and (err_end <= 10 * self.opt.tol or"),
+    ("analysis: a closure stops at a point of lower rank", "stratplan/analysis.py",
+     "now == ranks and now[0] >= max(now[1], default=0)", "now == ranks"),
+    ("analysis: rounding counted as a direction", "stratplan/analysis.py",
+     "keep = ~zero_within_degree(norms, np.full(len(norms), degree), fields)", "keep = norms > 0"),
+    ("analysis: zero beside the longest bracket of any degree", "stratplan/analysis.py",
+     "keep = ~zero_within_degree(norms, np.full(len(norms), degree), fields)",
+     "keep = norms > ZERO_FRACTION * max(norms.max(), fields)"),
+    ("analysis: Eq. 9 from the first stratum alone", "stratplan/analysis.py",
+     "    allv = [v for c in closures for v in c.vectors]\n", "    allv = list(closures[0].vectors)\n"),
+    ("analysis: the strata around the point not looked at", "stratplan/analysis.py",
+     "        if rank([v for c in closures for v in c.vectors], robot.n) == robot.n:\n            break",
+     "        break"),
+    ("analysis: fields owned by the stratum with fewest contacts", "stratplan/analysis.py",
+     "key=lambda s: (-len(s.contacts), s.index)", "key=lambda s: (len(s.contacts), s.index)"),
+    ("analysis: decoupling brackets within a stratum only", "stratplan/analysis.py",
+     "            if sa == sb:\n                continue", "            if sa != sb:\n                continue"),
 ]
 
 
