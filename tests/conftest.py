@@ -1,5 +1,7 @@
+import atexit
 import json
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -12,9 +14,11 @@ settings.register_profile("ci", derandomize=True, phases=[Phase.explicit, Phase.
 if os.environ.get("CI"):
     settings.load_profile("ci")
 
-# the disk cache of symbolic work goes to a folder of this test session, never the user's
+# the disk cache of symbolic work goes to a folder of this test session, never the user's, and is
+# removed when the session ends (each run used to leave one in the temporary folder)
 if "STRATPLAN_CACHE" not in os.environ:
     os.environ["STRATPLAN_CACHE"] = tempfile.mkdtemp(prefix="stratplan-test-cache-")
+    atexit.register(shutil.rmtree, os.environ["STRATPLAN_CACHE"], ignore_errors=True)
 
 from independent_replay import contact_values, replay_controls, requested_problem, stratum_contacts
 

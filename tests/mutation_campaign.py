@@ -7,7 +7,8 @@ survivor.
     python tests/mutation_campaign.py moves lie    # only mutants whose name contains a word
 
 Each mutant is applied to a copy of the repository (the working tree is never touched), which the
-tests then import first on sys.path. A mutant is *killed* when the tests fail with it (or take over four minutes: a plan that no longer converges runs into its time limit).
+tests then import first on sys.path. A mutant is *killed* when the tests fail with it (or take over twice as long as the clean run, and
+at least four minutes: a plan that no longer converges runs into its time limit).
 """
 from __future__ import annotations
 
@@ -190,12 +191,17 @@ def main(words):
             dest = copy / rel
             dest.parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(ROOT / rel, dest)
-        code, how = run_tests(copy, 600)
+        started = time.perf_counter()
+        code, how = run_tests(copy, 3600)
         if code != 0:
             raise SystemExit(f"the tests fail without a mutant ({how}): fix them first")
+        # a mutant that runs twice as long as the clean tests is killed (a plan that no longer converges
+        # runs into its time limit); relative, so that a slow machine does not count survivors as kills
+        timeout = max(240.0, 2.0 * (time.perf_counter() - started))
+        print(f"clean run {time.perf_counter() - started:.0f} s; a mutant is killed past {timeout:.0f} s", flush=True)
         results = []
         for name, path, old, new in chosen:
-            killed, how, seconds = run_mutant(copy, name, path, old, new)
+            killed, how, seconds = run_mutant(copy, name, path, old, new, timeout)
             results.append((name, killed, how, seconds))
             print(f"{'killed  ' if killed else 'SURVIVED'} {seconds:6.0f} s  {name}: {how}", flush=True)
     areas = {}

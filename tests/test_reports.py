@@ -30,7 +30,7 @@ CASES = [("check-controllability", "robots/hexapod.yaml"),
          ("check-controllability", "robots/car.yaml", "--at", "theta=0.3,phi=-0.2"),
          ("check-decoupling", "robots/fingers.yaml"),  # coupled: exit 1
          ("check-decoupling", "robots/hexapod.yaml", "--param", "l=0.7", "--json"),
-         ("info", "robots/car.yaml"), ("info", "robots/octopod.yaml", "--json")]
+         ("info", "robots/car.yaml"), ("info", "robots/quadruped.yaml", "--json")]  # a leg template
 
 
 @pytest.mark.parametrize("args", CASES, ids=lambda a: " ".join(a))
