@@ -361,7 +361,7 @@ def check_decoupling(robot: Robot, strata=None, describe: bool = True) -> Decoup
         for name, g in zip(s.inputs, s.fields):
             if owners[(s.name, name)] == (s.name, name):
                 owned.append((s.name, name, g))
-    couplings = []
+    couplings, shown = [], {}
     for i, (sa, ia, ga) in enumerate(owned):
         for sb, ib, gb in owned[i + 1:]:
             if sa == sb:
@@ -370,5 +370,5 @@ def check_decoupling(robot: Robot, strata=None, describe: bool = True) -> Decoup
                 if not describe:
                     return DecouplingReport(robot.name, owners, [(sa, ia, sb, ib, [])])
                 br = lie_bracket(ga, gb, robot.x)
-                couplings.append((sa, ia, sb, ib, [str(e) for e in display_field(br)]))
+                couplings.append((sa, ia, sb, ib, [str(e) for e in display_field(br, shown)]))
     return DecouplingReport(robot.name, owners, couplings)

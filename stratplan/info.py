@@ -24,6 +24,7 @@ def robot_info(robot, max_strata: int = 64) -> dict:
             "parameters": {k: float(v) for k, v in robot.parameters.items()},
             "contacts": {c: str(e) for c, e in robot.contacts.items()}, "inputs": list(robot.inputs),
             "strata_total": robot.stratum_count(), "strata": []}
+    shown = {}  # expression -> as printed, for every stratum (a template's fields repeat)
     for b, s in enumerate(ranked):
         hf = ext.hall[b]
         elements = []
@@ -31,7 +32,7 @@ def robot_info(robot, max_strata: int = 64) -> dict:
             if hf.zero[i]:
                 continue
             entry = {"element": hf.label(i), "degree": hf.basis[i].degree,
-                     "field": [str(e) for e in display_field(hf.fields[i])]}
+                     "field": [str(e) for e in display_field(hf.fields[i], shown)]}
             if (b, i) not in kept:
                 entry["merged_into"] = ext.merged.get((b, i))
             elements.append(entry)

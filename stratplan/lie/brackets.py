@@ -58,9 +58,18 @@ def simplify_field(v):
     return sympy.Matrix([sympy.expand(e) for e in v])
 
 
-def display_field(v):
-    """Componentwise simplification for printing (full simplify on small expressions only)."""
-    return [sympy.simplify(e) if sympy.count_ops(e) <= _SIMPLIFY_OPS else e for e in sympy.Matrix(v)]
+def display_field(v, memo: dict | None = None):
+    """Componentwise simplification for printing (full simplify on small expressions only).
+
+    ``memo`` (expression -> simplified) is shared between calls: the fields of a leg template's
+    strata repeat (13,528 components of the octopod's Hall elements are 8 expressions)."""
+    memo = {} if memo is None else memo
+    out = []
+    for e in sympy.Matrix(v):
+        if e not in memo:
+            memo[e] = sympy.simplify(e) if sympy.count_ops(e) <= _SIMPLIFY_OPS else e
+        out.append(memo[e])
+    return out
 
 
 def _sample_points(n, count=4, seed=7):
