@@ -30,8 +30,7 @@ LARGEST_VALUE = 1e150
 
 def computable(a, axis=None):
     """Whether the values ``a`` are finite and below :data:`LARGEST_VALUE` in size (along ``axis``)."""
-    with np.errstate(invalid="ignore"):
-        return np.all(np.abs(a) < LARGEST_VALUE, axis=axis)
+    return np.all(np.abs(a) < LARGEST_VALUE, axis=axis)  # NaN compares False, without a warning
 
 
 def directions(vectors, n: int) -> np.ndarray:
