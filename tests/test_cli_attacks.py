@@ -141,6 +141,26 @@ def test_out_of_range_api_values_say_what_to_give():
             stratplan.plan(robot, goal={"y": 1}, **kw)
 
 
+def test_api_values_of_the_wrong_kind_say_what_to_give():
+    """(stop 23) a notebook's limits="x=0:1", input_limits="drive=1", path="y=t", params="L=2" and
+    limits={"x": "a"} raised AttributeError or ValueError from deep inside, clearance="a" a
+    ValueError; each is now a UsageError that names the argument and the form it takes."""
+    import stratplan
+
+    robot = stratplan.load_robot(ROBOTS / "unicycle.yaml")
+    for kw, needle in [({"limits": "x=0:1"}, "--limit: give a mapping"), ({"limits": [("x", (0, 1))]}, "not list"),
+                       ({"limits": {"x": "a"}}, r"--limit x: give \(low, high\)"), ({"limits": {"x": 3}}, "not 3"),
+                       ({"input_limits": "drive=1"}, "--max-input: give a mapping"),
+                       ({"clearance": "a"}, "--clearance must be"), ({"clearance": True}, "--clearance must be")]:
+        with pytest.raises(stratplan.UsageError, match=needle):
+            stratplan.plan(robot, goal={"y": 1}, **kw)
+    with pytest.raises(stratplan.UsageError, match="--path: give"):
+        stratplan.plan(robot, path="y=t")
+    with pytest.raises(stratplan.UsageError, match="parameters: give a mapping"):
+        stratplan.load_robot(ROBOTS / "car_trailer.yaml", "L=2")
+    assert stratplan.plan(robot, goal={"y": 1}, limits={"x": [None, 5]}).converged  # a list is a pair too
+
+
 @pytest.mark.parametrize("bound", ["-inf", ".inf", "-.inf", "'-infinity'"])
 def test_an_open_limit_written_as_infinity_says_how_to_write_it(tmp_path, capsys, bound):
     """limits: {theta: [-inf, 1]} said "unknown name 'inf'" (and YAML's .inf "must be finite")."""

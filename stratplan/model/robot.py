@@ -5,6 +5,7 @@ planner and the replay. Only sympy objects built by :mod:`stratplan.spec.express
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -223,12 +224,17 @@ class Robot:
         """The robot file's limits updated by ``{state name: (low, high)}`` (numbers; None or inf for
         an open side); checked: known names, low < high."""
         out = dict(self.limits)
-        for name, (lo, hi) in (limits or {}).items():
+        for name, bounds in mapping(limits, "--limit", "{coordinate: (low, high)}").items():
             if name not in self.state:
                 raise UsageError(f"--limit names {name!r}, which is not a state coordinate of {self.name} "
                                  f"(state: {', '.join(self.state)})")
-            lo = -np.inf if lo is None else float(lo)
-            hi = np.inf if hi is None else float(hi)
+            try:
+                lo, hi = bounds
+                lo = -np.inf if lo is None else float(lo)
+                hi = np.inf if hi is None else float(hi)
+            except (TypeError, ValueError):
+                raise UsageError(f"--limit {name}: give (low, high), two numbers (None for an open side), not "
+                                 f"{bounds!r:.60}") from None
             if np.isnan(lo) or np.isnan(hi) or not lo < hi:
                 raise UsageError(f"--limit {name}: the low bound {lo:g} must be below the high bound {hi:g}")
             out[name] = (lo, hi)
@@ -256,8 +262,8 @@ class Robot:
     def as_named(self, values, what: str = "the state"):
         """{coordinate: value} as given (or None), or from one value per state coordinate (a list, a
         tuple, an array: ``start=np.zeros(robot.n)`` from a notebook), its length checked."""
-        if values is None or isinstance(values, dict):
-            return values
+        if values is None or isinstance(values, Mapping):
+            return None if values is None else dict(values)
         if isinstance(values, (str, bytes)) or not hasattr(values, "__len__"):
             raise UsageError(f"{what}: give {{coordinate: value}} or one value per state coordinate "
                              f"({', '.join(self.state)}), not {type(values).__name__}")
@@ -364,13 +370,23 @@ def _parameter(value, name):
         raise UsageError(f"parameter {name!r}: {exc.message}") from None
 
 
+def mapping(values, what: str, form: str) -> dict:
+    """``values`` as a dict (None: empty); anything but a mapping is a UsageError naming ``what``
+    and the ``form`` expected (a notebook's ``limits="x=0:1"``, an AttributeError before)."""
+    if values is None:
+        return {}
+    if not isinstance(values, Mapping):
+        raise UsageError(f"{what}: give a mapping {form}, not {type(values).__name__}")
+    return dict(values)
+
+
 def build_robot(spec: RobotSpec, params: dict | None = None, cache: bool | str | Path = False) -> Robot:
     """Robot model from a spec, with parameter overrides ``{name: number}``.
 
     ``cache``: False (default here) keeps the symbolic memo in memory only; True uses the disk
     cache in :func:`stratplan.model.cache.cache_directory`; a path uses that folder."""
     values = dict(spec.parameters)
-    for k, v in (params or {}).items():
+    for k, v in mapping(params, "parameters", "{name: number}").items():
         if k not in spec.parameters:
             known = ", ".join(spec.parameters) or "none"
             raise UsageError(f"unknown parameter {k!r} for {spec.name} (parameters: {known})")

@@ -170,9 +170,11 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
     if optimize and problem.profile != "constant":
         raise UsageError("--optimize effort writes piecewise-constant inputs (several at once); "
                          "drop --profile smooth (or profile: smooth in the task)")
-    clearance = DEFAULT_CLEARANCE if clearance is None else float(clearance)
-    if not clearance >= 0 or not np.isfinite(clearance):
+    clearance = DEFAULT_CLEARANCE if clearance is None else clearance
+    if isinstance(clearance, bool) or not isinstance(clearance, (int, float, np.number)) or not clearance >= 0 \
+            or not np.isfinite(clearance):
         raise UsageError("--clearance must be 0 or a positive finite number")
+    clearance = float(clearance)
     seconds = {"analysis": 0.0, "planning": 0.0, "replay": 0.0}
     notes: set = set()
     t = time.perf_counter()

@@ -10,7 +10,7 @@ import sympy
 
 from ..errors import SpecError, UsageError
 from ..spec.expressions import parse_expression, parse_real
-from ..model.robot import Robot
+from ..model.robot import Robot, mapping
 from .paths import ExpressionPath, StraightPath
 from .refinement import DEFAULT_MAX_MOVES, DEFAULT_TIME_LIMIT
 from ..spec import PATH_VARIABLE
@@ -174,7 +174,7 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
             known = ", ".join(robot.tasks) or "none"
             raise UsageError(f"unknown task {task!r} for {robot.name} (tasks: {known})")
         spec_task = robot.tasks[task]
-    start, goal = robot.as_named(start, "--start"), robot.as_named(goal, "--goal")
+    start, goal, path = robot.as_named(start, "--start"), robot.as_named(goal, "--goal"), robot.as_named(path, "--path")
     t_start = _values(robot, spec_task.start if spec_task else {}, "task start")
     t_goal = _values(robot, spec_task.goal if spec_task else {}, "task goal")
     t_path = _values(robot, spec_task.path if spec_task else {}, "task path", allow_t=True)
@@ -270,7 +270,7 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
                          lambda v: positive(v) and MOVE_DURATIONS[0] <= v <= MOVE_DURATIONS[1],
                          "a duration from {:g} to {:g} seconds".format(*MOVE_DURATIONS))
     input_caps = dict(robot.spec.input_limits)
-    for k, v in (input_limits or {}).items():
+    for k, v in mapping(input_limits, "--max-input", "{input: number}").items():
         if k not in robot.inputs:
             raise UsageError(f"--max-input names {k!r}, which is not an input of {robot.name} "
                              f"(inputs: {', '.join(robot.inputs)})")
