@@ -233,7 +233,7 @@ def closure_at(robot: Robot, stratum, x0, depth: int) -> StratumClosure:
         if bad:
             state = ", ".join(f"{k}={v:.4g}" for k, v in zip(robot.state, x0))
             raise PlanningError(f"the field {hf.label(bad[0])} of stratum {stratum.name!r} is not defined at "
-                                f"this point ({state}): it is infinite, undefined or past {LARGEST_VALUE:g} in "
+                                f"this point ({state}): it is infinite, undefined or past {LARGEST_VALUE:.0e} in "
                                 "size there, so no rank can be given; choose another point with --at, or "
                                 "rescale the robot's units")
         vectors += _units(here, d, field_scale)

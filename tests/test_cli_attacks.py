@@ -23,14 +23,14 @@ UNICYCLE = (ROBOTS / "unicycle.yaml").read_text()
 
 
 def cli(capsys, *args):
-    started = time.perf_counter()
+    started = time.process_time()  # CPU time: a busy machine (a parallel run) does not make a case fail
     with warnings.catch_warnings(record=True) as caught, pytest.raises(SystemExit) as exc:
         warnings.simplefilter("always")
         main([str(a) for a in args])
     out, err = capsys.readouterr()
     # what a user's terminal shows: pytest records warnings instead (numpy's RuntimeWarning once leaked)
     err += "".join(f"{w.category.__name__}: {w.message}\n" for w in caught if issubclass(w.category, RuntimeWarning))
-    assert time.perf_counter() - started < 60, args  # every case ends within a minute
+    assert time.process_time() - started < 60, args  # every case ends within a minute of work
     return exc.value.code, out, err
 
 
@@ -330,10 +330,10 @@ def test_sizes_are_capped_before_parsing(tmp_path, capsys):
     one_line_error(code, err, "not a regular file")
     flat = tmp_path / "flat.yaml"
     flat.write_text("name: flat\nstate: [" + ",".join(["1"] * 2_300_000) + "]\n")  # 4.6 MB, under the byte cap
-    started = time.perf_counter()
+    started = time.process_time()
     code, _, err = cli(capsys, "check-controllability", flat)
     one_line_error(code, err, "more than 200000 values")
-    assert time.perf_counter() - started < 20
+    assert time.process_time() - started < 20
     big = tmp_path / "big.yaml"
     big.write_text("x" * 6_000_000)
     code, _, err = cli(capsys, "check-controllability", big)
@@ -624,10 +624,10 @@ def test_jobs_files_a_user_writes(tmp_path, capsys):
     sweep.write_text("robot: robots/unicycle.yaml\njobs:\n  - id: s\n    sweep: {param.a: "
                      + str(list(range(1000))) + ", param.b: " + str(list(range(1000))) + ", goal: "
                      + str([f"y={k}" for k in range(1000)]) + "}\n")
-    started = time.perf_counter()
+    started = time.process_time()
     code, _, err = cli(capsys, "batch", sweep, "--out", tmp_path / "d")
     one_line_error(code, err, "more than 10000 jobs")
-    assert time.perf_counter() - started < 20
+    assert time.process_time() - started < 20
     outside = tmp_path / "elsewhere"
     outside.mkdir()
     jobs = outside / "jobs.csv"

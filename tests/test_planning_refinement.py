@@ -134,7 +134,8 @@ def test_a_tube_adds_segments_until_it_holds(tmp_path):
     path = {"x": "cos(2*pi*t) - 1", "y": "0.5*sin(2*pi*t)"}
     hexapod = ROBOTS / "hexapod.yaml"
     loose = plan(load_robot(hexapod), path=path, segments=8)
-    tight = plan(load_robot(hexapod), path=path, segments=8, tube=0.15)
+    # about 2,500 trial passes: the default 30 s limit is a machine's speed, not what this test is about
+    tight = plan(load_robot(hexapod), path=path, segments=8, tube=0.15, time_limit=600)
     assert loose.max_path_deviation() > 0.15 and tight.converged
     assert len(tight.passes) > len(loose.passes)
     write_outputs(tight, tmp_path, plots=False)
@@ -278,6 +279,29 @@ def test_the_tube_measures_the_distance_to_the_path_between_its_points(s, off, c
     assert tube.deviation(X) == pytest.approx(abs(off), abs=1e-12)
     beyond = np.array([[2.0 + abs(off), 0.0, 0.0]])  # past the end: the distance to the end point
     assert tube.deviation(beyond) == pytest.approx(abs(off), abs=1e-12)
+
+
+@given(st.integers(0, 2**32 - 1), st.integers(1, 4), st.integers(1, 400), st.sampled_from(["walk", "loops", "line"]),
+       st.floats(-7, 1))
+@settings(max_examples=80, deadline=None)
+def test_distances_to_a_polyline_by_blocks_are_those_to_every_segment(seed, d, K, shape, spread):
+    """(stop 23) the tube's distances measure only the blocks of segments that can hold the nearest
+    point (it was half of a tube plan's time to measure them all): the same numbers, bit for bit, as
+    measuring every segment, on random walks, paths that loop over themselves and straight lines."""
+    from stratplan.planning.paths import polyline_distances
+
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, 1.0, K + 1)
+    P = {"walk": lambda: np.cumsum(rng.normal(size=(K + 1, d)), axis=0),
+         "loops": lambda: np.stack([np.cos(6 * np.pi * t) * (1 + 0.1 * j) for j in range(d)], axis=1),
+         "line": lambda: np.outer(t, np.eye(d)[0])}[shape]()
+    X = P[rng.integers(0, K + 1, 50)] + rng.normal(scale=10.0 ** spread, size=(50, d))
+    A, B = P[:-1], P[1:]
+    AB = B - A
+    Y = X[:, None, :] - A[None]
+    s = np.clip(np.einsum("mkd,kd->mk", Y, AB) / np.maximum(np.einsum("kd,kd->k", AB, AB), 1e-300), 0.0, 1.0)
+    every = np.linalg.norm(Y - s[:, :, None] * AB[None], axis=2).min(axis=1)
+    assert np.array_equal(polyline_distances(X, A, B), every)
 
 
 def test_passes_that_do_not_contract_even_when_short_say_so(tmp_path):

@@ -308,7 +308,7 @@ class ExtendedSystem:
         state = ", ".join(f"{k}={v:.4g}" for k, v in zip(self.robot.state, x))
         if not computable(E):
             return (f"the extended system is not defined{where} (state {state}): a field or bracket is infinite, "
-                    f"undefined or past {LARGEST_VALUE:g} in size there; choose another path")
+                    f"undefined or past {LARGEST_VALUE:.0e} in size there" + ("; choose another path" if hint else ""))
         drowned = self._drowned_columns(E)
         if drowned:
             norms = np.linalg.norm(E, axis=0)

@@ -10,7 +10,7 @@ import sympy
 from ..lie.brackets import derivative
 from ..model.compile import compile_vector
 
-__all__ = ["StraightPath", "ExpressionPath", "PathPiece", "ShiftedPath", "arc_length", "Tube"]
+__all__ = ["StraightPath", "ExpressionPath", "PathPiece", "ShiftedPath", "arc_length", "Tube", "polyline_distances"]
 
 
 class StraightPath:
@@ -124,16 +124,54 @@ class Tube:
         X = np.atleast_2d(np.asarray(X, float))[:, self.columns]
         lo = max(0, int(np.searchsorted(self.t, t0, side="right")) - 2)
         hi = min(len(self.t), int(np.searchsorted(self.t, t1)) + 2)
-        A, B = self.P[lo:hi - 1], self.P[lo + 1:hi]
-        if len(A) == 0:
+        if hi - lo < 2:
             return float(np.linalg.norm(X - self.P[lo], axis=1).max())
-        AB = B - A
-        lengths = np.maximum(np.einsum("kd,kd->k", AB, AB), 1e-300)
+        memo = self.__dict__.setdefault("_blocks", {})
+        if (lo, hi) not in memo:
+            if len(memo) > 256:
+                memo.clear()
+            memo[lo, hi] = SegmentBlocks(self.P[lo:hi - 1], self.P[lo + 1:hi])
+        blocks = memo[lo, hi]
         worst = 0.0
-        rows = max(1, 2_000_000 // len(A))
-        for start in range(0, len(X), rows):
-            Y = X[start:start + rows, None, :] - A[None, :, :]  # (m, K, d)
-            s = np.clip(np.einsum("mkd,kd->mk", Y, AB) / lengths, 0.0, 1.0)
-            dist = np.linalg.norm(Y - s[:, :, None] * AB[None, :, :], axis=2).min(axis=1)
-            worst = max(worst, float(dist.max()))
+        for start in range(0, len(X), 4096):
+            worst = max(worst, float(blocks.distances(X[start:start + 4096]).max()))
         return worst
+
+
+class SegmentBlocks:
+    """The segments [A[k], B[k]] of a polyline in blocks of ``size``, each inside a ball (centre c,
+    radius r), for exact distances to it (:meth:`distances`)."""
+
+    def __init__(self, A, B, size: int = 32):
+        K = len(A)
+        count = -(-K // size)
+        members = np.minimum(np.arange(count * size), K - 1).reshape(count, size)  # the last one repeated
+        AB = B - A
+        self.A, self.AB = A[members], AB[members]  # (blocks, size, d)
+        self.lengths = np.maximum(np.einsum("kd,kd->k", AB, AB), 1e-300)[members]
+        ends = np.concatenate([self.A, B[members]], axis=1)
+        self.centres = 0.5 * (ends.max(axis=1) + ends.min(axis=1))
+        self.radii = np.linalg.norm(ends - self.centres[:, None, :], axis=2).max(axis=1)
+
+    def distances(self, X):
+        """The distance of each row of X to the nearest point of the segments: exact. Some end point
+        lies within min_b (|x - c_b| + r_b) of x, and no point of block b is nearer than |x - c_b| - r_b,
+        so only the blocks below that bound are measured (a few of a tube window's 30 to 130; measuring
+        every segment was half of a tube plan's time)."""
+        to_centre = np.linalg.norm(X[:, None, :] - self.centres[None, :, :], axis=2)  # (m, blocks)
+        bound = (to_centre + self.radii).min(axis=1)
+        rows, near = np.nonzero(to_centre - self.radii <= bound[:, None] * (1 + 1e-12) + 1e-300)
+        Y = X[rows][:, None, :] - self.A[near]  # (pairs, size, d)
+        AB = self.AB[near]
+        s = np.clip(np.einsum("mkd,mkd->mk", Y, AB) / self.lengths[near], 0.0, 1.0)
+        dist = np.linalg.norm(Y - s[:, :, None] * AB, axis=2).min(axis=1)
+        out = np.full(len(X), np.inf)  # a row that is not finite has no block: it is in no tube
+        if len(rows):
+            first = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])  # rows come sorted
+            out[rows[first]] = np.minimum.reduceat(dist, first)
+        return out
+
+
+def polyline_distances(X, A, B):
+    """The distance of each row of X to the nearest point of the segments [A[k], B[k]] (exact)."""
+    return SegmentBlocks(np.asarray(A, float), np.asarray(B, float)).distances(np.atleast_2d(np.asarray(X, float)))

@@ -294,7 +294,7 @@ def _check_fields_defined(robot, stratum, x, what):
     if len(bad):
         state = ", ".join(f"{k}={v:.4g}" for k, v in zip(robot.state, x))
         raise PlanningError(f"the field {stratum.inputs[bad[0]]} of stratum {stratum.name!r} is not defined at the "
-                            f"{what} ({state}): it is infinite, undefined or past {LARGEST_VALUE:g} in size there; "
+                            f"{what} ({state}): it is infinite, undefined or past {LARGEST_VALUE:.0e} in size there; "
                             f"choose another {what}, or rescale the robot's units")
 
 

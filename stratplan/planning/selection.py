@@ -102,9 +102,8 @@ def choose_extended_system(robot: Robot, strata, problem: PlanningProblem, switc
     else:
         verdict = "controllable there"
     if not computable(ext.matrix(x)):  # a higher order does not help: its brackets are undefined too
-        hint = ("Some bracket of the fields is not defined there (a derivative of acos, asin or sqrt at the edge of "
-                "its domain, or a pole) or too large to compute with: choose a path or start that avoids this "
-                "state, or fields defined around it, or rescale the robot's units")
+        hint = ("Some bracket of the fields is not defined there (acos, asin or sqrt at the edge of its domain, a "
+                "pole) or too large: choose a path or start that avoids this state, or rescale the robot's units")
     raise PlanningError(f"{ext.rank_message(x, t, hint=False)}; no order up to {searched} spans along the path; "
                         f"check-controllability at that state: {verdict}. {hint}")
 
