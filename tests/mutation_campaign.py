@@ -21,11 +21,11 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-TESTS = ["tests/test_planning_extended.py", "tests/test_lie_algebra.py", "tests/test_lie_coordinates.py", "tests/test_lie_brackets.py",
+TESTS = ["tests/test_analysis.py", "tests/test_planning_extended.py", "tests/test_lie_algebra.py", "tests/test_lie_coordinates.py", "tests/test_lie_brackets.py",
          "tests/test_planning_moves.py", "tests/test_planning_planner.py", "tests/test_model_flows.py",
          "tests/test_replay.py", "tests/test_planning_transitions.py", "tests/test_robots.py",
          "tests/test_planning_refinement.py", "tests/test_planning_polish.py", "tests/test_planning_timing.py",
-         "tests/test_spec_expressions.py", "tests/test_model_cache.py", "tests/test_cli.py", "tests/test_analysis.py"]
+         "tests/test_spec_expressions.py", "tests/test_model_cache.py", "tests/test_cli.py"]
 
 #: (name, file, the text replaced, its replacement): each a fault a plausible bug would make
 MUTANTS = [
