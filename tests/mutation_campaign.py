@@ -133,6 +133,8 @@ MUTANTS = [
     ("cache: powers read back as products", "stratplan/model/cache.py", "return sympy.Pow(*parts)", "return sympy.Mul(*parts)"),
     ("refinement: a segment's end judged at ten times tol", "stratplan/planning/refinement.py",
      "if traversed and (err_end <= self.opt.tol or", "if traversed and (err_end <= 10 * self.opt.tol or"),
+    ("refinement: a pass out of the tube in mid-pass is re-aimed", "stratplan/planning/refinement.py",
+     'self.failure.startswith("tube") and self.outside <= self.error', 'self.failure.startswith("tube")'),
     ("analysis: a closure stops at a point of lower rank", "stratplan/analysis.py",
      "now == ranks and now[0] >= max(now[1], default=0)", "now == ranks"),
     ("analysis: rounding counted as a direction", "stratplan/analysis.py",

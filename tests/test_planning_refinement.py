@@ -134,10 +134,13 @@ def test_a_tube_adds_segments_until_it_holds(tmp_path):
     path = {"x": "cos(2*pi*t) - 1", "y": "0.5*sin(2*pi*t)"}
     hexapod = ROBOTS / "hexapod.yaml"
     loose = plan(load_robot(hexapod), path=path, segments=8)
-    # about 2,500 trial passes: the default 30 s limit is a machine's speed, not what this test is about
     tight = plan(load_robot(hexapod), path=path, segments=8, tube=0.15, time_limit=600)
     assert loose.max_path_deviation() > 0.15 and tight.converged
     assert len(tight.passes) > len(loose.passes)
+    # (stop 23) 212 passes left the tube in mid-pass, farther than they landed off target, and each was
+    # re-aimed (about 10 trial passes that could not help: 2,573 trials, 31 s, past the default limit
+    # on a slow machine); only a shorter step helps there, and the same plan takes 457 trials
+    assert tight.trials < 600
     write_outputs(tight, tmp_path, plots=False)
     final, states = dense_replay(tmp_path, hexapod, samples=8, path=path)
     assert _deviation(states[:, :2], path) <= 0.15 + 1e-3  # independently measured, finer than the planner samples

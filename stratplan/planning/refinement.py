@@ -95,6 +95,13 @@ class Attempt:
     error: float  # to the target
     failure: str | None  # None when executable, inside the limits and the tube
     moves: list = field(default_factory=list)
+    outside: float = 0.0  # how far beyond the tube it went
+
+    def aimable(self) -> bool:
+        """Whether correcting the aim can make the pass good: it is executable and inside the limits,
+        and out of the tube by no more than it lands off target (an excursion in mid-pass, the size of
+        its commutator moves, is not where it lands: only a shorter step shrinks it)."""
+        return self.failure is None or (self.failure.startswith("tube") and self.outside <= self.error)
 
 
 class _Stop(Exception):
@@ -158,6 +165,7 @@ class Refinement:
             dev = self.opt.tube.deviation(rep.states, *self._window(segment))
             if dev > self.opt.tube.radius:
                 failure = f"tube: {dev:.3g} from the path (tube {self.opt.tube.radius:.3g})"
+                return Attempt(step, rep.final, error, failure, moves, dev - self.opt.tube.radius)
         return Attempt(step, rep.final, error, failure, moves)
 
     def _samples_for(self, stratum, j) -> int:
@@ -305,8 +313,7 @@ class Refinement:
             kept, aimed = None, False
             if strong or (good and not final):
                 kept, aimed = att, a0 is not None
-            elif (att.failure is None or att.failure.startswith("tube")) and \
-                    att.error <= (AIM_RATIO if self.jacobian is not None else AIM_FIRST) * max(e0, step):
+            elif att.aimable() and att.error <= (AIM_RATIO if self.jacobian is not None else AIM_FIRST) * max(e0, step):
                 want = self.opt.tol if final else max(LAND * e0, self.opt.tol)
                 corrected = self.aim(x, sub, target, want, att, seg, it, a0)
                 if corrected is not None:
