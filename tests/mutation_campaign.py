@@ -180,8 +180,10 @@ def run_mutant(copy: Path, name, path, old, new, timeout=240):
         code, how = run_tests(copy, timeout)
     finally:
         target.write_text(original)
-    # pytest exits 1 on failing tests; 2-5 (interrupted, internal error, usage, nothing collected) are
-    # not a kill but a broken campaign
+    # pytest exits 1 on failing tests (2 when -x stops the parallel workers at the first); otherwise 2-5
+    # (interrupted, internal error, usage, nothing collected) are not a kill but a broken campaign
+    if code == 2 and " failed" in how:
+        code = 1
     if code not in (None, 0, 1):
         raise SystemExit(f"{name}: pytest exited {code} ({how}); is every file in TESTS tracked by git?")
     return code != 0, how, time.perf_counter() - started
