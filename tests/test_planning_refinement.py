@@ -344,3 +344,34 @@ def test_time_spent_on_too_many_segments_asks_for_fewer(tmp_path, monkeypatch, c
     assert "give fewer --segments" in stopped["hint"] and "more --segments" not in stopped["hint"]
     _, err, _ = replayed_error(tmp_path, unicycle, goal={"y": 1})
     assert err < 1.0  # the best plan found is written and replays to some progress
+
+
+def test_an_aim_whose_steps_stopped_paying_gives_up_without_differencing_again(monkeypatch):
+    """(stop 23) the car to theta = 10: 54 aim corrections, none successful, 747 trial passes for 47
+    kept. After steps that hardly shrank the miss, a failed line search differenced the Jacobian
+    again (a pass per coordinate) and went on. Now it gives up there; the 66 library CSVs are
+    byte-identical, and the car to theta = 10 takes 607 trials. Here a map aim -> reached on which
+    Newton stalls: the same verdict (no correction) in 7 passes instead of 12."""
+    import types
+
+    from stratplan.planning import aiming
+
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        A, c, k = rng.normal(size=(2, 2)), rng.normal(size=2) * rng.uniform(0.5, 3), rng.uniform(0.5, 5)
+    target = np.zeros(2)
+
+    def correct():
+        calls = []
+
+        def run(aim):
+            calls.append(aim)
+            x = A @ aim + c + k * np.sin(3 * aim)
+            return types.SimpleNamespace(final=x, error=float(np.linalg.norm(x - target)), failure=None)
+
+        first = run(target.copy())
+        return aiming.correct_aim(run, target, 1.0, first, 1e-6), len(calls) - 1
+
+    assert correct() == (None, 7)
+    monkeypatch.setattr(aiming, "STALE_GAIN", 0.0)  # differencing again after any step, as before
+    assert correct() == (None, 12)

@@ -5,7 +5,9 @@ aim a (a pass from the same state, planned toward a moved end point) turns a pas
 into one that lands on the target, quadratically once close.
 
 The Jacobian is found by finite differences (a pass per coordinate), then updated by Broyden's rule
-from every step, and passed on to the next correction, which starts from it.
+from every step, and passed on to the next correction, which starts from it. When a line search
+fails on an updated Jacobian, it is differenced again only if the last step still shrank the miss
+:data:`STALE_GAIN` times; else the correction gives up (a shorter step is cheaper).
 """
 from __future__ import annotations
 
@@ -19,6 +21,8 @@ AIM_ITERATIONS = 10
 AIM_PATIENCE = 2
 #: the step lengths of its line search
 LINE_SEARCH = (1.0, 0.5, 0.25)
+#: a stale Jacobian is differenced again only after a step that shrank the miss this many times
+STALE_GAIN = 2.0
 
 
 def correct_aim(run, target, step: float, first, want: float, a0=None, jacobian=None):
@@ -31,7 +35,7 @@ def correct_aim(run, target, step: float, first, want: float, a0=None, jacobian=
     start = float(np.linalg.norm(F))
     scale = max(step, 1e-3)
     J, fresh = jacobian, False
-
+    gain = np.inf  # how much the last step shrank the miss
     def finite_differences(at, F_at):
         h = 1e-6 * scale
         cols = []
@@ -65,13 +69,14 @@ def correct_aim(run, target, step: float, first, want: float, a0=None, jacobian=
             if trial.failure is not None and not trial.failure.startswith("tube"):
                 return None  # the correction runs into a limit (or a singularity): shorten the step
         else:
-            if fresh:
-                return result()
-            J = None  # a stale Jacobian: differences again
+            if fresh or not gain >= STALE_GAIN:
+                return result()  # the Jacobian was fresh, or the steps had stopped paying: give up
+            J = None  # a stale Jacobian after steps that paid: differences again
             continue
         s = lam * d
         if not float(s @ s) > 0 or not np.all(np.isfinite(F_new)):
             return result()
+        gain = float(np.linalg.norm(F)) / max(float(np.linalg.norm(F_new)), 1e-300)
         J = J + np.outer((F_new - F) - J @ s, s) / float(s @ s)
         fresh = False
         a, F, best = a + s, F_new, trial
