@@ -13,7 +13,7 @@ from .model.robot import Robot
 
 __all__ = ["ControllabilityReport", "StratumClosure", "check_controllability", "DecouplingReport",
            "check_decoupling", "field_owners", "rank", "rank_margin", "directions", "normalized_columns",
-           "describe_direction", "computable", "MAX_BRACKETS", "LARGEST_VALUE"]
+           "describe_direction", "computable", "MAX_BRACKETS", "LARGEST_VALUE", "NOT_COMPUTABLE"]
 
 #: analysis stops adding brackets past this many non-zero ones per stratum
 MAX_BRACKETS = 3000
@@ -26,6 +26,8 @@ ZERO_FRACTION = 1e-12
 #: a field or bracket with a component past this size is treated as not defined there: its square (a
 #: norm, a least-squares solve) would overflow; rescaling the robot's units brings it back
 LARGEST_VALUE = 1e150
+#: what the messages say of a value that is not :func:`computable`
+NOT_COMPUTABLE = f"infinite, undefined or past {LARGEST_VALUE:.0e} in size there"
 
 
 def computable(a, axis=None):
@@ -233,9 +235,8 @@ def closure_at(robot: Robot, stratum, x0, depth: int) -> StratumClosure:
         if bad:
             state = ", ".join(f"{k}={v:.4g}" for k, v in zip(robot.state, x0))
             raise PlanningError(f"the field {hf.label(bad[0])} of stratum {stratum.name!r} is not defined at "
-                                f"this point ({state}): it is infinite, undefined or past {LARGEST_VALUE:.0e} in "
-                                "size there, so no rank can be given; choose another point with --at, or "
-                                "rescale the robot's units")
+                                f"this point ({state}): it is {NOT_COMPUTABLE}, so no rank can be given; choose "
+                                "another point with --at, or rescale the robot's units")
         vectors += _units(here, d, field_scale)
         if d == 1:
             field_scale = _longest(here)

@@ -36,6 +36,7 @@ def correct_aim(run, target, step: float, first, want: float, a0=None, jacobian=
     scale = max(step, 1e-3)
     J, fresh = jacobian, False
     gain = np.inf  # how much the last step shrank the miss
+
     def finite_differences(at, F_at):
         h = 1e-6 * scale
         cols = []

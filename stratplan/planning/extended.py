@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import sympy
 
-from ..analysis import LARGEST_VALUE, ZERO_FRACTION, computable, normalized_columns, zero_within_degree
+from ..analysis import LARGEST_VALUE, NOT_COMPUTABLE, ZERO_FRACTION, computable, normalized_columns, zero_within_degree
 from ..lie.brackets import HallFields, _sample_points
 from ..errors import PlanningError
 from ..model.compile import compile_vector
@@ -307,8 +307,8 @@ class ExtendedSystem:
         where = f" at t={t:.4g}" if t is not None else ""
         state = ", ".join(f"{k}={v:.4g}" for k, v in zip(self.robot.state, x))
         if not computable(E):
-            return (f"the extended system is not defined{where} (state {state}): a field or bracket is infinite, "
-                    f"undefined or past {LARGEST_VALUE:.0e} in size there" + ("; choose another path" if hint else ""))
+            return (f"the extended system is not defined{where} (state {state}): a field or bracket is "
+                    f"{NOT_COMPUTABLE}" + ("; choose another path" if hint else ""))
         drowned = self._drowned_columns(E)
         if drowned:
             norms = np.linalg.norm(E, axis=0)

@@ -118,6 +118,7 @@ class Tube:
         span = self.P.max(axis=0) - self.P.min(axis=0) if len(self.P) else np.zeros(0)
         #: the largest extent of the path over its coordinates
         self.extent = float(span.max()) if span.size else 0.0
+        self._blocks = {}  # (lo, hi) -> the SegmentBlocks of that window of the polyline
 
     def deviation(self, X, t0: float = 0.0, t1: float = 1.0) -> float:
         """Largest distance of the states X (rows) to the part of the path with t in [t0, t1]."""
@@ -126,12 +127,11 @@ class Tube:
         hi = min(len(self.t), int(np.searchsorted(self.t, t1)) + 2)
         if hi - lo < 2:
             return float(np.linalg.norm(X - self.P[lo], axis=1).max())
-        memo = self.__dict__.setdefault("_blocks", {})
-        if (lo, hi) not in memo:
-            if len(memo) > 256:
-                memo.clear()
-            memo[lo, hi] = SegmentBlocks(self.P[lo:hi - 1], self.P[lo + 1:hi])
-        blocks = memo[lo, hi]
+        if (lo, hi) not in self._blocks:
+            if len(self._blocks) > 256:
+                self._blocks.clear()
+            self._blocks[lo, hi] = SegmentBlocks(self.P[lo:hi - 1], self.P[lo + 1:hi])
+        blocks = self._blocks[lo, hi]
         worst = 0.0
         for start in range(0, len(X), 4096):
             worst = max(worst, float(blocks.distances(X[start:start + 4096]).max()))

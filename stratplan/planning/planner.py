@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..analysis import LARGEST_VALUE, computable
+from ..analysis import NOT_COMPUTABLE, computable
 from ..errors import UsageError
 from ..model.robot import Robot
 from ..replay import replay_moves
@@ -294,8 +294,8 @@ def _check_fields_defined(robot, stratum, x, what):
     if len(bad):
         state = ", ".join(f"{k}={v:.4g}" for k, v in zip(robot.state, x))
         raise PlanningError(f"the field {stratum.inputs[bad[0]]} of stratum {stratum.name!r} is not defined at the "
-                            f"{what} ({state}): it is infinite, undefined or past {LARGEST_VALUE:.0e} in size there; "
-                            f"choose another {what}, or rescale the robot's units")
+                            f"{what} ({state}): it is {NOT_COMPUTABLE}; choose another {what}, or rescale the "
+                            "robot's units")
 
 
 def _best_prefix(walk, goal, x):
