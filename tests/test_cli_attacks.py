@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import replayed_error
+from conftest import assert_replays, replayed_error
 from stratplan.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -158,7 +158,8 @@ def test_api_values_of_the_wrong_kind_say_what_to_give():
         stratplan.plan(robot, path="y=t")
     with pytest.raises(stratplan.UsageError, match="parameters: give a mapping"):
         stratplan.load_robot(ROBOTS / "car_trailer.yaml", "L=2")
-    assert stratplan.plan(robot, goal={"y": 1}, limits={"x": [None, 5]}).converged  # a list is a pair too
+    bounded = stratplan.plan(robot, goal={"y": 1}, limits={"x": [None, 5]})  # a list is a pair too
+    assert bounded.converged and assert_replays(bounded, ROBOTS / "unicycle.yaml", goal={"y": 1}) <= bounded.problem.tol
 
 
 @pytest.mark.parametrize("bound", ["-inf", ".inf", "-.inf", "'-infinity'"])
