@@ -33,7 +33,8 @@ def test_good_file_loads_with_both_field_forms():
     ("z: k*x", "z: k*w", "unknown name 'w'", "robot.yaml:8:21"),
     ("z: k*x", "q: k*x", "'q', which is not a state coordinate", "robot.yaml:8:18"),
     ("name: toy", "nam: toy", "did you mean 'name'", "robot.yaml:1:1"),
-    ("{k: 2}", "{k: two}", "parameter 'k' must be a number", "robot.yaml:2:17"),
+    ("{k: 2}", "{k: two}", "parameter 'k': unknown name 'two'", "robot.yaml:2:17"),
+    ("{k: 2}", "{k: [2]}", "parameter 'k' must be a number or a constant expression", "robot.yaml:2:17"),
     ("state: [x, y, z]", "state: [x, y, x]", "listed twice", "robot.yaml:3:15"),
     ("state: [x, y, z]", "state: [x, y, 'z-1']", "invalid state name", "robot.yaml:3:15"),
     ("state: [x, y, z]", "state: [x, y, lambda]", "Python keyword", "robot.yaml:3:15"),
@@ -69,5 +70,40 @@ def test_a_parameter_in_exponent_notation_is_a_number(written, value):
 
     robot = build_robot(parse_spec(GOOD.replace("{k: 2}", f"{{k: {written}}}"), "robot.yaml"), cache=False)
     assert robot.parameters["k"] == sympy.Rational(value)
-    assert "must be a number" in err(GOOD.replace("{k: 2}", "{k: '1e-3x'}"))
+    assert "parameter 'k'" in err(GOOD.replace("{k: 2}", "{k: '1e-3x'}"))
     assert "must be finite" in err(GOOD.replace("{k: 2}", "{k: 1e400}"))
+
+
+@pytest.mark.parametrize("written, value", [("2*pi", lambda s: 2 * s.pi), ("sqrt(2)/2", lambda s: s.sqrt(2) / 2),
+                                            ("-pi/8", lambda s: -s.pi / 8), ("3", lambda s: s.Integer(3))])
+def test_a_parameter_may_be_a_constant_expression(written, value):
+    """(stop 24) 'parameters: {L: 2*pi}' was refused ("must be a number, got str '2*pi'") although
+    --param L=2*pi was accepted. A file's value is now parsed by the same whitelist, exactly."""
+    import sympy
+
+    robot = build_robot(parse_spec(GOOD.replace("{k: 2}", f"{{k: '{written}'}}"), "robot.yaml"), cache=False)
+    assert robot.parameters["k"] == value(sympy)
+    override = build_robot(parse_spec(GOOD, "robot.yaml"), {"k": written}, cache=False)
+    assert override.parameters["k"] == robot.parameters["k"]
+
+
+@pytest.mark.parametrize("written, message", [
+    ("k*2", "unknown name 'k'"), ("x", "cannot use another parameter or the state"), ("1/0", "division by zero"),
+    ("sqrt(-1)", "not a real number"), ("true", "got bool True"), ("null", "got nothing"),
+    ("'__import__(\"os\")'", "parameter 'k'")])
+def test_a_parameter_expression_names_nothing_and_is_real(written, message):
+    text = err(GOOD.replace("{k: 2}", f"{{k: {written}}}"))
+    assert message in text and text.startswith("robot.yaml:2:"), text
+
+
+def test_per_leg_parameters_may_be_constant_expressions():
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parents[1] / "robots" / "quadruped.yaml"
+    text = here.read_text()
+    assert "side: [1, -1, 1, -1]" in text
+    robot = build_robot(parse_spec(text.replace("side: [1, -1, 1, -1]", "side: [cos(0), -1, 1, '-sqrt(1)']"),
+                                   str(here)), cache=False)
+    assert [robot.parameters[f"side_{leg}"] for leg in ("LF", "RF", "LH", "RH")] == [1, -1, 1, -1]
+    with pytest.raises(SpecError, match="leg parameter 'side'.*unknown name 'w'"):
+        build_robot(parse_spec(text.replace("side: [1, -1, 1, -1]", "side: [w, -1, 1, -1]"), str(here)))

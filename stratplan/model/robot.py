@@ -14,7 +14,7 @@ import sympy
 
 from ..errors import SpecError, UsageError
 from ..lie.brackets import jacobian
-from ..spec.expressions import excerpt, number_problem, parse_real, to_number
+from ..spec.expressions import excerpt, number_problem, parameter_value
 from .cache import SymbolicCache
 from .compile import compile_rows, compile_vector
 from .flows import FieldFlow, flow_structure
@@ -362,12 +362,10 @@ def _project_onto(c_fn, jac_fn, x, iterations=50):
 
 def _parameter(value, name):
     """A parameter override as an exact real number: a number, or a string such as "pi/8"."""
-    if not isinstance(value, str):
-        return to_number(value, f"parameter {name!r}")
     try:
-        return parse_real(value)
+        return parameter_value(value, f"parameter {name!r}")
     except SpecError as exc:
-        raise UsageError(f"parameter {name!r}: {exc.message}") from None
+        raise UsageError(exc.message) from None
 
 
 def mapping(values, what: str, form: str) -> dict:

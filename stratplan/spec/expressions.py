@@ -19,7 +19,7 @@ import sympy
 
 from ..errors import SpecError
 
-__all__ = ["FUNCTIONS", "CONSTANTS", "parse_expression", "parse_real", "validate_name", "kind", "names_infinity", "to_number", "number_problem",
+__all__ = ["FUNCTIONS", "CONSTANTS", "parse_expression", "parse_real", "parameter_value", "validate_name", "kind", "names_infinity", "to_number", "number_problem",
            "excerpt", "MAX_EXPRESSION_LENGTH"]
 
 FUNCTIONS = {
@@ -250,3 +250,18 @@ def parse_real(value) -> sympy.Expr:
     if not (e.is_number and e.is_real):
         raise SpecError(f"{value!r} is not a real number")
     return e
+
+
+def parameter_value(value, what: str) -> sympy.Expr:
+    """A parameter's value (robot file, per-leg list, --param, API): a number, or a constant
+    expression such as ``2*pi`` or ``sqrt(2)/2``, exact; SpecError naming ``what`` otherwise."""
+    if isinstance(value, bool) or not isinstance(value, (str, numbers.Real)):
+        raise SpecError(f"{what} must be a number or a constant expression such as 2*pi, got {kind(value)}")
+    if not isinstance(value, str) or _DECIMAL.match(value):
+        return to_number(value, what)
+    try:
+        return parse_real(value)
+    except SpecError as exc:
+        hint = (" (a parameter is a number or an expression of numbers, such as 2*pi: it cannot use another "
+                "parameter or the state)" if exc.message.startswith("unknown name") else "")
+        raise SpecError(f"{what}: {exc.message}{hint}") from None

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sympy
 
-from .expressions import to_number
+from .expressions import parameter_value
 from .templates import LegTemplate
 from .validate import Validator, excerpt
 from .yaml_nodes import LocatedList, LocatedMap
@@ -42,7 +42,7 @@ def read_legs(r: Validator, value, mark, body_state, parameters, parameter_symbo
                 raise r.err(f"leg parameter {base!r} has {len(vl)} values for {len(legs)} legs; give one per leg",
                             pm.value_marks[key])
             try:
-                leg_parameters[base] = tuple(to_number(v, f"leg parameter {base!r}") for v in vl)
+                leg_parameters[base] = tuple(parameter_value(v, f"leg parameter {base!r}") for v in vl)
             except SpecError as exc:
                 raise r.err(exc.message, pm.value_marks[key]) from None
             template_symbols[base] = sympy.Symbol(base, real=True)

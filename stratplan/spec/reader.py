@@ -12,7 +12,7 @@ import sympy
 
 from ..errors import SpecError
 from .drawing import read_drawing
-from .expressions import to_number
+from .expressions import parameter_value
 from ..files import read_text_file
 from .legs import read_legs
 from .limits import read_limits
@@ -137,7 +137,7 @@ def _read_parameters(r: Validator, doc) -> tuple[dict, dict]:
             raise r.err(f"parameter name {PATH_VARIABLE!r} is reserved for the path variable",
                         params.key_marks[key])
         try:
-            parameters[pname] = to_number(value, f"parameter {pname!r}")
+            parameters[pname] = parameter_value(value, f"parameter {pname!r}")
         except SpecError as exc:
             raise r.err(exc.message, params.value_marks[key]) from None
         parameter_symbols[pname] = sympy.Symbol(pname, real=True)
