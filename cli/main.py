@@ -157,7 +157,7 @@ def check_controllability_cmd(robot, at, param, depth, as_json):
             note = "complete" if s["complete"] else f"cut at depth {s['depth']}"
             _say(f"  {s['stratum']:<14}{','.join(s['contacts']) or '-':<18}{s['rank']:>5}{s['depth']:>7}  {note}")
         _say(f"  {'sum (Eq. 9)':<32}{rep['rank']:>5}  of dimension {rep['dimension']}; margin {rep['margin']:.2g} "
-             "(the smallest singular value of the unit directions: near 0, nearly rank-deficient)")
+             "(the smallest singular value of the unit directions; near 0: nearly rank-deficient)")
         if rep["controllable"]:
             _say("controllable")
         else:

@@ -90,7 +90,7 @@ class _TemplateFields(dict):
         env.update(zip(self.state, x))
         k = self.names.index(leg)
         env.update({c: env[f"{c}_{leg}"] for c in self.coords})
-        env.update({p: float(v[k]) for p, v in self.leg_params.items()})
+        env.update({p: _number(v[k], {}) for p, v in self.leg_params.items()})
         return env
 
     def __missing__(self, stratum):
@@ -121,7 +121,7 @@ class _TemplateFields(dict):
 def contact_values(robot_text: str, x, params=None) -> dict:
     """Contact expressions at x, evaluated independently of the planner."""
     doc = yaml.safe_load(robot_text)
-    values = {**(doc.get("parameters") or {}), **(params or {})}
+    values = _parameters(doc, params)
     if "legs" in doc:
         return _TemplateFields(doc, values).contacts(x)
     env = dict(values)
@@ -146,7 +146,7 @@ def stratum_contacts(robot_text: str) -> dict:
 def true_fields(robot_text: str, params: dict | None = None):
     """{stratum: {input: f(x) -> array}} from the text of a robot file."""
     doc = yaml.safe_load(robot_text)
-    values = {**(doc.get("parameters") or {}), **(params or {})}
+    values = _parameters(doc, params)
     if "legs" in doc:
         t = _TemplateFields(doc, values)
         return t.state, t
@@ -205,6 +205,12 @@ def replay_controls(controls_text: str, robot_text: str, x0, params=None, sample
     return x, starts
 
 
+def _parameters(doc, params) -> dict:
+    """The file's parameters (numbers, or expressions of numbers such as 2*pi), then the test's."""
+    values = {k: _number(v, {}) for k, v in (doc.get("parameters") or {}).items()}
+    return {**values, **(params or {})}
+
+
 def _number(value, env) -> float:
     return float(value) if isinstance(value, (int, float)) else _evaluate(ast.parse(str(value), mode="eval"), env)
 
@@ -214,7 +220,7 @@ def requested_problem(robot_text: str, params=None, task=None, start=None, goal=
     expressions) over a task of the robot file, by the rules of the README (coordinates not named keep
     their start value; a path fixes start and goal), evaluated here, never read from a planner's output."""
     doc = yaml.safe_load(robot_text)
-    values = {**(doc.get("parameters") or {}), **(params or {})}
+    values = _parameters(doc, params)
     state = _TemplateFields(doc, values).state if "legs" in doc else list(doc["state"])
     spec = (doc.get("tasks") or {})[task] if task else {}
     start_v = {**(spec.get("start") or {}), **(start or {})}

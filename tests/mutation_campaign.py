@@ -25,7 +25,8 @@ TESTS = ["tests/test_analysis.py", "tests/test_planning_extended.py", "tests/tes
          "tests/test_planning_moves.py", "tests/test_planning_planner.py", "tests/test_model_flows.py",
          "tests/test_replay.py", "tests/test_planning_transitions.py", "tests/test_robots.py",
          "tests/test_planning_refinement.py", "tests/test_planning_polish.py", "tests/test_planning_timing.py",
-         "tests/test_spec_expressions.py", "tests/test_model_cache.py", "tests/test_cli.py"]
+         "tests/test_spec_expressions.py", "tests/test_model_cache.py", "tests/test_cli.py",
+         "tests/test_spec_reader.py", "tests/test_spec_templates.py", "tests/test_model_robot.py"]
 
 #: (name, file, the text replaced, its replacement): each a fault a plausible bug would make
 MUTANTS = [
@@ -130,6 +131,23 @@ MUTANTS = [
     ("outputs: controls.csv start times drift", "stratplan/outputs/files.py",
      "        t += mv.duration\n    return buf.getvalue()", "        t += 1.001 * mv.duration\n    return buf.getvalue()"),
     ("spec: a - b read as a + b", "stratplan/spec/expressions.py", '"-": lambda a, b: a - b', '"-": lambda a, b: a + b'),
+    # a wrong model: the replay runs the same model, so only tests against the file's meaning see these
+    ("spec: unary minus dropped", "stratplan/spec/expressions.py",
+     "return -operand if isinstance(node.op, ast.USub) else operand", "return operand"),
+    ("spec: two-argument functions read right to left", "stratplan/spec/expressions.py",
+     "return self.checked(node, func(*args))", "return self.checked(node, func(*args[::-1]))"),
+    ("spec: a field's mapping placed against the state reversed", "stratplan/spec/strata.py",
+     "if s in fval else sympy.Integer(0) for s in state)", "if s in fval else sympy.Integer(0) for s in reversed(state))"),
+    ("spec: a file's parameter ignored", "stratplan/spec/reader.py",
+     'parameters[pname] = parameter_value(value, f"parameter {pname!r}")', "parameters[pname] = sympy.Integer(1)"),
+    ("templates: every leg's parameters from the first leg", "stratplan/spec/templates.py",
+     "                subs = self.leg_subs(leg)\n", "                subs = self.leg_subs(self.legs[0])\n"),
+    ("templates: a planted leg's field read as lifted", "stratplan/spec/templates.py",
+     '"stance" if leg in down else "air"', '"air" if leg in down else "stance"'),
+    ("robot: a parameter override ignored", "stratplan/model/robot.py",
+     "values[k] = v if isinstance(v, sympy.Basic) else _parameter(v, k)", "_parameter(v, k)"),
+    ("robot: a field that moves a planted contact accepted", "stratplan/model/robot.py",
+     "np.isfinite(v) and abs(v) > 1e-7]", "np.isfinite(v) and abs(v) > 1e7]"),
     ("cache: powers read back as products", "stratplan/model/cache.py", "return sympy.Pow(*parts)", "return sympy.Mul(*parts)"),
     ("refinement: a segment's end judged at ten times tol", "stratplan/planning/refinement.py",
      "if traversed and (err_end <= self.opt.tol or", "if traversed and (err_end <= 10 * self.opt.tol or"),

@@ -364,3 +364,20 @@ def test_a_robot_that_lacks_directions_everywhere_is_told_so():
     with pytest.raises(PlanningError, match="Choose another path") as info:
         plan(car, start={"phi": 1.5707963}, goal={"y": 0.5})
     assert "Nor at other states" not in str(info.value)
+
+
+def test_parameters_written_as_expressions_plan_and_replay(tmp_path):
+    """(stop 24) 'parameters: {r: sqrt(2)/2, k: 2*pi}' (constant expressions, new this stop): the plan
+    replays independently (which evaluates the file's parameters itself) at round-off; and a
+    notebook's echo of the result is one line, not every move."""
+    path = tmp_path / "penny.yaml"
+    path.write_text("name: penny\nparameters: {r: sqrt(2)/2, k: pi/4}\nstate: [x, y, theta, phi]\norder: 3\n"
+                    "strata:\n  - name: rolling\n    fields:\n      roll: [r*cos(theta), r*sin(theta), 0, 1]\n"
+                    "      spin: [0, 0, k, 0]\n")
+    robot = load_robot(path, cache=False)
+    assert float(robot.parameters["r"]) == pytest.approx(2 ** -0.5, abs=1e-15)
+    result = plan(robot, goal={"x": 0.2, "y": 0.1}, tol=1e-10)
+    assert result.converged
+    assert assert_replays(result, path, goal={"x": 0.2, "y": 0.1}) <= 1e-10
+    text = repr(result)
+    assert text.startswith("<PlanResult penny/custom: converged, error ") and "\n" not in text and len(text) < 120

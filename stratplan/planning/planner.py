@@ -111,6 +111,12 @@ class PlanResult:
             self._deviation = Tube(self.problem.path, columns).deviation(self.states)
         return self._deviation
 
+    def __repr__(self) -> str:
+        # a notebook's echo of a result: what the one-line message says, not every move
+        state = "converged" if self.converged else "not converged"
+        return (f"<PlanResult {self.robot.name}/{self.problem.task}: {state}, error {self.error:.3g}, "
+                f"{len(self.moves)} moves in {self.iterations} passes>")
+
     def segment_errors(self):
         out = {}
         for p in self.passes:
