@@ -153,6 +153,8 @@ MUTANTS = [
      "if traversed and (err_end <= self.opt.tol or", "if traversed and (err_end <= 10 * self.opt.tol or"),
     ("refinement: a pass out of the tube in mid-pass is re-aimed", "stratplan/planning/refinement.py",
      'self.failure.startswith("tube") and self.outside <= self.error', 'self.failure.startswith("tube")'),
+    ("refinement: aims that keep failing never passed over", "stratplan/planning/refinement.py",
+     "        if self.aims_to_skip > 0:\n", "        if False:\n"),
     ("aiming: a stale Jacobian differenced again after any step", "stratplan/planning/aiming.py",
      "STALE_GAIN = 2.0", "STALE_GAIN = 0.0"),
     ("analysis: a closure stops at a point of lower rank", "stratplan/analysis.py",

@@ -257,14 +257,15 @@ def test_rank_loss_along_the_way_is_a_rejection_not_a_crash():
 def test_a_plan_whose_passes_run_out_says_so():
     """Found by the random-goal test: the trailer to this goal ends 1.7e-7 away after the 10 passes at
     the segment's end, with exit 1 but no reason (summary.json's stopped was null). Now the reason
-    and the hint are there, and the hint works: --iterations 30 reaches tol."""
+    and the hint are there, and the hint works: --iterations 30 reaches tol. (Since stop 24's
+    back-off on failing aims the default 10 passes reach tol there: 5 are given, which do not.)"""
     path = ROBOTS / "car_trailer.yaml"  # the library's, with its steering limit
     robot = load_robot(path, cache=False)
     goal = {"x": -0.0625, "y": -1.2421875, "theta": -0.9296875, "theta1": -0.9296875}
-    short = plan(robot, goal=goal, tol=1e-9)
-    assert not short.converged and short.error < 1e-5
+    short = plan(robot, goal=goal, tol=1e-9, iterations=5)
+    assert not short.converged and short.error < 1e-4
     assert "passes at the end of segment 1 of 1" in short.stop["reason"] and "--iterations" in short.stop["hint"]
-    assert any(n.startswith("stopped: after 10 passes") for n in short.notes)
+    assert any(n.startswith("stopped: after 5 passes") for n in short.notes)
     longer = plan(robot, goal=goal, tol=1e-9, iterations=30)
     assert longer.converged and assert_replays(longer, path, goal=goal) < 1e-9
 
@@ -375,3 +376,33 @@ def test_an_aim_whose_steps_stopped_paying_gives_up_without_differencing_again(m
     assert correct() == (None, 7)
     monkeypatch.setattr(aiming, "STALE_GAIN", 0.0)  # differencing again after any step, as before
     assert correct() == (None, 12)
+
+
+def test_aims_that_keep_failing_are_tried_less_often():
+    """(stop 24) After more than AIM_STREAK aims in a row that failed, chances to aim are passed over,
+    2^(k - AIM_STREAK) - 1 after k failures (at most AIM_BACKOFF); a success resets the count."""
+    from stratplan.planning.refinement import AIM_BACKOFF, AIM_STREAK, Refinement
+
+    ref = Refinement.__new__(Refinement)  # only the back-off's own state
+    ref.aim_failures, ref.aims_to_skip = 0, 0
+    taken = []
+    for outcome in [False] * (AIM_STREAK + 5) + [True, False]:
+        while not ref._may_aim():
+            taken.append("-")
+        taken.append("S" if outcome else "f")
+        ref._aimed(outcome)
+    skips = [len(run) for run in "".join(taken).replace("S", "f").split("f")[1:-1]]
+    assert skips == [0] * (AIM_STREAK - 1) + [min(2 ** k - 1, AIM_BACKOFF) for k in range(0, 6)] + [0], taken
+    assert ref._may_aim()  # one failure after a success: no chance passed over
+
+
+def test_a_far_turn_of_the_car_does_not_spend_its_trials_on_failing_aims(tmp_path):
+    """(stop 24) The car to theta = 10: 54 aim corrections, none successful, spent 560 of its 607 trial
+    passes (47 kept). With the back-off the plan keeps the same 48 passes' worth of path in about 200
+    trials; it converges and replays independently. The car to theta = 100 ran out of its 30 s
+    before; it now converges in about 1,500 trials."""
+    path = ROBOTS / "car.yaml"
+    robot = load_robot(path, cache=False)
+    result = plan(robot, goal={"theta": 10}, tol=1e-9)
+    assert result.converged and result.trials < 300, result.trials
+    assert assert_replays(result, path, goal={"theta": 10}) <= 1e-9

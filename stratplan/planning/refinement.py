@@ -32,7 +32,7 @@ from .aiming import correct_aim
 from .paths import PathPiece, ShiftedPath, StraightPath, arc_length
 
 __all__ = ["PassRecord", "Refinement", "Options", "CONTRACTION", "STRONG", "AIM_RATIO", "MIN_STEP", "AIM_GROW",
-           "GROW_CAP", "DEFAULT_MAX_MOVES", "DEFAULT_TIME_LIMIT", "DEFAULT_TUBE_FRACTION"]
+           "GROW_CAP", "AIM_STREAK", "AIM_BACKOFF", "DEFAULT_MAX_MOVES", "DEFAULT_TIME_LIMIT", "DEFAULT_TUBE_FRACTION"]
 
 #: an accepted pass ends at most this many times as far from its target as it began
 CONTRACTION = 0.5
@@ -52,6 +52,11 @@ AIM_GROW = 2.0
 GROW_CAP = 0.9
 #: the trust radius may not fall below this fraction of the path's length (or 1e-9)
 MIN_STEP = 1e-7
+#: aims that may fail in a row before chances to aim are passed over (the first ones often fail
+#: on the first Jacobian, and the aims after them succeed) ...
+AIM_STREAK = 3
+#: ... and the most chances passed over after more failures in a row (2^(k - AIM_STREAK) - 1 after k)
+AIM_BACKOFF = 15
 #: a pass that does not contract at a step this short (a fraction of the path's length) is not cured by shorter ones
 WEAK_STEP = 0.01
 DEFAULT_MAX_MOVES = 100_000
@@ -123,6 +128,7 @@ class Refinement:
         self.samples = 8 if (options.limits or robot.contacts or options.tube is not None) else 0
         self._sampling = {}
         self.jacobian = None
+        self.aim_failures, self.aims_to_skip = 0, 0  # aims that failed in a row, chances to pass over
         self.correction = None  # (aim - target, step length) of the last corrected pass
         self.rejected_step = np.inf  # the length of the last step thrown away
         self.stop = None
@@ -209,6 +215,19 @@ class Refinement:
         best, self.jacobian, aim = found
         self.correction = (aim - target, float(np.linalg.norm(target - x)))
         return best
+
+    def _may_aim(self) -> bool:
+        """Whether to correct this pass's aim: after k > :data:`AIM_STREAK` aims in a row that
+        failed, the next 2^(k - AIM_STREAK) - 1 chances are passed over (at most :data:`AIM_BACKOFF`);
+        a success resets the count. A pass not aimed is kept or thrown away as it lands."""
+        if self.aims_to_skip > 0:
+            self.aims_to_skip -= 1
+            return False
+        return True
+
+    def _aimed(self, success: bool):
+        self.aim_failures = 0 if success else self.aim_failures + 1
+        self.aims_to_skip = min(2 ** max(self.aim_failures - AIM_STREAK, 0) - 1, AIM_BACKOFF)
 
     # ---- keeping ---------------------------------------------------------------------------------
     def keep(self, att: Attempt, target, segment, iteration, aimed, step_length):
@@ -313,9 +332,11 @@ class Refinement:
             kept, aimed = None, False
             if strong or (good and not final):
                 kept, aimed = att, a0 is not None
-            elif att.aimable() and att.error <= (AIM_RATIO if self.jacobian is not None else AIM_FIRST) * max(e0, step):
+            elif (att.aimable() and att.error <= (AIM_RATIO if self.jacobian is not None else AIM_FIRST) * max(e0, step)
+                  and self._may_aim()):
                 want = self.opt.tol if final else max(LAND * e0, self.opt.tol)
                 corrected = self.aim(x, sub, target, want, att, seg, it, a0)
+                self._aimed(corrected is not None)
                 if corrected is not None:
                     kept, aimed = corrected, True
                 elif good:
