@@ -394,3 +394,54 @@ def test_workers_of_a_killed_batch_do_not_wait_forever(tmp_path):
     while any(_alive(w) for w in workers) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not any(_alive(w) for w in workers)
+
+
+def test_a_sweep_of_one_coordinate_or_parameter_and_its_columns_in_results(tmp_path):
+    """(stop 24) 'sweep: {goal.y: [...]}' was refused ("cannot sweep 'goal.y'"), so a grid of goals
+    had to be written out whole; and results.csv did not say which values a swept job had. Now
+    start.NAME, goal.NAME, path.NAME and param.NAME set one name on top of the job's own (or its
+    swept) column, and results.csv has a column per swept key after its own."""
+    (tmp_path / "robots").symlink_to(ROOT / "robots")
+    f = tmp_path / "grid.yaml"
+    f.write_text("""robot: robots/unicycle.yaml
+jobs:
+  - id: grid
+    goal: {x: 0.2, y: 9}
+    sweep: {goal.y: [0.1, 0.3], start.theta: [0, 0.1]}
+  - id: mixed
+    sweep: {param.l: [1], goal: [{x: 0.1}, "x=0.2,y=0.2"], goal.y: [0.4]}
+""")
+    jobs = {j.id: j for j in read_jobs(f)}
+    assert [(jobs[f"grid-{n}"].goal, jobs[f"grid-{n}"].start) for n in (1, 2, 3, 4)] == [
+        ("x=0.2,y=0.1", "theta=0"), ("x=0.2,y=0.1", "theta=0.1"), ("x=0.2,y=0.3", "theta=0"), ("x=0.2,y=0.3", "theta=0.1")]
+    assert (jobs["mixed-1"].goal, jobs["mixed-2"].goal) == ("x=0.1,y=0.4", "x=0.2,y=0.4")  # on top of the swept goal
+    assert jobs["mixed-1"].param == "l=1" and jobs["mixed-1"].swept == {"param.l": 1, "goal": {"x": 0.1}, "goal.y": 0.4}
+    grid = [jobs[f"grid-{n}"] for n in (1, 2, 3, 4)]
+    report = run_batch(grid, tmp_path / "out", plots=False)
+    assert [r["status"] for r in report["rows"]] == ["ok"] * 4, report["rows"]
+    with open(tmp_path / "out" / "results.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert list(rows[0])[-2:] == ["goal.y", "start.theta"]
+    assert [(r["goal.y"], r["start.theta"]) for r in rows] == [("0.1", "0"), ("0.1", "0.1"), ("0.3", "0"), ("0.3", "0.1")]
+    _, err, _ = replayed_error(tmp_path / "out" / "grid-4", ROOT / "robots/unicycle.yaml",
+                               start={"theta": 0.1}, goal={"x": 0.2, "y": 0.3})
+    assert err < 1e-6
+    from stratplan import SpecError
+
+    for bad in ("goal.: [1]", "goal.y.z: [1]", "tol.x: [1]", "goal.1y: [1]"):
+        f.write_text(f"robot: robots/unicycle.yaml\njobs:\n  - id: a\n    sweep: {{{bad}}}\n")
+        with pytest.raises(SpecError, match="cannot sweep"):
+            read_jobs(f)
+
+
+def test_a_swept_parameter_replaces_the_jobs_own_value(tmp_path):
+    """(stop 24) param: "l=0.5" with sweep {param.l: [...]} made "l=0.5,l=0.3", which every job
+    failed with "'l' is given twice"; the swept value now takes the parameter's place. A sweep of
+    a parameter the job does not give appends it, byte for byte as before (old fingerprints hold)."""
+    (tmp_path / "robots").symlink_to(ROOT / "robots")
+    f = tmp_path / "p.yaml"
+    f.write_text("robot: robots/hexapod.yaml\ntask: straight\nparam: \"l=0.5, w=atan2(1, 2)\"\njobs:\n"
+                 "  - id: a\n    sweep: {param.l: [0.3]}\n  - id: b\n    param: \"\"\n    sweep: {param.l: [0.3]}\n")
+    jobs = {j.id: j for j in read_jobs(f)}
+    assert jobs["a-1"].param == "l=0.3,w=atan2(1, 2)"
+    assert jobs["b-1"].param == "l=0.3"

@@ -13,6 +13,10 @@ relative to the jobs file; empty cells mean the default) or YAML with defaults a
       - id: goals
         task: ""
         sweep: {goal: ["x=1,y=1", "x=0.5,y=-0.2"]}
+      - id: grid                         # one coordinate of the goal: 3 x 2 jobs
+        task: ""
+        goal: {theta: 0.2}
+        sweep: {goal.x: [0.5, 1, 1.5], goal.y: [0, 0.5]}
 
 Each job writes the plan command's outputs into ``DIR/<id>/`` and a ``job.json`` fingerprint; a
 job whose outputs are complete and whose fingerprint (robot file content, job values, version) is
@@ -31,6 +35,7 @@ from pathlib import Path
 
 from ..errors import SpecError, UsageError
 from ..files import read_file_bytes, read_text_file
+from ..planning.problem import parse_assignments
 from ..spec.yaml_nodes import LocatedList, LocatedMap, load_located
 
 __all__ = ["Job", "read_jobs", "fingerprint", "int_cell", "float_cell", "JOB_COLUMNS", "BATCH_FILES", "MAX_JOBS"]
@@ -177,12 +182,13 @@ def _read_yaml_jobs(text, source, base, allow_any_path=False):
             raise SpecError("each job needs an id and a robot (here or as a default)", source, *mark)
         sweep = entry.get("sweep") or {}
         if not isinstance(sweep, dict) or not all(isinstance(v, list) and v for v in sweep.values()):
-            raise SpecError("sweep maps a column (or param.NAME) to a non-empty list of values", source, *mark)
+            raise SpecError("sweep maps a column (or param.NAME, goal.NAME, ...) to a non-empty list of values",
+                            source, *mark)
         keys = list(sweep)
         for k in keys:
-            if k not in JOB_COLUMNS[2:] and not k.startswith("param."):
-                raise SpecError(f"cannot sweep {k!r} (sweep {', '.join(JOB_COLUMNS[2:])} or param.NAME)",
-                                source, *mark)
+            if k not in JOB_COLUMNS[2:] and _swept_name(k) is None:
+                raise SpecError(f"cannot sweep {k!r} (sweep {', '.join(JOB_COLUMNS[2:])}, or one name of a column: "
+                                f"{', '.join(c + '.NAME' for c in ASSIGNMENTS)})", source, *mark)
         size = 1
         for k in keys:
             size *= len(sweep[k])
@@ -194,12 +200,12 @@ def _read_yaml_jobs(text, source, base, allow_any_path=False):
         cells = {k: _cell(values.get(k), k, source, where[k]) for k in JOB_COLUMNS}
         for n, combo in enumerate(combos, start=1):
             v = dict(cells)
-            swept = {}
-            for k, value in zip(keys, combo):
-                swept[k] = value
-                if k.startswith("param."):
-                    extra = f"{k[6:]}={_cell(value, k, source, mark)}"
-                    v["param"] = f"{v['param']},{extra}" if v["param"] else extra
+            swept = dict(zip(keys, combo))
+            # whole columns first, then one name of a column (goal.y on top of a swept goal)
+            for k, value in sorted(swept.items(), key=lambda kv: "." in kv[0]):
+                if "." in k:
+                    column, name = _swept_name(k)
+                    v[column] = _with_assignment(v[column], column, name, _cell(value, k, source, mark))
                 else:
                     v[k] = _cell(value, k, source, mark)
             v["id"] = _check_id(f"{v['id']}-{n}" if keys else v["id"], source, mark[0])
@@ -210,6 +216,26 @@ def _read_yaml_jobs(text, source, base, allow_any_path=False):
 
 #: the columns a YAML job may give as a mapping, as the robot file's tasks do: goal: {x: 1, y: 0.5}
 ASSIGNMENTS = ("start", "goal", "path", "param")
+
+
+def _swept_name(key: str):
+    """``"goal.y"`` -> ("goal", "y") for a sweep of one name of an assignment column; else None."""
+    column, _, name = key.partition(".")
+    if column in ASSIGNMENTS and name.isidentifier() and name.isascii():
+        return column, name
+    return None
+
+
+def _with_assignment(cell: str, column: str, name: str, value: str) -> str:
+    """The cell ``x=1,y=0.5`` with ``name=value`` added, or put in place of the name's own value."""
+    try:
+        given = parse_assignments(cell, f"--{column}")
+    except UsageError:  # a malformed cell: the job reports it when it runs
+        given = {}
+    if name in given:
+        given[name] = value
+        return ",".join(f"{k}={v}" for k, v in given.items())
+    return f"{cell},{name}={value}" if cell else f"{name}={value}"
 
 
 def _cell(value, column, source, mark) -> str:

@@ -227,6 +227,13 @@ class DaskExecutor:
             self._cluster.close()
 
 
+def swept_text(value) -> str:
+    """A swept value as a results.csv cell: a number or text as written, a mapping as ``x=1,y=0.5``."""
+    if isinstance(value, dict):
+        return ",".join(f"{k}={v}" for k, v in value.items())
+    return str(value)
+
+
 def run_batch(jobs, out_dir, executor=None, plots=True, progress=None) -> dict:
     """Run the jobs (skipping those whose outputs are complete and up to date), recording each in
     ``results.csv`` as it finishes (so a batch killed midway resumes where it stopped), and write
@@ -264,12 +271,14 @@ def run_batch(jobs, out_dir, executor=None, plots=True, progress=None) -> dict:
     executor = executor or LocalExecutor()
     done, last = len(skipped), 0.0
 
+    swept = list(dict.fromkeys(k for job in jobs for k in job.swept))  # a column per swept key, after the rest
+
     def record():
         ordered = [rows[j.id] for j in jobs if j.id in rows]
         buf = io.StringIO()
-        w = csv.DictWriter(buf, fieldnames=RESULT_COLUMNS, lineterminator="\n", extrasaction="ignore")
+        w = csv.DictWriter(buf, fieldnames=RESULT_COLUMNS + swept, lineterminator="\n", extrasaction="ignore")
         w.writeheader()
-        w.writerows(ordered)
+        w.writerows({**rows[j.id], **{k: swept_text(v) for k, v in j.swept.items()}} for j in jobs if j.id in rows)
         write("results.csv", buf.getvalue().encode())
         return ordered
 
