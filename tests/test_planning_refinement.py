@@ -104,6 +104,7 @@ def test_inputs_outside_the_limits_or_below_the_ground_are_refused(tmp_path):
     assert p.returncode == 2 and "outside its limits" in p.stderr and "phi" in p.stderr
     p = cli("plan", "robots/hexapod.yaml", "--start", "h1=-0.1", "--goal", "x=1", "--out", tmp_path / "b")
     assert p.returncode == 2 and "contact A" in p.stderr and "below the ground" in p.stderr
+    assert "contact A (h1) at -0.1" in p.stderr  # (stop 24) the expression: on a slope it is not one coordinate
     p = cli("plan", "robots/unicycle.yaml", "--path", "theta=2*sin(pi*t)", "--limit", "theta=-1:1", "--out", tmp_path / "c")
     assert p.returncode == 2 and "the path leaves the limits" in p.stderr
     p = cli("plan", "robots/unicycle.yaml", "--goal", "y=1", "--limit", "theta=1:-1", "--out", tmp_path / "d")

@@ -9,7 +9,7 @@ import numpy as np
 import sympy
 
 from ..errors import SpecError, UsageError
-from ..spec.expressions import parse_expression, parse_real
+from ..spec.expressions import excerpt, parse_expression, parse_real
 from ..model.robot import Robot, mapping
 from .paths import ExpressionPath, StraightPath
 from .refinement import DEFAULT_MAX_MOVES, DEFAULT_TIME_LIMIT
@@ -295,8 +295,9 @@ def _check_inside(robot: Robot, limits: dict, x, what: str):
         return
     _, name, value, bound = bad
     if name.startswith("contact "):
-        raise UsageError(f"{what} has {name} at {value:.6g}, below the ground: a contact's expression is 0 "
-                         "while it touches and positive while lifted; give a value >= 0")
+        expr = robot.spec.contacts[name[len("contact "):]]
+        raise UsageError(f"{what} has {name} ({excerpt(str(expr))}) at {value:.6g}, below the ground: a contact's "
+                         "expression is 0 while it touches and positive while lifted; give values that make it >= 0")
     lo, hi = limits[name]
     raise UsageError(f"{what} has {name} = {value:.6g}, outside its limits [{lo:g}, {hi:g}]; move it inside "
                      "or widen the limits (limits: in the robot file, or --limit)")
