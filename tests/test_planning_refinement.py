@@ -407,3 +407,56 @@ def test_a_far_turn_of_the_car_does_not_spend_its_trials_on_failing_aims(tmp_pat
     result = plan(robot, goal={"theta": 10}, tol=1e-9)
     assert result.converged and result.trials < 300, result.trials
     assert assert_replays(result, path, goal={"theta": 10}) <= 1e-9
+
+
+TERRAIN = ROOT / "tests" / "robots" / "terrain_walker.yaml"
+
+
+@pytest.mark.parametrize("goal, segments", [
+    ({"x": 0.5, "z1": "0.1*sin(0.5)", "z2": "0.1*sin(0.5)"}, 2),
+    ({"x": 2, "y": 0.3, "z1": "0.1*sin(2)", "z2": "0.1*sin(2)"}, None),
+    ({"x": -3, "theta": 1, "z1": "0.1*sin(-3)", "z2": "0.1*sin(-3)"}, None),
+])
+def test_a_walk_on_ground_that_is_not_flat(tmp_path, goal, segments):
+    """(stop 24) Found by writing a robot on uneven ground (contacts z - s*sin(x)): the first goal ended
+    0.5 away, exit 1, "no step along segment 1 of 2 helps ... a field is singular". The straight way
+    from start to goal runs below the crest of sin, so its intermediate targets had a foot 7.7e-4 under
+    the ground, which no pass can reach. The way is now kept on the ground (ContactPath): every goal
+    converges, replays independently, and every move starts with its stratum's feet on the ground."""
+    from conftest import assert_moves_start_touching
+
+    robot = load_robot(TERRAIN, cache=False)
+    result = plan(robot, goal=goal, segments=segments, tol=1e-9)
+    assert result.converged, (result.error, result.stop)
+    write_outputs(result, tmp_path, plots=False)
+    _, err, _ = replayed_error(tmp_path, TERRAIN, goal=goal)
+    assert err <= 1e-9
+    assert_moves_start_touching(tmp_path, TERRAIN, goal=goal)
+
+
+def test_the_way_kept_on_the_ground_and_its_velocity():
+    """ContactPath: its points keep the contacts at round-off, its ends are the straight path's, its
+    velocity is the derivative of its points (central differences), and on flat ground it is the
+    straight path itself (so the plans of flat-ground robots are unchanged, byte for byte)."""
+    from stratplan.model.robot import CONTACT_TOL
+    from stratplan.planning.paths import ContactPath, StraightPath
+
+    robot = load_robot(TERRAIN, cache=False)
+    c, jac = robot.contact_functions(("L", "R"))
+    p = np.array([0, 0, 0, 0, 0, 0, 0.0])
+    q = np.array([2.5, 0.4, 0.3, 0.1, -0.2, 0.1 * np.sin(2.5), 0.1 * np.sin(2.5)])
+    straight = StraightPath(p, q)
+    assert np.abs(c.many(straight.points([0.5]))).max() > 1e-3  # the chord runs below the ground
+    on = ContactPath.around(straight, c.many, jac.many, CONTACT_TOL)
+    ts = np.linspace(0, 1, 41)
+    P = on.points(ts)
+    assert np.abs(c.many(P)).max() <= 1e-14
+    np.testing.assert_array_equal(P[[0, -1]], [p, q])
+    h = 1e-6
+    fd = (on.points(ts[1:-1] + h) - on.points(ts[1:-1] - h)) / (2 * h)
+    np.testing.assert_allclose(on.velocities(ts[1:-1]), fd, atol=1e-8)
+    np.testing.assert_allclose(P[:, [0, 1, 2, 3, 4]], straight.points(ts)[:, [0, 1, 2, 3, 4]], atol=1e-15)  # z solved for
+    flat = load_robot(ROBOTS / "biped.yaml", cache=False)
+    fc, fj = flat.contact_functions(("F1", "F2"))
+    line = StraightPath(np.zeros(7), np.array([1, 0.5, 0.2, 0.1, 0.3, 0, 0]))
+    assert ContactPath.around(line, fc.many, fj.many, CONTACT_TOL) is line

@@ -283,6 +283,16 @@ class Robot:
             return {}
         return dict(zip(self._contact_names, self._contact_fn(np.asarray(x, float)).ravel()))
 
+    def contact_functions(self, names):
+        """(c, J) for these contacts, compiled once: ``c.many(X)`` their values at the rows of X,
+        ``J.many(X)`` their Jacobians (rows: contacts, columns: coordinates)."""
+        memo = self.__dict__.setdefault("_contact_functions", {})
+        names = tuple(names)
+        if names not in memo:
+            cs = [self.contacts[c] for c in names]
+            memo[names] = (compile_vector(cs, self.x), compile_vector(jacobian(cs, self.x), self.x))
+        return memo[names]
+
     def save_cache(self) -> bool:
         """Store the symbolic work done so far in the disk cache (if the robot has one)."""
         return self.cache.save()

@@ -10,7 +10,8 @@ import sympy
 from ..lie.brackets import derivative
 from ..model.compile import compile_vector
 
-__all__ = ["StraightPath", "ExpressionPath", "PathPiece", "ShiftedPath", "arc_length", "Tube", "polyline_distances"]
+__all__ = ["StraightPath", "ExpressionPath", "PathPiece", "ShiftedPath", "ContactPath", "arc_length", "Tube",
+           "polyline_distances"]
 
 
 class StraightPath:
@@ -97,6 +98,64 @@ class ShiftedPath:
 
     def velocities(self, ts):
         return self.path.velocities(ts) - self.d0[None, :] + self.d1[None, :]
+
+
+class ContactPath:
+    """``path`` kept on the contacts c(x) = 0 (ground that is not flat): at each t the coordinates
+    ``dependent`` (one per contact) are solved for by Newton's method, the others are the path's;
+    the velocity is the exact derivative of that, d_dep = -J_dep^-1 J_free v_free. ``contacts(X)``
+    gives the values at the rows of X, ``jacobian(X)`` their Jacobians."""
+
+    def __init__(self, path, contacts, jacobian, dependent):
+        self.path, self.contacts, self.jacobian = path, contacts, jacobian
+        self.dep = list(dependent)
+        self.free = [j for j in range(len(path.point(0.0))) if j not in self.dep]
+
+    def points(self, ts):
+        P = np.array(self.path.points(ts), float)
+        for _ in range(50):
+            C = self.contacts(P).reshape(len(P), -1)
+            if not np.all(np.isfinite(C)) or np.abs(C).max() <= 1e-15 * (1.0 + np.abs(P).max()):
+                break
+            J = self.jacobian(P).reshape(len(P), C.shape[1], -1)[:, :, self.dep]
+            P[:, self.dep] -= np.linalg.solve(J, C[:, :, None])[:, :, 0]
+        return P
+
+    def velocities(self, ts):
+        P, V = self.points(ts), np.array(self.path.velocities(ts), float)
+        J = self.jacobian(P).reshape(len(P), len(self.dep), -1)
+        rhs = np.einsum("kcj,kj->kc", J[:, :, self.free], V[:, self.free])
+        V[:, self.dep] = -np.linalg.solve(J[:, :, self.dep], rhs[:, :, None])[:, :, 0]
+        return V
+
+    def point(self, t):
+        return self.points([t])[0]
+
+    def velocity(self, t):
+        return self.velocities([t])[0]
+
+    @classmethod
+    def around(cls, path, contacts, jacobian, tol: float, samples: int = 65):
+        """``path`` itself when the contacts stay within ``tol`` of 0 along it (flat ground), else a
+        ContactPath from the start to the end of ``path`` exactly, or None when the contacts cannot
+        be solved for (a singular Jacobian: no coordinate moves a contact)."""
+        P = path.points(np.linspace(0.0, 1.0, samples))
+        C = contacts(P).reshape(len(P), -1)
+        if np.abs(C).max() <= tol:
+            return path
+        J0 = jacobian(P[:1]).reshape(C.shape[1], -1)
+        dep = []
+        for row in np.abs(J0):  # per contact the coordinate it depends on most, each used once
+            row = row.copy()
+            row[dep] = -1.0
+            dep.append(int(np.argmax(row)))
+        if not np.linalg.cond(J0[:, dep]) < 1e8:
+            return None
+        on = cls(path, contacts, jacobian, dep)
+        Q = on.points(np.linspace(0.0, 1.0, samples))
+        if not (np.all(np.isfinite(Q)) and np.abs(contacts(Q)).max() <= tol):
+            return None
+        return ShiftedPath(on, path.point(0.0), path.point(1.0))  # the ends exactly where they were
 
 
 def arc_length(path, columns=None, samples: int = 65) -> float:

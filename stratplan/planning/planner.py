@@ -15,13 +15,13 @@ import numpy as np
 
 from ..analysis import NOT_COMPUTABLE, computable
 from ..errors import UsageError
-from ..model.robot import Robot
+from ..model.robot import CONTACT_TOL, Robot
 from ..replay import replay_moves
 from .coordinates import backward_coordinates
 from .extended import ExtendedSystem
 from .moves import synthesize_moves
 from .polish import polish_effort
-from .paths import PathPiece, ShiftedPath, StraightPath, Tube
+from .paths import ContactPath, PathPiece, ShiftedPath, StraightPath, Tube
 from .problem import PlanningProblem, resolve_problem
 from .refinement import DEFAULT_TUBE_FRACTION, Options, PassRecord, Refinement
 from .selection import choose_extended_system, choose_strata, extended_system, resolve_switching, \
@@ -206,6 +206,13 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
     if down or up:
         path = (StraightPath(x_low, goal_low) if not problem.path_exprs
                 else ShiftedPath(problem.path, x_low, goal_low))
+    if not problem.path_exprs and bottom.contacts:  # uneven ground: the way between stays on it
+        c_fn, jac_fn = robot.contact_functions(bottom.contacts)
+        kept = ContactPath.around(path, c_fn.many, jac_fn.many, CONTACT_TOL)
+        if kept is None:
+            raise UsageError(f"the straight way from the start to the goal leaves the ground of contacts "
+                             f"{', '.join(bottom.contacts)}, and no coordinate keeps them on it; give a --path on it")
+        path = kept
     bottom_problem = replace(problem, start=x_low, goal=goal_low, path=path)
     for what, x in (("start", x_low), ("goal", goal_low)):
         _check_fields_defined(robot, bottom, x, what)  # before any bracket is computed
