@@ -51,6 +51,28 @@ def test_compiled_code_leaves_numpy_alone():
     assert pytest.approx(np.sin(0.5) + np.pi) == compile_vector([sympy.sin(x) + sympy.pi], [x])(np.array([0.5]))[0, 0]
 
 
+def test_a_function_of_an_integer_past_int64_compiles(tmp_path):
+    """(stop 24) A field with sin(1e20) (kept unevaluated by sympy) or a parameter sin(1e300) ended in
+    "internal error: TypeError: loop of ufunc does not support argument 0 of type int": lambdify
+    printed the exact integer and numpy refuses a Python int past int64. Such integers are compiled
+    as the doubles Python rounds them to."""
+    from stratplan.model.compile import compile_rows
+
+    x = sympy.Symbol("x")
+    big = sympy.Integer(10) ** 20
+    f = compile_vector([sympy.sin(big), sympy.log(big + 1) * x, 2 ** 63 * x], [x])
+    np.testing.assert_array_equal(f(np.array([0.5])).ravel(), [np.sin(1e20), np.log(float(big + 1)) * 0.5, 2.0 ** 62])
+    assert compile_rows([sympy.cos(big) * x], [x])(np.array([1.0, 2.0]))[0].tolist() == [np.cos(1e20), 2 * np.cos(1e20)]
+    robot = tmp_path / "big.yaml"
+    robot.write_text("name: big\nstate: [x, y, th]\nstrata:\n  - name: s\n    fields:\n      a: [cos(th), sin(th), 0]\n"
+                     "      b: [0, 0, 'sin(1e20)*th + 1']\n")
+    from stratplan import load_robot, plan
+    from conftest import assert_replays
+
+    result = plan(load_robot(robot, cache=False), goal={"y": 0.1}, tol=1e-9)
+    assert result.converged and assert_replays(result, robot, goal={"y": 0.1}) <= 1e-9
+
+
 def test_compiling_refuses_strings():
     """Only sympy objects and numbers are compiled: a string (which sympy would parse as code) is
     refused, in a list as in a row."""

@@ -17,9 +17,16 @@ _NUMPY = [{"numpy": np}, np]
 _DOUBLE_RANGE = sympy.Integer(10) ** 300
 
 
+#: integers this large are printed as floats too: numpy's functions refuse a Python int past int64
+#: (``sin(100000000000000000000)``, an unevaluated sin(1e20), raised TypeError)
+_INT64 = sympy.Integer(2) ** 63
+
+
 def _in_double_range(body):
-    """``body`` (a sympy object) with its exact numbers beyond :data:`_DOUBLE_RANGE` made floats."""
-    huge = {a: sympy.Float(a) for a in body.atoms(sympy.Rational) if abs(a) > _DOUBLE_RANGE}
+    """``body`` (a sympy object) with its exact numbers beyond :data:`_DOUBLE_RANGE`, and its
+    integers beyond int64, made floats (the same doubles Python would round them to)."""
+    huge = {a: sympy.Float(a) for a in body.atoms(sympy.Rational)
+            if abs(a) > _DOUBLE_RANGE or (a.is_Integer and abs(a) >= _INT64)}
     return body.xreplace(huge) if huge else body
 
 
