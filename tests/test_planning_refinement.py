@@ -428,6 +428,7 @@ def test_a_walk_on_ground_that_is_not_flat(tmp_path, goal, segments):
     robot = load_robot(TERRAIN, cache=False)
     result = plan(robot, goal=goal, segments=segments, tol=1e-9)
     assert result.converged, (result.error, result.stop)
+    assert any("kept on it" in n for n in result.notes)
     write_outputs(result, tmp_path, plots=False)
     _, err, _ = replayed_error(tmp_path, TERRAIN, goal=goal)
     assert err <= 1e-9

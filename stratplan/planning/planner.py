@@ -212,6 +212,9 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
         if kept is None:
             raise UsageError(f"the straight way from the start to the goal leaves the ground of contacts "
                              f"{', '.join(bottom.contacts)}, and no coordinate keeps them on it; give a --path on it")
+        if kept is not path:
+            notes.add(f"the straight way to the goal leaves the ground of {', '.join(bottom.contacts)} (a contact is "
+                      "not linear): it is kept on it, the coordinate each contact depends on most solved for")
         path = kept
     bottom_problem = replace(problem, start=x_low, goal=goal_low, path=path)
     for what, x in (("start", x_low), ("goal", goal_low)):
