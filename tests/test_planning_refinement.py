@@ -461,3 +461,23 @@ def test_the_way_kept_on_the_ground_and_its_velocity():
     fc, fj = flat.contact_functions(("F1", "F2"))
     line = StraightPath(np.zeros(7), np.array([1, 0.5, 0.2, 0.1, 0.3, 0, 0]))
     assert ContactPath.around(line, fc.many, fj.many, CONTACT_TOL) is line
+
+
+def test_a_closed_path_on_uneven_ground_keeps_its_unnamed_coordinates_on_it(tmp_path):
+    """(stop 24) A closed walk on the terrain, naming x and y only: z1 and z2 kept their start value,
+    so the path ran under the ground and was refused ("contact L = -0.00157"). Its unnamed
+    coordinates are now solved for to keep the feet on the ground, its own stay as written: it
+    converges, replays independently, every move starts on the ground, and it stays in its tube. A
+    path that names every coordinate a contact uses, and runs under the ground, is still refused."""
+    from conftest import assert_moves_start_touching
+
+    path = {"x": "0.5*sin(2*pi*t)", "y": "0.2*(1-cos(2*pi*t))"}
+    result = plan(load_robot(TERRAIN, cache=False), path=path, tol=1e-9)
+    assert result.converged and any("unnamed coordinate" in n for n in result.notes), (result.error, result.stop)
+    assert result.max_path_deviation() <= result.tube
+    write_outputs(result, tmp_path, plots=False)
+    _, err, _ = replayed_error(tmp_path, TERRAIN, path=path)
+    assert err <= 1e-9
+    assert_moves_start_touching(tmp_path, TERRAIN, path=path)
+    p = cli("plan", TERRAIN, "--path", "x=2*t,z1=0.1*sin(2)*t,z2=0.1*sin(2)*t", "--out", tmp_path / "b")
+    assert p.returncode == 2 and "no coordinate it does not name keeps them on it" in p.stderr, p.stderr

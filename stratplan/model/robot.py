@@ -240,9 +240,10 @@ class Robot:
             out[name] = (lo, hi)
         return out
 
-    def limit_violation(self, X, limits: dict | None = None, tol: float = 1e-9):
-        """The first violation among the rows of X (states): a coordinate outside its limits or a
-        contact below the ground (negative), as (row, what, value, bound); None when all hold."""
+    def limit_violation(self, X, limits: dict | None = None, tol: float = 1e-9, contacts: bool = True):
+        """The first violation among the rows of X (states): a coordinate outside its limits or (with
+        ``contacts``) a contact below the ground (negative), as (row, what, value, bound); None when
+        all hold."""
         X = np.atleast_2d(np.asarray(X, float))
         limits = self.limits if limits is None else limits
         for name, (lo, hi) in limits.items():
@@ -251,7 +252,7 @@ class Robot:
             if len(bad):
                 k = int(bad[0])
                 return k, name, float(col[k]), lo if col[k] < lo else hi
-        if self._contact_fn is not None:
+        if contacts and self._contact_fn is not None:
             C = self._contact_fn.many(X).reshape(len(X), -1)
             bad = np.argwhere(C < -CONTACT_TOL)
             if len(bad):

@@ -135,10 +135,11 @@ class ContactPath:
         return self.velocities([t])[0]
 
     @classmethod
-    def around(cls, path, contacts, jacobian, tol: float, samples: int = 65):
+    def around(cls, path, contacts, jacobian, tol: float, samples: int = 65, fixed=()):
         """``path`` itself when the contacts stay within ``tol`` of 0 along it (flat ground), else a
-        ContactPath from the start to the end of ``path`` exactly, or None when the contacts cannot
-        be solved for (a singular Jacobian: no coordinate moves a contact)."""
+        ContactPath from the start to the end of ``path`` exactly, solving for coordinates not in
+        ``fixed`` (those a --path names); None when the contacts cannot be solved for (a singular
+        Jacobian: no such coordinate moves a contact)."""
         P = path.points(np.linspace(0.0, 1.0, samples))
         C = contacts(P).reshape(len(P), -1)
         if np.abs(C).max() <= tol:
@@ -147,7 +148,7 @@ class ContactPath:
         dep = []
         for row in np.abs(J0):  # per contact the coordinate it depends on most, each used once
             row = row.copy()
-            row[dep] = -1.0
+            row[dep + list(fixed)] = -1.0
             dep.append(int(np.argmax(row)))
         if not np.linalg.cond(J0[:, dep]) < 1e8:
             return None

@@ -22,7 +22,7 @@ from .extended import ExtendedSystem
 from .moves import synthesize_moves
 from .polish import polish_effort
 from .paths import ContactPath, PathPiece, ShiftedPath, StraightPath, Tube
-from .problem import PlanningProblem, resolve_problem
+from .problem import PlanningProblem, check_path_inside, resolve_problem
 from .refinement import DEFAULT_TUBE_FRACTION, Options, PassRecord, Refinement
 from .selection import choose_extended_system, choose_strata, extended_system, resolve_switching, \
     smallest_spanning_order
@@ -206,16 +206,8 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
     if down or up:
         path = (StraightPath(x_low, goal_low) if not problem.path_exprs
                 else ShiftedPath(problem.path, x_low, goal_low))
-    if not problem.path_exprs and bottom.contacts:  # uneven ground: the way between stays on it
-        c_fn, jac_fn = robot.contact_functions(bottom.contacts)
-        kept = ContactPath.around(path, c_fn.many, jac_fn.many, CONTACT_TOL)
-        if kept is None:
-            raise UsageError(f"the straight way from the start to the goal leaves the ground of contacts "
-                             f"{', '.join(bottom.contacts)}, and no coordinate keeps them on it; give a --path on it")
-        if kept is not path:
-            notes.add(f"the straight way to the goal leaves the ground of {', '.join(bottom.contacts)} (a contact is "
-                      "not linear): it is kept on it, the coordinate each contact depends on most solved for")
-        path = kept
+    if bottom.contacts:  # uneven ground: the way between stays on it
+        path = _kept_on_the_ground(robot, bottom, problem, path, notes)
     bottom_problem = replace(problem, start=x_low, goal=goal_low, path=path)
     for what, x in (("start", x_low), ("goal", goal_low)):
         _check_fields_defined(robot, bottom, x, what)  # before any bracket is computed
@@ -297,6 +289,25 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
         notes.add(f"optimize effort: {verdict}: {result.polish.reason}")
     result.notes = sorted(notes)
     return result
+
+
+def _kept_on_the_ground(robot, bottom, problem, path, notes):
+    """The way from start to goal kept on the bottom stratum's contacts where it leaves them (a
+    contact not linear in the coordinates): :class:`.paths.ContactPath`; a --path's own coordinates
+    stay as written. A path that still goes below the ground is an input error."""
+    named = [robot.state.index(k) for k in problem.path_exprs]
+    c_fn, jac_fn = robot.contact_functions(bottom.contacts)
+    kept = ContactPath.around(path, c_fn.many, jac_fn.many, CONTACT_TOL, fixed=named)
+    way = "the path" if named else "the straight way from the start to the goal"
+    if kept is None:
+        raise UsageError(f"{way} leaves the ground of contacts {', '.join(bottom.contacts)}, and no coordinate "
+                         f"{'it does not name ' if named else ''}keeps them on it; give a --path on the ground")
+    if kept is not path:
+        notes.add(f"{way} leaves the ground of {', '.join(bottom.contacts)} (a contact is not linear): it is kept "
+                  f"on it, the {'unnamed ' if named else ''}coordinate each contact depends on most solved for")
+    if named:
+        check_path_inside(robot, {}, kept)
+    return kept
 
 
 def _check_fields_defined(robot, stratum, x, what):

@@ -281,7 +281,7 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
     _check_inside(robot, bounds, x0, "the start")
     _check_inside(robot, bounds, x1, "the goal")
     if path_v:
-        _check_path_inside(robot, bounds, gamma)
+        check_path_inside(robot, bounds, gamma, contacts=False)  # the ground: once the path is kept on it
     return PlanningProblem(task or "custom", x0, x1, gamma, segments, order, float(tol), iterations, path_text,
                            fixed, None if tube is None else float(tube),
                            bool(path_v) and tube is None and not segments_given and not fixed, bounds, max_moves,
@@ -303,9 +303,10 @@ def _check_inside(robot: Robot, limits: dict, x, what: str):
                      "or widen the limits (limits: in the robot file, or --limit)")
 
 
-def _check_path_inside(robot: Robot, limits: dict, gamma, samples: int = 201):
+def check_path_inside(robot: Robot, limits: dict, gamma, samples: int = 201, contacts: bool = True):
+    """A path that leaves the limits (or, with ``contacts``, goes below the ground) is an input error."""
     ts = np.linspace(0.0, 1.0, samples)
-    bad = robot.limit_violation(gamma.points(ts), limits)
+    bad = robot.limit_violation(gamma.points(ts), limits, contacts=contacts)
     if bad is not None:
         k, name, value, bound = bad
         raise UsageError(f"the path leaves the limits at t={ts[k]:.4g}: {name} = {value:.6g} (bound {bound:g}); "
