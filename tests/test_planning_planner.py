@@ -381,3 +381,27 @@ def test_parameters_written_as_expressions_plan_and_replay(tmp_path):
     assert assert_replays(result, path, goal={"x": 0.2, "y": 0.1}) <= 1e-10
     text = repr(result)
     assert text.startswith("<PlanResult penny/custom: converged, error ") and "\n" not in text and len(text) < 120
+
+
+def test_the_best_prefix_is_found_after_a_rejected_pass():
+    """(stop 24) Found on a terrain with a pole (tan): a plan that did not converge, whose best
+    prefix was not its first pass, ended in "internal error: ValueError: The truth value of an array
+    ... is ambiguous": list.index compared PassRecords field by field, arrays included. Records now
+    compare by identity, and the prefix is cut at the best kept pass."""
+    from types import SimpleNamespace
+
+    from stratplan.planning.planner import _best_prefix
+    from stratplan.planning.refinement import PassRecord
+
+    goal = np.array([1.0, 0.0])
+
+    def record(reached, accepted, moves):
+        return PassRecord(1, 1, goal, np.array(reached, float), float(np.linalg.norm(np.subtract(reached, goal))),
+                          moves, accepted)
+
+    passes = [record([0.2, 0.0], False, 3), record([0.9, 0.0], True, 4), record([0.5, 0.0], False, 2),
+              record([0.4, 0.0], True, 5)]
+    walk = SimpleNamespace(passes=list(passes), moves=list(range(9)))  # the kept passes' 4 + 5 moves
+    x = _best_prefix(walk, goal, np.array([0.4, 0.0]))
+    np.testing.assert_array_equal(x, [0.9, 0.0])
+    assert walk.moves == [0, 1, 2, 3] and walk.passes == passes[:3]

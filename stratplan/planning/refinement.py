@@ -66,7 +66,7 @@ DEFAULT_TIME_LIMIT = 30.0
 DEFAULT_TUBE_FRACTION = 0.25
 
 
-@dataclass
+@dataclass(eq=False)  # a record is itself: == on its arrays would be ambiguous (list.index raised)
 class PassRecord:
     """One pass: where it aimed, where it ended, and whether it was kept."""
 
