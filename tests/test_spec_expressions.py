@@ -43,3 +43,17 @@ def test_a_value_that_is_not_an_expression_is_named_in_plain_words(value, got):
             parse_spec(text.replace("name: u\n", "name: u\nparameters: {l: %s}\n" % ("[1]" if isinstance(value, list) else "{a: 1}"))
                        % "1")
         assert "Located" not in str(exc.value)
+
+
+def test_two_argument_functions_keep_their_order():
+    """atan2(y, x) is the angle of (x, y): a parser that read its arguments right to left would turn
+    every heading computed with it by a quarter turn and more (a mutant of the campaign that only an
+    atan2 path of the CLI tests caught)."""
+    import math
+
+    import sympy
+
+    y, x = sympy.Symbol("y", real=True), sympy.Symbol("x", real=True)
+    e = parse_expression("atan2(y, x)", {"y": y, "x": x})
+    assert float(e.subs({y: 1, x: -1})) == math.atan2(1, -1)
+    assert float(parse_expression("atan2(1, 2)", {})) == math.atan2(1, 2)
