@@ -435,7 +435,7 @@ def test_a_walk_on_ground_that_is_not_flat(tmp_path, goal, segments):
     assert_moves_start_touching(tmp_path, TERRAIN, goal=goal)
 
 
-def test_the_way_kept_on_the_ground_and_its_velocity():
+def test_the_way_kept_on_the_ground_and_its_velocity(monkeypatch):
     """ContactPath: its points keep the contacts at round-off, its ends are the straight path's, its
     velocity is the derivative of its points (central differences), and on flat ground it is the
     straight path itself (so the plans of flat-ground robots are unchanged, byte for byte)."""
@@ -447,11 +447,11 @@ def test_the_way_kept_on_the_ground_and_its_velocity():
     p = np.array([0, 0, 0, 0, 0, 0, 0.0])
     q = np.array([2.5, 0.4, 0.3, 0.1, -0.2, 0.1 * np.sin(2.5), 0.1 * np.sin(2.5)])
     straight = StraightPath(p, q)
-    assert np.abs(c.many(straight.points([0.5]))).max() > 1e-3  # the chord runs below the ground
-    on = ContactPath.around(straight, c.many, jac.many, CONTACT_TOL)
+    assert np.abs(c(straight.points([0.5]))).max() > 1e-3  # the chord runs below the ground
+    on = ContactPath.around(straight, c, jac, CONTACT_TOL)
     ts = np.linspace(0, 1, 41)
     P = on.points(ts)
-    assert np.abs(c.many(P)).max() <= 1e-14
+    assert np.abs(c(P)).max() <= 1e-14
     np.testing.assert_array_equal(P[[0, -1]], [p, q])
     h = 1e-6
     fd = (on.points(ts[1:-1] + h) - on.points(ts[1:-1] - h)) / (2 * h)
@@ -460,7 +460,10 @@ def test_the_way_kept_on_the_ground_and_its_velocity():
     flat = load_robot(ROBOTS / "biped.yaml", cache=False)
     fc, fj = flat.contact_functions(("F1", "F2"))
     line = StraightPath(np.zeros(7), np.array([1, 0.5, 0.2, 0.1, 0.3, 0, 0]))
-    assert ContactPath.around(line, fc.many, fj.many, CONTACT_TOL) is line
+    import stratplan.model.robot as model_robot
+
+    monkeypatch.setattr(model_robot, "jacobian", None)  # on flat ground nothing is differentiated
+    assert ContactPath.around(line, fc, fj, CONTACT_TOL) is line
 
 
 def test_a_closed_path_on_uneven_ground_keeps_its_unnamed_coordinates_on_it(tmp_path):

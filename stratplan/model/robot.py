@@ -285,13 +285,25 @@ class Robot:
         return dict(zip(self._contact_names, self._contact_fn(np.asarray(x, float)).ravel()))
 
     def contact_functions(self, names):
-        """(c, J) for these contacts, compiled once: ``c.many(X)`` their values at the rows of X,
-        ``J.many(X)`` their Jacobians (rows: contacts, columns: coordinates)."""
+        """(c, J) for these contacts: ``c(X)`` their values at the rows of X (a row each), ``J(X)``
+        their Jacobians (rows: contacts, columns: coordinates), differentiated and compiled when
+        first called (a plan on flat ground never calls it)."""
         memo = self.__dict__.setdefault("_contact_functions", {})
         names = tuple(names)
         if names not in memo:
-            cs = [self.contacts[c] for c in names]
-            memo[names] = (compile_vector(cs, self.x), compile_vector(jacobian(cs, self.x), self.x))
+            columns = [self._contact_names.index(c) for c in names]
+            compiled = []
+
+            def values(X):
+                return self._contact_fn.many(X).reshape(len(X), -1)[:, columns]
+
+            def jacobians(X):
+                if not compiled:
+                    cs = [self.contacts[c] for c in names]
+                    compiled.append(compile_vector(jacobian(cs, self.x), self.x))
+                return compiled[0].many(X)
+
+            memo[names] = (values, jacobians)
         return memo[names]
 
     def save_cache(self) -> bool:

@@ -297,7 +297,7 @@ def _kept_on_the_ground(robot, bottom, problem, path, notes):
     stay as written. A path that still goes below the ground is an input error."""
     named = [robot.state.index(k) for k in problem.path_exprs]
     c_fn, jac_fn = robot.contact_functions(bottom.contacts)
-    kept = ContactPath.around(path, c_fn.many, jac_fn.many, CONTACT_TOL, fixed=named)
+    kept = ContactPath.around(path, c_fn, jac_fn, CONTACT_TOL, fixed=named)
     way = "the path" if named else "the straight way from the start to the goal"
     if kept is None:
         raise UsageError(f"{way} leaves the ground of contacts {', '.join(bottom.contacts)}, and no coordinate "
