@@ -206,9 +206,12 @@ def replay_controls(controls_text: str, robot_text: str, x0, params=None, sample
 
 
 def _parameters(doc, params) -> dict:
-    """The file's parameters (numbers, or expressions of numbers such as 2*pi), then the test's."""
-    values = {k: _number(v, {}) for k, v in (doc.get("parameters") or {}).items()}
-    return {**values, **(params or {})}
+    """The file's parameters in order (numbers, or expressions of numbers and of the parameters
+    before them, such as 2*pi or L/2), each given by the test taking its place."""
+    params, values = dict(params or {}), {}
+    for k, v in (doc.get("parameters") or {}).items():
+        values[k] = params.pop(k) if k in params else _number(v, values)
+    return {**values, **params}
 
 
 def _number(value, env) -> float:

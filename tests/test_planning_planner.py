@@ -381,6 +381,15 @@ def test_parameters_written_as_expressions_plan_and_replay(tmp_path):
     assert assert_replays(result, path, goal={"x": 0.2, "y": 0.1}) <= 1e-10
     text = repr(result)
     assert text.startswith("<PlanResult penny/custom: converged, error ") and "\n" not in text and len(text) < 120
+    # a parameter using another (rate: 2*k) follows an override of k; the independent replay
+    # evaluates the file's parameters in order, given only the override
+    path.write_text(path.read_text().replace("k: pi/4}", "k: pi/4, rate: 2*k}").replace("[0, 0, k, 0]", "[0, 0, rate, 0]"))
+    robot = load_robot(path, params={"k": "pi/8"}, cache=False)
+    assert robot.parameters["rate"] == sympy.pi / 4
+    result = plan(robot, goal={"x": 0.2, "y": 0.1}, tol=1e-10)
+    write_outputs(result, tmp_path / "derived", plots=False)
+    _, err, _ = replayed_error(tmp_path / "derived", path, {"k": np.pi / 8}, goal={"x": 0.2, "y": 0.1})
+    assert result.converged and err <= 1e-10
 
 
 def test_the_best_prefix_is_found_after_a_rejected_pass():

@@ -88,7 +88,7 @@ def test_a_parameter_may_be_a_constant_expression(written, value):
 
 
 @pytest.mark.parametrize("written, message", [
-    ("k*2", "unknown name 'k'"), ("x", "cannot use another parameter or the state"), ("1/0", "division by zero"),
+    ("k*2", "unknown name 'k'"), ("x", "only the parameters listed before it, not the state"), ("1/0", "division by zero"),
     ("sqrt(-1)", "not a real number"), ("true", "got bool True"), ("null", "got nothing"),
     ("'__import__(\"os\")'", "parameter 'k'")])
 def test_a_parameter_expression_names_nothing_and_is_real(written, message):
@@ -107,3 +107,24 @@ def test_per_leg_parameters_may_be_constant_expressions():
     assert [robot.parameters[f"side_{leg}"] for leg in ("LF", "RF", "LH", "RH")] == [1, -1, 1, -1]
     with pytest.raises(SpecError, match="leg parameter 'side'.*unknown name 'w'"):
         build_robot(parse_spec(text.replace("side: [1, -1, 1, -1]", "side: [w, -1, 1, -1]"), str(here)))
+
+
+def test_a_parameter_may_use_the_parameters_before_it():
+    """(stop 24) 'half: L/2' is the rule of a derived parameter: it follows an override of L
+    (--param L=8 gives half = 4) unless it is given itself; it may use only the parameters listed
+    before it (no cycles, no state), and a rule that is not real with the values given is refused."""
+    import sympy
+
+    text = GOOD.replace("{k: 2}", "{L: 2, half: L/2, k: sqrt(half)*pi}")
+    spec = parse_spec(text, "robot.yaml")
+    assert build_robot(spec, cache=False).parameters == {"L": 2, "half": 1, "k": sympy.pi}
+    assert build_robot(spec, {"L": 8}, cache=False).parameters["k"] == 2 * sympy.pi
+    assert build_robot(spec, {"L": 8, "half": "9"}, cache=False).parameters["k"] == 3 * sympy.pi
+    from stratplan import UsageError
+
+    with pytest.raises(UsageError, match=r"parameter 'k' = pi\*sqrt\(half\) is not a real number with half = -4"):
+        build_robot(spec, {"L": -8}, cache=False)
+    for bad, needle in [("{L: half, half: 1}", "unknown name 'half'"), ("{L: 2, k: L*x}", "not the state"),
+                        ("{L: 0, k: 1/L}", "parameter 'k' = 1/L is undefined")]:
+        message = err(GOOD.replace("{k: 2}", bad).replace("k*x", "x"))
+        assert needle in message and message.startswith("robot.yaml:2:"), message

@@ -19,6 +19,7 @@ from .cache import SymbolicCache
 from .compile import compile_rows, compile_vector
 from .flows import FieldFlow, flow_structure
 from ..spec import RobotSpec, load_spec
+from ..spec.reader import rule_value
 
 __all__ = ["Stratum", "Robot", "load_robot", "build_robot", "CONTACT_TOL"]
 
@@ -407,11 +408,18 @@ def build_robot(spec: RobotSpec, params: dict | None = None, cache: bool | str |
     ``cache``: False (default here) keeps the symbolic memo in memory only; True uses the disk
     cache in :func:`stratplan.model.cache.cache_directory`; a path uses that folder."""
     values = dict(spec.parameters)
-    for k, v in mapping(params, "parameters", "{name: number}").items():
+    given = mapping(params, "parameters", "{name: number}")
+    for k, v in given.items():
         if k not in spec.parameters:
             known = ", ".join(spec.parameters) or "none"
             raise UsageError(f"unknown parameter {k!r} for {spec.name} (parameters: {known})")
         values[k] = v if isinstance(v, sympy.Basic) else _parameter(v, k)
+    for k, rule in spec.parameter_rules.items():  # half: L/2 follows --param L=2, unless given itself
+        if k not in given:
+            try:
+                values[k] = rule_value(rule, values, spec.parameter_symbols, f"parameter {k!r}")
+            except SpecError as exc:
+                raise UsageError(f"{exc.message}; change the parameters") from None
     memo = SymbolicCache.for_robot(spec.digest, spec.name, values,
                                    None if cache is True else Path(cache) if cache else None, bool(cache),
                                    dict(zip(spec.state, spec.state_symbols)))

@@ -12,7 +12,7 @@ import sympy
 
 from ..errors import SpecError
 from .drawing import read_drawing
-from .expressions import parameter_value
+from .expressions import excerpt, number_problem, parameter_value, parse_expression
 from ..files import read_text_file
 from .legs import read_legs
 from .limits import read_limits
@@ -42,6 +42,9 @@ class RobotSpec:
     inputs: tuple[str, ...]
     state_symbols: tuple = field(default=())
     parameter_symbols: dict = field(default_factory=dict)
+    #: name -> expression over parameters listed before it (``half: L/2``), for the parameters
+    #: that use others: recomputed when an override changes those (``--param L=2``)
+    parameter_rules: dict = field(default_factory=dict)
     template: object = None  # a LegTemplate when the file describes legs instead of strata
     drawing: dict = field(default_factory=dict)  # contact -> (x expr, y expr) for the animation
     digest: str = ""  # sha256 of the file's text (names the symbolic cache)
@@ -72,7 +75,7 @@ def parse_spec(text: str, source: str = "<robot>") -> RobotSpec:
     r.check_keys(doc, TOP_KEYS, "the robot file")
     vm = doc.value_marks
     name, description = _read_name(r, doc)
-    parameters, parameter_symbols = _read_parameters(r, doc)
+    parameters, parameter_symbols, parameter_rules = _read_parameters(r, doc)
     state = _read_state(r, doc, parameters)
     state_symbols = tuple(sympy.Symbol(s, real=True) for s in state)
     symbols = dict(parameter_symbols)
@@ -108,8 +111,8 @@ def parse_spec(text: str, source: str = "<robot>") -> RobotSpec:
             tasks[tname] = read_task(r, tname, tval, tmap.value_marks[tname], state, parameter_symbols)
 
     return RobotSpec(source, name, description, parameters, tuple(state), contacts, order, strata,
-                     tasks, tuple(inputs), tuple(state_symbols), parameter_symbols, template, drawing,
-                     hashlib.sha256(text.encode("utf-8")).hexdigest(), limits, input_limits, move_duration,
+                     tasks, tuple(inputs), tuple(state_symbols), parameter_symbols, parameter_rules, template,
+                     drawing, hashlib.sha256(text.encode("utf-8")).hexdigest(), limits, input_limits, move_duration,
                      "order" in doc or any(st.order is not None for st in strata))
 
 
@@ -126,10 +129,12 @@ def _read_name(r: Validator, doc) -> tuple[str, str]:
     return name, description
 
 
-def _read_parameters(r: Validator, doc) -> tuple[dict, dict]:
-    parameters, parameter_symbols = {}, {}
+def _read_parameters(r: Validator, doc) -> tuple[dict, dict, dict]:
+    """(values, symbols, rules): a parameter is a number, a constant expression (``2*pi``), or an
+    expression over the parameters listed before it (``half: L/2``, a rule)."""
+    parameters, parameter_symbols, rules = {}, {}, {}
     if doc.get("parameters") is None:
-        return parameters, parameter_symbols
+        return parameters, parameter_symbols, rules
     params = r.mapping(doc["parameters"], doc.value_marks["parameters"], "parameters")
     for key, value in params.items():
         pname = r.name(key, params.key_marks[key], "parameter name")
@@ -137,11 +142,43 @@ def _read_parameters(r: Validator, doc) -> tuple[dict, dict]:
             raise r.err(f"parameter name {PATH_VARIABLE!r} is reserved for the path variable",
                         params.key_marks[key])
         try:
-            parameters[pname] = parameter_value(value, f"parameter {pname!r}")
+            parameters[pname], rule = _parameter(value, pname, parameters, parameter_symbols)
         except SpecError as exc:
             raise r.err(exc.message, params.value_marks[key]) from None
+        if rule is not None:
+            rules[pname] = rule
         parameter_symbols[pname] = sympy.Symbol(pname, real=True)
-    return parameters, parameter_symbols
+    return parameters, parameter_symbols, rules
+
+
+def _parameter(value, pname, earlier: dict, symbols: dict):
+    """(value, rule) of one parameter: the rule (an expression over ``earlier`` parameters) or None."""
+    what = f"parameter {pname!r}"
+    if not isinstance(value, str) or not symbols:
+        try:
+            return parameter_value(value, what), None
+        except SpecError as exc:
+            if not (isinstance(value, str) and "unknown name" in exc.message):
+                raise
+    try:
+        rule = parse_expression(value, symbols)
+    except SpecError as exc:
+        hint = (" (a parameter may use only the parameters listed before it, not the state)"
+                if exc.message.startswith("unknown name") else "")
+        raise SpecError(f"{what}: {exc.message}{hint}") from None
+    if not rule.free_symbols:
+        return parameter_value(value, what), None
+    return rule_value(rule, earlier, symbols, what), rule
+
+
+def rule_value(rule, values: dict, symbols: dict, what: str):
+    """A parameter's rule at these parameter values: an exact real number, else SpecError."""
+    value = rule.xreplace({symbols[k]: v for k, v in values.items() if k in symbols})
+    problem = number_problem(value) if value.is_number else "does not reduce to a number"
+    if problem is not None:
+        shown = ", ".join(f"{k} = {float(v):g}" for k, v in values.items() if symbols.get(k) in rule.free_symbols)
+        raise SpecError(f"{what} = {excerpt(str(rule))} {problem} with {shown}")
+    return value
 
 
 def _read_state(r: Validator, doc, parameters) -> list:
