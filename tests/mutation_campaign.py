@@ -159,7 +159,7 @@ MUTANTS = [
     ("paths: the way to a goal not kept on uneven ground", "stratplan/planning/paths.py",
      "        if np.abs(C).max() <= tol:\n            return path", "        if True:\n            return path"),
     ("paths: the way on the ground with the derivative of the line", "stratplan/planning/paths.py",
-     "        V[:, self.dep] = -np.linalg.solve(", "        V[:, self.dep] = 0 * np.linalg.solve("),
+     "            V[:, self.dep] = -_solve(", "            V[:, self.dep] = 0 * _solve("),
     ("refinement: aims that keep failing never passed over", "stratplan/planning/refinement.py",
      "        if self.aims_to_skip > 0:\n", "        if False:\n"),
     ("aiming: a stale Jacobian differenced again after any step", "stratplan/planning/aiming.py",

@@ -484,3 +484,21 @@ def test_a_closed_path_on_uneven_ground_keeps_its_unnamed_coordinates_on_it(tmp_
     assert_moves_start_touching(tmp_path, TERRAIN, path=path)
     p = cli("plan", TERRAIN, "--path", "x=2*t,z1=0.1*sin(2)*t,z2=0.1*sin(2)*t", "--out", tmp_path / "b")
     assert p.returncode == 2 and "no coordinate it does not name keeps them on it" in p.stderr, p.stderr
+
+
+def test_a_way_on_the_ground_through_a_singular_point_is_nan_not_a_crash():
+    """ContactPath where the contact's derivative by its solved coordinate vanishes at some t (a
+    ground c = z - x**2 solved for x through x = 0): NaN there, which the planner reports where the
+    way breaks, never numpy's LinAlgError."""
+    from stratplan.planning.paths import ContactPath, StraightPath
+
+    def contacts(X):
+        return (X[:, 1] - X[:, 0] ** 2)[:, None]
+
+    def jacobian(X):
+        return np.stack([-2 * X[:, 0], np.ones(len(X))], axis=1)[:, None, :]
+
+    on = ContactPath(StraightPath([-1.0, 1.0], [1.0, 1.0]), contacts, jacobian, [0])
+    P = on.points(np.linspace(0, 1, 5))  # x = 0 at t = 1/2: dc/dx = 0
+    assert np.isnan(P).any()
+    assert np.isnan(on.velocities(np.linspace(0, 1, 5))).any()

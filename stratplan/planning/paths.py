@@ -112,20 +112,23 @@ class ContactPath:
         self.free = [j for j in range(len(path.point(0.0))) if j not in self.dep]
 
     def points(self, ts):
+        """(NaN where the contacts' Jacobian is singular: the planner then says where the way breaks.)"""
         P = np.array(self.path.points(ts), float)
-        for _ in range(50):
-            C = self.contacts(P).reshape(len(P), -1)
-            if not np.all(np.isfinite(C)) or np.abs(C).max() <= 1e-15 * (1.0 + np.abs(P).max()):
-                break
-            J = self.jacobian(P).reshape(len(P), C.shape[1], -1)[:, :, self.dep]
-            P[:, self.dep] -= np.linalg.solve(J, C[:, :, None])[:, :, 0]
+        with np.errstate(all="ignore"):
+            for _ in range(50):
+                C = self.contacts(P).reshape(len(P), -1)
+                if not np.all(np.isfinite(C)) or np.abs(C).max() <= 1e-15 * (1.0 + np.abs(P).max()):
+                    break
+                J = self.jacobian(P).reshape(len(P), C.shape[1], -1)[:, :, self.dep]
+                P[:, self.dep] -= _solve(J, C)
         return P
 
     def velocities(self, ts):
         P, V = self.points(ts), np.array(self.path.velocities(ts), float)
-        J = self.jacobian(P).reshape(len(P), len(self.dep), -1)
-        rhs = np.einsum("kcj,kj->kc", J[:, :, self.free], V[:, self.free])
-        V[:, self.dep] = -np.linalg.solve(J[:, :, self.dep], rhs[:, :, None])[:, :, 0]
+        with np.errstate(all="ignore"):
+            J = self.jacobian(P).reshape(len(P), len(self.dep), -1)
+            rhs = np.einsum("kcj,kj->kc", J[:, :, self.free], V[:, self.free])
+            V[:, self.dep] = -_solve(J[:, :, self.dep], rhs)
         return V
 
     def point(self, t):
@@ -157,6 +160,14 @@ class ContactPath:
         if not (np.all(np.isfinite(Q)) and np.abs(contacts(Q)).max() <= tol):
             return None
         return ShiftedPath(on, path.point(0.0), path.point(1.0))  # the ends exactly where they were
+
+
+def _solve(A, b):
+    """x with A x = b for each of a stack of square systems; NaN for the whole stack when one is singular."""
+    try:
+        return np.linalg.solve(A, b[:, :, None])[:, :, 0]
+    except np.linalg.LinAlgError:
+        return np.full(b.shape, np.nan)
 
 
 def arc_length(path, columns=None, samples: int = 65) -> float:
