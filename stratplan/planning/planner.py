@@ -208,6 +208,8 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
                 else ShiftedPath(problem.path, x_low, goal_low))
     if bottom.contacts:  # uneven ground: the way between stays on it
         path = _kept_on_the_ground(robot, bottom, problem, path, notes)
+    if problem.path_exprs:  # resolve_problem left the ground to here: a path kept on it may pass
+        check_path_inside(robot, {}, path)
     bottom_problem = replace(problem, start=x_low, goal=goal_low, path=path)
     for what, x in (("start", x_low), ("goal", goal_low)):
         _check_fields_defined(robot, bottom, x, what)  # before any bracket is computed
@@ -294,7 +296,7 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
 def _kept_on_the_ground(robot, bottom, problem, path, notes):
     """The way from start to goal kept on the bottom stratum's contacts where it leaves them (a
     contact not linear in the coordinates): :class:`.paths.ContactPath`; a --path's own coordinates
-    stay as written. A path that still goes below the ground is an input error."""
+    stay as written."""
     named = [robot.state.index(k) for k in problem.path_exprs]
     c_fn, jac_fn = robot.contact_functions(bottom.contacts)
     kept = ContactPath.around(path, c_fn, jac_fn, CONTACT_TOL, fixed=named)
@@ -305,8 +307,6 @@ def _kept_on_the_ground(robot, bottom, problem, path, notes):
     if kept is not path:
         notes.add(f"{way} leaves the ground of {', '.join(bottom.contacts)} (a contact is not linear): it is kept "
                   f"on it, the {'unnamed ' if named else ''}coordinate each contact depends on most solved for")
-    if named:
-        check_path_inside(robot, {}, kept)
     return kept
 
 
