@@ -38,7 +38,7 @@ from ..files import read_file_bytes, read_text_file
 from ..planning.problem import parse_assignments
 from ..spec.yaml_nodes import LocatedList, LocatedMap, load_located
 
-__all__ = ["Job", "read_jobs", "fingerprint", "int_cell", "float_cell", "JOB_COLUMNS", "BATCH_FILES", "MAX_JOBS"]
+__all__ = ["Job", "read_jobs", "fingerprint", "cell_text", "int_cell", "float_cell", "JOB_COLUMNS", "BATCH_FILES", "MAX_JOBS"]
 
 JOB_COLUMNS = ["id", "robot", "task", "start", "goal", "path", "param", "segments", "order", "tol", "switching",
                "profile", "optimize"]
@@ -248,9 +248,15 @@ def _cell(value, column, source, mark) -> str:
             raise SpecError(f"{column}: a mapping is only for {', '.join(ASSIGNMENTS)}", source, *mark)
         if any(isinstance(v, (dict, list)) or v is None for v in value.values()):
             raise SpecError(f"{column}: each coordinate maps to a number or an expression", source, *mark)
-        return ",".join(f"{k}={v}" for k, v in value.items())
     if isinstance(value, list):
         raise SpecError(f"{column}: a list of values goes under sweep ({column}: [...] there)", source, *mark)
+    return cell_text(value)
+
+
+def cell_text(value) -> str:
+    """A value as a CSV cell (of a job, or of results.csv): a mapping as ``x=1,y=0.5``, else as written."""
+    if isinstance(value, dict):
+        return ",".join(f"{k}={v}" for k, v in value.items())
     return str(value)
 
 

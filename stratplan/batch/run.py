@@ -16,7 +16,7 @@ from pathlib import Path
 
 from ..errors import StratplanError, UsageError
 from ..files import json_text, read_text_file
-from .jobs import BATCH_FILES, JOB_COLUMNS, Job, fingerprint, float_cell, int_cell
+from .jobs import BATCH_FILES, JOB_COLUMNS, Job, cell_text, fingerprint, float_cell, int_cell
 
 __all__ = ["run_batch", "run_job", "saved_row", "is_up_to_date", "LocalExecutor", "DaskExecutor", "terminal_progress",
            "RESULT_COLUMNS", "OUTPUT_FILES"]
@@ -227,13 +227,6 @@ class DaskExecutor:
             self._cluster.close()
 
 
-def swept_text(value) -> str:
-    """A swept value as a results.csv cell: a number or text as written, a mapping as ``x=1,y=0.5``."""
-    if isinstance(value, dict):
-        return ",".join(f"{k}={v}" for k, v in value.items())
-    return str(value)
-
-
 def run_batch(jobs, out_dir, executor=None, plots=True, progress=None) -> dict:
     """Run the jobs (skipping those whose outputs are complete and up to date), recording each in
     ``results.csv`` as it finishes (so a batch killed midway resumes where it stopped), and write
@@ -278,7 +271,7 @@ def run_batch(jobs, out_dir, executor=None, plots=True, progress=None) -> dict:
         buf = io.StringIO()
         w = csv.DictWriter(buf, fieldnames=RESULT_COLUMNS + swept, lineterminator="\n", extrasaction="ignore")
         w.writeheader()
-        w.writerows({**rows[j.id], **{k: swept_text(v) for k, v in j.swept.items()}} for j in jobs if j.id in rows)
+        w.writerows({**rows[j.id], **{k: cell_text(v) for k, v in j.swept.items()}} for j in jobs if j.id in rows)
         write("results.csv", buf.getvalue().encode())
         return ordered
 
