@@ -252,16 +252,24 @@ def parse_real(value) -> sympy.Expr:
     return e
 
 
-def parameter_value(value, what: str) -> sympy.Expr:
-    """A parameter's value (robot file, per-leg list, --param, API): a number, or a constant
-    expression such as ``2*pi`` or ``sqrt(2)/2``, exact; SpecError naming ``what`` otherwise."""
+def parameter_value(value, what: str, earlier: dict | None = None) -> sympy.Expr:
+    """A parameter's value (robot file, per-leg list, --param, API): a number, or an expression such
+    as ``2*pi`` or ``sqrt(2)/2``, exact; in a robot file (``earlier``: name -> symbol of the
+    parameters listed before it) also an expression over those (``L/2``), returned as it is.
+    SpecError naming ``what`` otherwise."""
     if isinstance(value, bool) or not isinstance(value, (str, numbers.Real)):
         raise SpecError(f"{what} must be a number or a constant expression such as 2*pi, got {kind(value)}")
     if not isinstance(value, str) or _DECIMAL.match(value):
         return to_number(value, what)
     try:
-        return parse_real(value)
+        e = parse_expression(value, earlier or {})
     except SpecError as exc:
-        hint = (" (a parameter is a number or an expression of numbers, such as 2*pi: it cannot use another "
-                "parameter or the state)" if exc.message.startswith("unknown name") else "")
+        hint = ""
+        if exc.message.startswith("unknown name"):
+            hint = (" (a parameter is a number or an expression of numbers, such as 2*pi: it cannot use another "
+                    "parameter or the state)" if earlier is None else
+                    " (a parameter may use only the parameters listed before it, not the state)")
         raise SpecError(f"{what}: {exc.message}{hint}") from None
+    if not e.free_symbols and not (e.is_number and e.is_real):
+        raise SpecError(f"{what}: {value!r} is not a real number")
+    return e

@@ -12,7 +12,7 @@ import sympy
 
 from ..errors import SpecError
 from .drawing import read_drawing
-from .expressions import excerpt, number_problem, parameter_value, parse_expression
+from .expressions import excerpt, number_problem, parameter_value
 from ..files import read_text_file
 from .legs import read_legs
 from .limits import read_limits
@@ -154,26 +154,15 @@ def _read_parameters(r: Validator, doc) -> tuple[dict, dict, dict]:
 def _parameter(value, pname, earlier: dict, symbols: dict):
     """(value, rule) of one parameter: the rule (an expression over ``earlier`` parameters) or None."""
     what = f"parameter {pname!r}"
-    if not isinstance(value, str) or not symbols:
-        try:
-            return parameter_value(value, what), None
-        except SpecError as exc:
-            if not (isinstance(value, str) and "unknown name" in exc.message):
-                raise
-    try:
-        rule = parse_expression(value, symbols)
-    except SpecError as exc:
-        hint = (" (a parameter may use only the parameters listed before it, not the state)"
-                if exc.message.startswith("unknown name") else "")
-        raise SpecError(f"{what}: {exc.message}{hint}") from None
-    if not rule.free_symbols:
-        return parameter_value(value, what), None
-    return rule_value(rule, earlier, symbols, what), rule
+    e = parameter_value(value, what, symbols)
+    if e.free_symbols:
+        return rule_value(e, earlier, symbols, what), e
+    return e, None
 
 
 def rule_value(rule, values: dict, symbols: dict, what: str):
     """A parameter's rule at these parameter values: an exact real number, else SpecError."""
-    value = rule.xreplace({symbols[k]: v for k, v in values.items() if k in symbols})
+    value = rule.xreplace({symbols[k]: v for k, v in values.items()})
     problem = number_problem(value) if value.is_number else "does not reduce to a number"
     if problem is not None:
         shown = ", ".join(f"{k} = {float(v):g}" for k, v in values.items() if symbols.get(k) in rule.free_symbols)
