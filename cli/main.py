@@ -391,6 +391,15 @@ def _exit(code: int, message: str | None = None):
 def main(argv=None):
     """Entry point: run the command, turning every input error into one line and exit code 2."""
     try:
+        _run(argv)
+    finally:
+        if argv is None:  # the process's own command line: its work is done (or stopped), only the exit is
+            # left; a Ctrl-C now printed "Exception ignored in: <module 'threading'> ... KeyboardInterrupt"
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _run(argv):
+    try:
         cli.main(args=argv, prog_name="stratplan", standalone_mode=False)
     except StratplanError as exc:
         _exit(2, f"error: {_one_line(exc)}")

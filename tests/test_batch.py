@@ -382,6 +382,30 @@ def test_an_interrupted_batch_stops_its_workers_at_once(tmp_path, name, code, sa
     assert p.returncode == 0 and len(results(tmp_path / "out")) == 40  # a rerun finishes the rest
 
 
+@pytest.mark.parametrize("stop", ["close", "interrupt"])
+def test_a_stopped_local_executor_leaves_no_thread_running(stop):
+    """(stop 25) CI failed once: after Ctrl-C the batch printed "stratplan: interrupted" and then
+    "Exception ignored in: <module 'threading'> ... OSError: [Errno 9] Bad file descriptor". The
+    pool's own thread was still running when the interpreter exited (shutdown(wait=False) forgets
+    it), and Python 3.11 wakes it at exit through a pipe it may be closing. Now the stopped
+    executor waits for that thread, so nothing of the pool is left to race the exit."""
+    import threading
+    import time
+
+    from stratplan.batch import LocalExecutor
+
+    before = {t for t in threading.enumerate() if not t.daemon}
+    finished = LocalExecutor(2).run(time.sleep, [(0.2,)] * 20)
+    next(finished)
+    if stop == "close":  # the caller stopped (run_batch's finally)
+        finished.close()
+    else:  # Ctrl-C while the executor waits for a job
+        with pytest.raises(KeyboardInterrupt):
+            finished.throw(KeyboardInterrupt)
+    left = [t.name for t in threading.enumerate() if not t.daemon and t not in before]
+    assert not left
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_workers_of_a_killed_batch_do_not_wait_forever(tmp_path):
     """kill -9 of the batch left its workers waiting for jobs forever."""

@@ -206,6 +206,25 @@ def test_an_internal_error_is_one_line_and_exit_3(monkeypatch, capsys):
         cli_main.main(["plan", str(ROOT / "robots/unicycle.yaml"), "--goal", "y=1"])
 
 
+def test_ctrl_c_once_the_command_has_finished_is_ignored():
+    """(stop 25) A Ctrl-C that came after the command had finished, while the interpreter exited,
+    printed "Exception ignored in: <module 'threading'> ... KeyboardInterrupt" after a batch that had
+    succeeded. The process's own command now ignores Ctrl-C once its work is done (or stopped);
+    main() called with arguments (a notebook, these tests) leaves the caller's handler alone."""
+    import signal
+
+    import stratplan.cli.main as cli_main
+
+    code = ("import signal, sys\nfrom stratplan.cli.main import main\nsys.argv = ['stratplan', '--version']\n"
+            "try:\n    main()\nfinally:\n    print(signal.getsignal(signal.SIGINT) is signal.SIG_IGN)\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0 and p.stdout.splitlines()[-1] == "True", p.stderr
+    handler = signal.getsignal(signal.SIGINT)
+    with pytest.raises(SystemExit):
+        cli_main.main(["--version"])
+    assert signal.getsignal(signal.SIGINT) is handler
+
+
 def test_batch_on_dask_from_the_command_line(tmp_path, capsys):
     pytest.importorskip("dask.distributed")
     from dask.distributed import LocalCluster

@@ -27,6 +27,8 @@ OUTPUT_FILES = ("controls.csv", "trajectory.csv", "summary.json", "job.json")
 RESULTS_EVERY = 0.5
 #: seconds between a worker's checks that its batch is still running
 ORPHAN_CHECK = 1.0
+#: seconds an interrupted batch waits for its process pool's thread to end, once its workers are stopped
+POOL_STOP_WAIT = 10.0
 
 
 def saved_row(job: Job, out: Path, plots=()) -> dict | None:
@@ -160,9 +162,15 @@ class LocalExecutor:
             # without this a Ctrl-C waited for every job to run (the pool has no public way to stop them,
             # and shutdown forgets its processes)
             workers = list((getattr(pool, "_processes", None) or {}).values())
+            manager = getattr(pool, "_executor_manager_thread", None)  # shutdown(wait=False) forgets it
             pool.shutdown(wait=False, cancel_futures=True)
             for process in workers:
                 process.terminate()
+            # the pool's own thread ends once it sees its workers gone; left running, it raced the
+            # interpreter's exit, which wakes it through a pipe that it may be closing (Python 3.11:
+            # "Exception ignored in: <module 'threading'> ... OSError: [Errno 9] Bad file descriptor")
+            if manager is not None:
+                manager.join(timeout=POOL_STOP_WAIT)
             raise
         finally:
             pool.shutdown(wait=True)
