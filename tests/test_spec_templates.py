@@ -81,3 +81,22 @@ tasks:
     assert again.limits == spec.limits and again.input_limits == spec.input_limits
     assert again.move_duration == 0.5 and again.drawing == spec.drawing
     assert again.tasks["go"].profile == "smooth" and again.tasks["go"].tol == spec.tasks["go"].tol
+
+
+def test_expand_writes_parameters_as_the_file_can_read_them_back():
+    """(stop 25) expand wrote every parameter as a float: ``half: L/2`` became 3.14159..., so the
+    expanded file no longer followed ``--param L=...``, and ``1/3`` and ``2*pi`` were rounded (a
+    different symbolic model). Now a rule is written as its expression, an exact decimal as a number
+    and any other value as its exact text."""
+    text = """name: p
+parameters: {L: 2*pi, r: 1/3, half: L/2, f: 0.1, n: 3}
+state: [x, y]
+inputs: [u1, u2]
+strata:
+  - {name: s, contacts: [], fields: {u1: {x: half}, u2: {y: r*x + f*n}}}
+"""
+    spec = parse_spec(text, "p.yaml")
+    again = parse_spec(expand_spec(spec), "p_explicit.yaml")
+    assert again.parameters == spec.parameters and again.parameter_rules == spec.parameter_rules
+    assert "f: 0.1" in expand_spec(spec) and "n: 3" in expand_spec(spec)
+    assert build_robot(again, {"L": 4}).parameters["half"] == 2

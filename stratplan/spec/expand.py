@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import yaml
 
+from .expressions import to_number
 from .reader import RobotSpec
 from .templates import stratum_name
 
@@ -18,8 +19,18 @@ def _value(e):
     return str(e)
 
 
-def _number(v):
-    return int(v) if v.is_Integer else float(v)
+def _parameter(spec: RobotSpec, name: str):
+    """A parameter as the file can give it and read back the same: its rule (``half: L/2``, so it
+    still follows ``--param L=...``), a number when its decimal is exact (0.1), else the exact text
+    (``1/3``, ``2*pi``: a float would change the symbolic model)."""
+    if name in spec.parameter_rules:
+        return str(spec.parameter_rules[name])
+    v = spec.parameters[name]
+    if v.is_Integer:
+        return int(v)
+    if v.is_Rational and to_number(float(v)) == v:
+        return float(v)
+    return str(v)
 
 
 def _field(spec_state, comps):
@@ -33,7 +44,7 @@ def expand_spec(spec: RobotSpec) -> str:
     if spec.description:
         doc["description"] = spec.description
     if spec.parameters:
-        doc["parameters"] = {k: _number(v) for k, v in spec.parameters.items()}
+        doc["parameters"] = {k: _parameter(spec, k) for k in spec.parameters}
     doc["state"] = list(spec.state)
     if spec.contacts:
         doc["contacts"] = {k: _value(v) for k, v in spec.contacts.items()}
