@@ -8,6 +8,9 @@ rest with scipy's DOP853 at tight tolerances. This is the ground truth every pla
 """
 from __future__ import annotations
 
+import math
+import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,8 +39,29 @@ class _Budget(Exception):
     pass
 
 
+class _OutOfTime(_Budget):
+    """The deadline of :func:`integration_deadline` passed during an integration."""
+
+
+#: perf_counter() time after which counted integrations stop (:func:`integration_deadline`)
+_DEADLINE = [math.inf]
+
+
+@contextmanager
+def integration_deadline(at: float):
+    """Within this block every counted integration stops at ``at`` (time.perf_counter()): a plan's
+    time limit is kept inside one stiff flow too, which could take minutes (200,000 evaluations)."""
+    before = _DEADLINE[0]
+    _DEADLINE[0] = min(before, at)
+    try:
+        yield
+    finally:
+        _DEADLINE[0] = before
+
+
 def _counted(f, limit=None):
-    """f, raising _Budget after ``limit`` calls (default :data:`MAX_EVALUATIONS`, read when called)."""
+    """f, raising _Budget after ``limit`` calls (default :data:`MAX_EVALUATIONS`, read when called),
+    and _OutOfTime once the deadline passed (checked every 64 calls)."""
     limit = MAX_EVALUATIONS if limit is None else limit
     calls = [0]
 
@@ -45,6 +69,8 @@ def _counted(f, limit=None):
         calls[0] += 1
         if calls[0] > limit:
             raise _Budget
+        if not calls[0] % 64 and time.perf_counter() > _DEADLINE[0]:
+            raise _OutOfTime
         return f(t, y)
 
     return g
@@ -116,6 +142,9 @@ def replay_moves(robot, start, moves, samples_per_move: int = 0, t0: float = 0.0
             if xs is None:
                 try:
                     sol = _solve_ivp()(_counted(rate), (0.0, dur), x, method="DOP853", rtol=RTOL, atol=ATOL, t_eval=ts)
+                except _OutOfTime:
+                    raise PlanningError(f"the time limit ran out while replaying move {k + 1} "
+                                        f"({_label(mv, pairs)}): the field is stiff there") from None
                 except _Budget:
                     raise PlanningError(f"replay of move {k + 1} ({_label(mv, pairs)}) needs more than "
                                         f"{MAX_EVALUATIONS} field evaluations: the field is stiff or blows up there. "

@@ -125,10 +125,11 @@ def monomials(weights, target):
     return out
 
 
-def random_system_text(weights, m, coeffs, stratified):
+def random_system_text(weights, m, coeffs, stratified, scales=None):
     """Generator i moves x_i at unit speed; coordinate j of weight w_j gets a polynomial of weighted
     degree w_j - 1 in the lighter coordinates. Each bracket of length r has weighted degree -r, so
-    the system is nilpotent of order max(weights)."""
+    the system is nilpotent of order max(weights). ``scales``: field i multiplied by scales[i] (the
+    same system in other input units)."""
     n = len(weights)
     names = [f"x{j + 1}" for j in range(n)]
     c = iter(coeffs)
@@ -147,6 +148,8 @@ def random_system_text(weights, m, coeffs, stratified):
                     mono = "*".join(f"{names[k]}**{e}" for k, e in zip(lighter, exps) if e) or "1"
                     terms.append(f"({a})*{mono}")
             comps.append(" + ".join(terms) or "0")
+        if scales is not None:
+            comps = [v if v == "0" else f"{scales[i]!r}*({v})" for v in comps]
         fields.append(comps)
     state = names + (["s", "h"] if stratified else [])
     pad = (["0", "0"] if stratified else [])
@@ -184,3 +187,29 @@ def test_random_nilpotent_systems_one_pass_exact(tmp_path_factory, shape, coeffs
     write_outputs(result, folder / "out", plots=False)
     _, err, _ = replayed_error(folder / "out", folder / "robot.yaml", goal=target)
     assert err < 1e-12, text
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.sampled_from(SHAPES), st.lists(st.integers(-2, 2), min_size=60, max_size=60),
+       st.lists(st.integers(-2, 2), min_size=3, max_size=3), st.lists(st.floats(-0.8, 0.8), min_size=8, max_size=8))
+def test_random_nilpotent_systems_in_other_input_units_stay_exact(tmp_path_factory, shape, coeffs, powers, goal):
+    """(stop 25) The moves' amplitudes are balanced by the fields' lengths (a field k times longer
+    gets 1/k of the input, so every flow moves the state alike). The graded correction realises what
+    the moves really produce, so the plan must stay exact at round-off for any scales. (Up to 100
+    each way: a bracket of three fields of 1e-4 is 1e-12 long, which the symbolic zero test, absolute
+    at 1e-10, calls zero; see docs/method.md.)"""
+    weights, m = shape
+    scales = [10.0 ** p for p in powers]
+    text, state = random_system_text(weights, m, coeffs, False, scales)
+    folder = tmp_path_factory.mktemp("nil")
+    (folder / "robot.yaml").write_text(text)
+    robot = build_robot(parse_spec(text, str(folder / "robot.yaml")))
+    target = dict(zip(state, goal))
+    try:
+        result = plan(robot, goal=target, iterations=1, fixed_segments=True, tol=1e-14)
+    except PlanningError:
+        assume(False)  # this draw is not controllable along the path
+    write_outputs(result, folder / "out", plots=False)
+    _, err, _ = replayed_error(folder / "out", folder / "robot.yaml", goal=target)
+    spread = max(scales) / min(scales)  # the inputs' rounding grows with it
+    assert err < 1e-12 * spread, text

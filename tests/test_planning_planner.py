@@ -414,3 +414,30 @@ def test_the_best_prefix_is_found_after_a_rejected_pass():
     x = _best_prefix(walk, goal, np.array([0.4, 0.0]))
     np.testing.assert_array_equal(x, [0.9, 0.0])
     assert walk.moves == [0, 1, 2, 3] and walk.passes == passes[:3]
+
+
+def test_a_field_in_other_units_gets_the_same_moves_in_the_state(tmp_path):
+    """(stop 25) A unicycle whose turn field is k d/dtheta (theta in other units, a geared motor)
+    needed 1,153 moves for y = 0.5 at k = 1000 and did not converge at k = 1e6 (8 moves at k = 1e-3):
+    each commutator gave both inputs sqrt(c), so the turn flowed k times farther than the drive,
+    far outside where the commutator's expansion holds. The moves' amplitudes are now balanced by
+    the fields' lengths: every k gives the same moves in the state, the turn's input scaled by 1/k,
+    each replayed independently."""
+    text = """name: geared
+parameters: {k: 1}
+state: [x, y, theta]
+inputs: [drive, turn]
+strata:
+  - {name: s, contacts: [], fields: {drive: {x: cos(theta), y: sin(theta)}, turn: {theta: k}}}
+"""
+    (tmp_path / "geared.yaml").write_text(text)
+    plans = {}
+    for k in (1e-6, 1e-3, 1.0, 1e3, 1e6):
+        robot = build_robot(parse_spec(text, str(tmp_path / "geared.yaml")), {"k": k})
+        result = plan(robot, goal={"y": 0.5})
+        assert result.converged and assert_replays(result, tmp_path / "geared.yaml",
+                                                   goal={"y": 0.5}) < 1e-6
+        plans[k] = [(m.input, m.amplitude * (k if m.input == "turn" else 1.0)) for m in result.moves]
+    for k, moves in plans.items():
+        assert [i for i, _ in moves] == [i for i, _ in plans[1.0]], k
+        np.testing.assert_allclose([a for _, a in moves], [a for _, a in plans[1.0]], rtol=1e-6, err_msg=str(k))

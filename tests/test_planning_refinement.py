@@ -502,3 +502,26 @@ def test_a_way_on_the_ground_through_a_singular_point_is_nan_not_a_crash():
     P = on.points(np.linspace(0, 1, 5))  # x = 0 at t = 1/2: dc/dx = 0
     assert np.isnan(P).any()
     assert np.isnan(on.velocities(np.linspace(0, 1, 5))).any()
+
+
+def test_the_time_limit_holds_inside_a_stiff_flow(tmp_path):
+    """(stop 25) The time limit was checked between passes only, so one stiff flow (DOP853 up to
+    200,000 field evaluations per move, or the P. Hall coordinates' ODE fallback) ran on: a plan with
+    a 1 s limit took 8.4 s here, and a random nilpotent system with fields 1e7 apart took 352 s to
+    say its coordinates were stiff. Every counted integration now stops at the plan's deadline; the
+    plan ends as any other that ran out of time (exit 1, the best plan, the reason)."""
+    import time
+
+    text = """name: stiff
+state: [x, y]
+inputs: [a, b]
+strata:
+  - {name: s, contacts: [], fields: {a: {x: 1}, b: {x: -100000*(x - sin(y)), y: 1}}}
+"""
+    (tmp_path / "stiff.yaml").write_text(text)
+    robot = build_robot(parse_spec(text, str(tmp_path / "stiff.yaml")))
+    t = time.perf_counter()
+    result = plan(robot, goal={"y": 1.0}, time_limit=0.5)
+    assert time.perf_counter() - t < 4.0
+    assert not result.converged and "time limit of 0.5 s ran out" in result.stop["reason"]
+    assert assert_replays(result, tmp_path / "stiff.yaml", goal={"y": 1.0}) == pytest.approx(result.error)

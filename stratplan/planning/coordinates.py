@@ -7,7 +7,7 @@ import numpy as np
 from ..chebyshev import NODE_COUNTS, cumulative_integral, resolved
 from ..chebyshev import nodes as cheb_nodes
 from ..errors import PlanningError
-from ..replay import MAX_EVALUATIONS, _Budget, _counted
+from ..replay import MAX_EVALUATIONS, _Budget, _counted, _OutOfTime
 from .extended import ExtendedSystem
 
 
@@ -25,7 +25,8 @@ COORD_RTOL = 1e-12
 COORD_ATOL = 1e-13
 
 
-def backward_coordinates(ext: ExtendedSystem, gamma, degree: int | None = None, method: str = "spectral") -> list:
+def backward_coordinates(ext: ExtendedSystem, gamma, degree: int | None = None, method: str = "spectral",
+                         sizes=None) -> list:
     """h(1) per stratum: integrate h' = A(h) v (Eq. 7) with the fictitious inputs v(t) of Eq. 4
     along gamma (on the fields of degree <= ``degree``); every coordinate is integrated, also those
     whose input is zero.
@@ -34,22 +35,24 @@ def backward_coordinates(ext: ExtendedSystem, gamma, degree: int | None = None, 
     h is found by Picard sweeps of spectral quadrature. The rate of a degree-d coordinate depends only
     on coordinates of lower degree (nilpotency), so sweep d makes degree d exact and k sweeps give
     h(1) to the quadrature's accuracy. If no node count resolves v and the rates, or with
-    ``method="ode"``, h' = A(h) v is integrated with DOP853."""
+    ``method="ode"``, h' = A(h) v is integrated with DOP853. ``sizes``: the generators' lengths
+    per block (:meth:`.ExtendedSystem.generator_sizes`), for inputs that do not depend on their units."""
+    scale = None if sizes is None else ext.column_scales(sizes)
     if method == "spectral":
-        h = _spectral_coordinates(ext, gamma, degree)
+        h = _spectral_coordinates(ext, gamma, degree, scale)
         if h is not None:
             return h
     elif method != "ode":
         raise ValueError(f"method must be 'spectral' or 'ode', not {method!r}")
-    return _ode_coordinates(ext, gamma, degree)
+    return _ode_coordinates(ext, gamma, degree, scale)
 
 
-def _spectral_coordinates(ext: ExtendedSystem, gamma, degree):
+def _spectral_coordinates(ext: ExtendedSystem, gamma, degree, scale):
     algebras = ext.algebras
     for N in NODE_COUNTS:
         t = cheb_nodes(N)
         X, Xdot = gamma.points(t), gamma.velocities(t)
-        V, bad = ext.fictitious_inputs_many(X, Xdot, degree)
+        V, bad = ext.fictitious_inputs_many(X, Xdot, degree, scale)
         if bad is not None:
             raise PlanningError(ext.rank_message(X[bad], float(t[bad])))
         if not resolved(V):
@@ -68,19 +71,22 @@ def _spectral_coordinates(ext: ExtendedSystem, gamma, degree):
     return None
 
 
-def _ode_coordinates(ext: ExtendedSystem, gamma, degree):
+def _ode_coordinates(ext: ExtendedSystem, gamma, degree, scale):
     dims = ext.block_dims
     offsets = np.cumsum([0] + dims)
     algebras = ext.algebras
 
     def rates(t, H):
-        v = ext.split(ext.fictitious_inputs(gamma.point(t), gamma.velocity(t), t, degree))
+        v = ext.split(ext.fictitious_inputs(gamma.point(t), gamma.velocity(t), t, degree, scale))
         return np.concatenate([algebras[b].backward_rates(H[offsets[b]:offsets[b + 1]], v[b])
                                for b in range(len(dims))])
 
     try:
         sol = _solve_ivp()(_counted(rates), (0.0, 1.0), np.zeros(offsets[-1]), method="DOP853",
                         rtol=COORD_RTOL, atol=COORD_ATOL)
+    except _OutOfTime:
+        raise PlanningError("the time limit ran out while integrating the P. Hall coordinates: the fictitious "
+                            "inputs are stiff along this path. Try more --segments or another path") from None
     except _Budget:
         raise PlanningError(f"integrating the P. Hall coordinates needs more than {MAX_EVALUATIONS} steps: the "
                             "fictitious inputs are stiff along this path. Try more --segments or another path") from None

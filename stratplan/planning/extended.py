@@ -17,6 +17,7 @@ from ..analysis import LARGEST_VALUE, NOT_COMPUTABLE, ZERO_FRACTION, computable,
 from ..lie.brackets import HallFields, _sample_points
 from ..errors import PlanningError
 from ..model.compile import compile_vector
+from .moves import leaf_size
 
 __all__ = ["Block", "stratum_block", "merged_block", "ExtendedColumn", "ExtendedSystem", "block_hall_fields",
            "RANK_RTOL"]
@@ -168,16 +169,23 @@ class ExtendedSystem:
         fields = [c[2] for c in candidates]
         key = tuple((b.generators, b.order) for b in self.blocks)
         first = robot.cache.get("equal_fields", key, lambda: _first_equal(fields, robot))
-        columns, kept = [], []
+        columns, kept, column_of = [], [], {}
         self.merged = {}  # (block, element) -> column label it was merged into
         for j, (b, i, _) in enumerate(candidates):
             if first[j] != j:
                 b0, i0, _ = candidates[first[j]]
                 self.merged[(b, i)] = f"{self.blocks[b0].name}:{self.hall[b0].label(i0)}"
+                column_of[(b, i)] = column_of[(b0, i0)]
                 continue
+            column_of[(b, i)] = len(columns)
             columns.append(ExtendedColumn(b, i, f"{self.blocks[b].name}:{self.hall[b].label(i)}"))
             kept.append(j)
         self.columns = columns
+        # per block, the column of each generator's field (-1: a zero field, which has none)
+        self._generator_columns = [[next((column_of.get((b, i), -1) for i, e in enumerate(hf.basis)
+                                          if e.is_generator and e.generator == g), -1)
+                                    for g in range(len(blk.generators))]
+                                   for b, (blk, hf) in enumerate(zip(self.blocks, self.hall))]
         self.column_degree = np.array([self.hall[c.block].basis[c.element].degree for c in columns])
         self.max_degree = int(self.column_degree.max())
         self._matrix = compile_vector(sympy.Matrix.hstack(*[candidates[j][2] for j in kept]), robot.x)
@@ -197,15 +205,41 @@ class ExtendedSystem:
         with np.errstate(all="ignore"):
             return self._matrix(x)
 
-    def fictitious_inputs(self, x, xdot, t=None, degree: int | None = None):
+    def generator_sizes(self, x) -> list:
+        """Per block, the lengths of its generators' fields at x, for the moves' amplitudes
+        (:func:`.moves.word_for`); None for a block whose fields all have one length (nothing to
+        balance). A field that is zero or undefined at x gets the geometric mean of the others."""
+        E = self.matrix(np.asarray(x, dtype=float))
+        out = []
+        for cols in self._generator_columns:
+            s = np.array([np.sqrt(E[:, c] @ E[:, c]) if c >= 0 else 0.0 for c in cols])
+            ok = np.isfinite(s) & (s > 0)
+            if not ok.any() or np.all(s == s[0]):
+                out.append(None)
+                continue
+            s[~ok] = np.exp(np.mean(np.log(s[ok])))
+            out.append(s)
+        return out
+
+    def column_scales(self, sizes) -> np.ndarray | None:
+        """Per column, 1 / (the product of its generators' sizes over its leaves): the columns of E
+        times these are the extended fields of generators of unit length (None: no block has sizes)."""
+        if all(s is None for s in sizes):
+            return None
+        return np.array([1.0 / leaf_size(self.hall[c.block].algebra, c.element, sizes[c.block]) for c in self.columns])
+
+    def fictitious_inputs(self, x, xdot, t=None, degree: int | None = None, scale=None):
         """Minimum-norm v with E(x) v = xdot (Eq. 4) over the fields of degree <= ``degree`` (default
-        all); the others get v = 0. PlanningError where those fields lose rank."""
-        V, bad = self.fictitious_inputs_many(np.asarray(x, float)[None, :], np.asarray(xdot, float)[None, :], degree)
+        all); the others get v = 0. PlanningError where those fields lose rank. ``scale``
+        (:meth:`column_scales`): the norm is taken in the units where every generator has unit
+        length, so the solution does not depend on the units of the inputs."""
+        V, bad = self.fictitious_inputs_many(np.asarray(x, float)[None, :], np.asarray(xdot, float)[None, :], degree,
+                                             scale)
         if bad is not None:
             raise PlanningError(self.rank_message(x, t))
         return V[0]
 
-    def fictitious_inputs_many(self, X, Xdot, degree: int | None = None):
+    def fictitious_inputs_many(self, X, Xdot, degree: int | None = None, scale=None):
         """:meth:`fictitious_inputs` at many points at once (rows of X and Xdot): one batched inverse
         for square systems that are well conditioned, else one batched SVD.
 
@@ -214,6 +248,8 @@ class ExtendedSystem:
         n = self.robot.n
         E = self._matrix.many(X)
         use = self._columns_up_to(degree)
+        if scale is not None:
+            E = E * scale  # fields of unit-length generators; v is scaled back below
         if use is not None:
             E = E[:, :, use]
         V = np.zeros((X.shape[0], len(self.columns)))
@@ -231,9 +267,10 @@ class ExtendedSystem:
                 coef = np.einsum("kij,ki->kj", U[:, :, :n], Xdot) / S[:, :n]
                 vs = np.einsum("kjl,kj->kl", Wt[:, :n, :], coef)
         if use is None:
-            return vs, None
-        V[:, use] = vs
-        return V, None
+            V = vs
+        else:
+            V[:, use] = vs
+        return (V if scale is None else V * scale), None
 
     @staticmethod
     def _square_solve(E, Xdot):

@@ -21,9 +21,9 @@ import numpy as np
 
 from ..lie.algebra import FreeNilpotentLieAlgebra
 
-__all__ = ["Move", "bracket_word", "word_for", "synthesize_moves", "merge_moves", "invert_word"]
+__all__ = ["Move", "bracket_word", "leaf_size", "word_for", "synthesize_moves", "merge_moves", "invert_word"]
 
-#: residual components smaller than this are left alone (they are round-off)
+#: residual components shorter than this (in the state) are left alone (they are round-off)
 RESIDUAL_TOL = 1e-13
 
 
@@ -40,26 +40,44 @@ def invert_word(word):
     return [(g, -a) for g, a in reversed(word)]
 
 
-def bracket_word(algebra: FreeNilpotentLieAlgebra, index: int, a: float):
-    """Word whose log is ``a^d B_index`` plus terms of degree above d (nested commutators)."""
+def bracket_word(algebra: FreeNilpotentLieAlgebra, index: int, a: float, sizes=None):
+    """Word whose log is ``a^d B_index / prod(sizes of its leaves)`` plus terms of degree above d
+    (nested commutators). A leaf along generator g has amplitude ``a / sizes[g]``, so each flow moves
+    the state about ``a`` however the fields are scaled (``sizes``: the fields' lengths; None: 1)."""
     b = algebra.basis[index]
     if b.is_generator:
-        return [(b.generator, a)]
-    p = bracket_word(algebra, b.left, a)
-    q = bracket_word(algebra, b.right, a)
+        return [(b.generator, a if sizes is None else a / sizes[b.generator])]
+    p = bracket_word(algebra, b.left, a, sizes)
+    q = bracket_word(algebra, b.right, a, sizes)
     return p + q + invert_word(p) + invert_word(q)
 
 
-def word_for(algebra: FreeNilpotentLieAlgebra, index: int, c: float):
+def leaf_size(algebra: FreeNilpotentLieAlgebra, index: int, sizes=None) -> float:
+    """The product of ``sizes`` over the leaves of B_index (with repeats): the length, in the state,
+    of a unit coefficient of B_index when each generator's field has length sizes[g]."""
+    if sizes is None:
+        return 1.0
+    b = algebra.basis[index]
+    if b.is_generator:
+        return float(sizes[b.generator])
+    return leaf_size(algebra, b.left, sizes) * leaf_size(algebra, b.right, sizes)
+
+
+def word_for(algebra: FreeNilpotentLieAlgebra, index: int, c: float, sizes=None):
     """Word whose log is ``c B_index`` to leading order, with the root and sign rules.
 
     Odd degree: amplitude ``cbrt``-like signed root of c. Even degree: amplitude ``|c|^(1/d)`` and,
-    for c < 0, the inverse word (for [X,Y]: Y, X, -Y, -X; ERRATA Section 2).
+    for c < 0, the inverse word (for [X,Y]: Y, X, -Y, -X; ERRATA Section 2). With ``sizes`` (the
+    generators' field lengths) the root is taken of ``|c| * leaf_size`` and each leaf divided by its
+    size: every flow then moves the state by the same length, so a field written in other units
+    (``k d/dtheta`` with k = 1000) gets the same moves in the state, its input scaled by 1/k, instead
+    of one flow k times longer than the others (far outside where the commutator's expansion holds).
     """
     d = algebra.basis[index].degree
+    r = (abs(c) * leaf_size(algebra, index, sizes)) ** (1.0 / d)
     if d % 2 == 1:
-        return bracket_word(algebra, index, float(np.sign(c)) * abs(c) ** (1.0 / d))
-    w = bracket_word(algebra, index, abs(c) ** (1.0 / d))
+        return bracket_word(algebra, index, float(np.sign(c)) * r, sizes)
+    w = bracket_word(algebra, index, r, sizes)
     return w if c > 0 else invert_word(w)
 
 
@@ -87,7 +105,7 @@ def _reduced(algebra, coeffs, reduction):
     return out
 
 
-def synthesize_moves(algebra: FreeNilpotentLieAlgebra, h, reduction=None, correct: bool = True):
+def synthesize_moves(algebra: FreeNilpotentLieAlgebra, h, reduction=None, correct: bool = True, sizes=None):
     """Moves realising ``S = e^{h_s B_s} ... e^{h_1 B_1}`` (backward P. Hall coordinates h).
 
     ``reduction`` (optional) maps a degree d to ``(pivots, T)``: the vector fields of the Hall
@@ -97,16 +115,19 @@ def synthesize_moves(algebra: FreeNilpotentLieAlgebra, h, reduction=None, correc
     the relations span the degree-d part of the kernel of the evaluation map, an ideal that acts
     trivially. It also spares the moves that a dependent direction would cost.
     With ``correct=False`` only the leading words are used (the paper's order-2 recipe).
+    ``sizes``: the lengths of the generators' fields where the moves start (see :func:`word_for`);
+    the correction realises what the moves really produce, so any sizes keep the result exact.
     Returns a list of :class:`Move`.
     """
     h = np.asarray(h, dtype=float)
+    size = [leaf_size(algebra, i, sizes) for i in range(algebra.dim)]  # a coefficient's length in the state
     first = _reduced(algebra, h, reduction)  # only the first guess; the target keeps h itself
     word = []
     for i in reversed(range(algebra.dim)):
         # leading words for degrees 1 and 2 (the paper's recipe); higher degrees are left to the
         # graded correction, which realises them once instead of twice (fewer moves)
-        if algebra.basis[i].degree <= 2 and abs(first[i]) > RESIDUAL_TOL:
-            word += word_for(algebra, i, first[i])
+        if algebra.basis[i].degree <= 2 and abs(first[i]) * size[i] > RESIDUAL_TOL:
+            word += word_for(algebra, i, first[i], sizes)
     word = merge_moves(word)
     if correct:
         target = algebra.from_backward(h)
@@ -118,8 +139,8 @@ def synthesize_moves(algebra: FreeNilpotentLieAlgebra, h, reduction=None, correc
             residual = _reduced(algebra, residual, reduction)
             extra = []
             for i in algebra.elements_of_degree(d):
-                if abs(residual[i]) > RESIDUAL_TOL:
-                    extra += word_for(algebra, i, residual[i])
+                if abs(residual[i]) * size[i] > RESIDUAL_TOL:
+                    extra += word_for(algebra, i, residual[i], sizes)
             if extra:
                 extra = merge_moves(extra)
                 undo = algebra.multiply(algebra.moves_to_group(invert_word(extra)), undo)

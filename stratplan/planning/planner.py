@@ -131,9 +131,10 @@ def plan_pass(ext: ExtendedSystem, gamma, degree: int | None = None, rapid: int 
     out = []
     for r in range(rapid):
         piece = gamma if rapid == 1 else PathPiece(gamma, r / rapid, (r + 1) / rapid, gamma.point(r / rapid))
-        for b, h in enumerate(backward_coordinates(ext, piece, degree)):
+        sizes = ext.generator_sizes(piece.point(0.0))
+        for b, h in enumerate(backward_coordinates(ext, piece, degree, sizes=sizes)):
             gens = ext.blocks[b].generators
-            for mv in synthesize_moves(ext.algebras[b], h, ext.reductions[b]):
+            for mv in synthesize_moves(ext.algebras[b], h, ext.reductions[b], sizes=sizes[b]):
                 out.append((*gens[mv.generator], float(mv.amplitude)))
     return out
 

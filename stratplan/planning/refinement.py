@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import PlanningError
-from ..replay import replay_moves
+from ..replay import integration_deadline, replay_moves
 from .aiming import correct_aim
 from .paths import PathPiece, ShiftedPath, StraightPath, arc_length
 
@@ -250,12 +250,13 @@ class Refinement:
         self.x = np.array(x, float)
         converged = True
         try:
-            for seg in range(1, segments + 1):
-                walk = self._fixed_segment if self.opt.fixed else self._adaptive_segment
-                x, ok = walk(x, seg)
-                converged &= ok
-                if progress is not None:
-                    progress(seg, segments)
+            with integration_deadline(self.started + self.opt.time_limit):  # inside a stiff flow too
+                for seg in range(1, segments + 1):
+                    walk = self._fixed_segment if self.opt.fixed else self._adaptive_segment
+                    x, ok = walk(x, seg)
+                    converged &= ok
+                    if progress is not None:
+                        progress(seg, segments)
         except _Stop as stop:
             self.stop = {"reason": stop.reason, "hint": stop.hint}
             return self.x, False
