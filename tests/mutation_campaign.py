@@ -179,6 +179,14 @@ MUTANTS = [
      "key=lambda s: (-len(s.contacts), s.index)", "key=lambda s: (len(s.contacts), s.index)"),
     ("analysis: decoupling brackets within a stratum only", "stratplan/analysis.py",
      "            if sa == sb:\n                continue", "            if sa != sb:\n                continue"),
+    ("units: a leaf's amplitude times its field's length", "stratplan/planning/moves.py",
+     "a if sizes is None else a / sizes[b.generator]", "a if sizes is None else a * sizes[b.generator]"),
+    ("units: the root taken without the leaves' lengths", "stratplan/planning/moves.py",
+     "r = (abs(c) * leaf_size(algebra, index, sizes)) ** (1.0 / d)", "r = abs(c) ** (1.0 / d)"),
+    ("units: fictitious inputs left in unit-length units", "stratplan/planning/extended.py",
+     "return (V if scale is None else V * scale), None", "return V, None"),
+    ("deadline: never checked inside a flow", "stratplan/replay.py",
+     "if not calls[0] % 64 and time.perf_counter() > _DEADLINE[0]:", "if False:"),
 ]
 
 

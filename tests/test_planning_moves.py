@@ -174,42 +174,37 @@ SHAPES = [((1, 1, 2, 3), 2), ((1, 1, 2, 3, 3), 2), ((1, 1, 2, 3, 4), 2), ((1, 1,
 def test_random_nilpotent_systems_one_pass_exact(tmp_path_factory, shape, coeffs, stratified, goal):
     weights, m = shape
     text, state = random_system_text(weights, m, coeffs, stratified)
-    folder = tmp_path_factory.mktemp("nil")
-    (folder / "robot.yaml").write_text(text)
-    robot = build_robot(parse_spec(text, str(folder / "robot.yaml")))
     target = dict(zip(state[: len(weights)], goal))
     if stratified:
         target["s"] = goal[-1]
+    assert one_pass_error(tmp_path_factory, text, target) < 1e-12, text
+
+
+def one_pass_error(tmp_path_factory, text, target) -> float:
+    """The independently replayed error of one pass on one segment to ``target`` (a draw that is not
+    controllable along the path is skipped)."""
+    folder = tmp_path_factory.mktemp("nil")
+    (folder / "robot.yaml").write_text(text)
+    robot = build_robot(parse_spec(text, str(folder / "robot.yaml")))
     try:
         result = plan(robot, goal=target, iterations=1, fixed_segments=True, tol=1e-14)
     except PlanningError:
         assume(False)  # this draw is not controllable along the path
     write_outputs(result, folder / "out", plots=False)
-    _, err, _ = replayed_error(folder / "out", folder / "robot.yaml", goal=target)
-    assert err < 1e-12, text
+    return replayed_error(folder / "out", folder / "robot.yaml", goal=target)[1]
 
 
 @settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(st.sampled_from(SHAPES), st.lists(st.integers(-2, 2), min_size=60, max_size=60),
-       st.lists(st.integers(-2, 2), min_size=3, max_size=3), st.lists(st.floats(-0.8, 0.8), min_size=8, max_size=8))
+       st.lists(st.integers(-4, 4), min_size=3, max_size=3), st.lists(st.floats(-0.8, 0.8), min_size=8, max_size=8))
 def test_random_nilpotent_systems_in_other_input_units_stay_exact(tmp_path_factory, shape, coeffs, powers, goal):
     """(stop 25) The moves' amplitudes are balanced by the fields' lengths (a field k times longer
     gets 1/k of the input, so every flow moves the state alike). The graded correction realises what
-    the moves really produce, so the plan must stay exact at round-off for any scales. (Up to 100
-    each way: a bracket of three fields of 1e-4 is 1e-12 long, which the symbolic zero test, absolute
-    at 1e-10, calls zero; see docs/method.md.)"""
+    the moves really produce, so the plan must stay exact at round-off for any scales. With fields
+    1e-4 long a bracket of three is 1e-12, which the symbolic zero test (then absolute at 1e-10)
+    called zero, and the relations between fields dropped coefficients below 1e-12: both inexact."""
     weights, m = shape
     scales = [10.0 ** p for p in powers]
     text, state = random_system_text(weights, m, coeffs, False, scales)
-    folder = tmp_path_factory.mktemp("nil")
-    (folder / "robot.yaml").write_text(text)
-    robot = build_robot(parse_spec(text, str(folder / "robot.yaml")))
-    target = dict(zip(state, goal))
-    try:
-        result = plan(robot, goal=target, iterations=1, fixed_segments=True, tol=1e-14)
-    except PlanningError:
-        assume(False)  # this draw is not controllable along the path
-    write_outputs(result, folder / "out", plots=False)
-    _, err, _ = replayed_error(folder / "out", folder / "robot.yaml", goal=target)
     spread = max(scales) / min(scales)  # the inputs' rounding grows with it
-    assert err < 1e-12 * spread, text
+    assert one_pass_error(tmp_path_factory, text, dict(zip(state, goal))) < 1e-12 * spread, text

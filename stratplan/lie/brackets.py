@@ -77,6 +77,13 @@ def _sample_points(n, count=4, seed=7):
     return rng.uniform(-1.3, 1.3, size=(count, n))
 
 
+#: at 30 digits a value above this is not zero; one below ``ZERO_AT_30`` is zero (the rounding of a
+#: zero that does not simplify is about 1e-30 of its terms); one between is evaluated again at 60
+#: digits and is zero only below ``ZERO_AT_60``. So a bracket of three fields 1e-4 long (1e-12) is
+#: not zero, as it was with one cut at 1e-10, and the common cases cost no second evaluation.
+NONZERO_AT_30, ZERO_AT_30, ZERO_AT_60 = 1e-10, 1e-25, 1e-35
+
+
 def is_zero_field(v, x) -> bool:
     """Whether the field vanishes identically: symbolic zero, else zero at random points
     (an analytic function that vanishes at random points is zero with probability one)."""
@@ -88,12 +95,15 @@ def is_zero_field(v, x) -> bool:
         point = {xi: sympy.Float(pi, 30) for xi, pi in zip(x, p)}
         for e in comps:
             try:
-                value = complex(e.xreplace(point).evalf(30))
+                value, cut = abs(complex(e.xreplace(point).evalf(30))), NONZERO_AT_30
+                if ZERO_AT_30 < value <= NONZERO_AT_30:  # small, or the rounding of large terms
+                    value = abs(complex(e.xreplace({xi: sympy.Float(pi, 60) for xi, pi in zip(x, p)}).evalf(60)))
+                    cut = ZERO_AT_60
             except (TypeError, ValueError):
                 return all(sympy.simplify(c) == 0 for c in comps)
-            if not np.isfinite(value) or abs(value) > 1e-10:
-                if not np.isfinite(value):
-                    return all(sympy.simplify(c) == 0 for c in comps)
+            if not np.isfinite(value):
+                return all(sympy.simplify(c) == 0 for c in comps)
+            if value > cut:
                 return False
     return True
 

@@ -23,6 +23,8 @@ __all__ = ["Block", "stratum_block", "merged_block", "ExtendedColumn", "Extended
            "RANK_RTOL"]
 
 RANK_RTOL = 1e-8
+#: a generator's length where a pass starts counts as at least this fraction of its typical length
+VANISHING = 0.1
 
 
 @dataclass(frozen=True)
@@ -112,7 +114,7 @@ def field_relations(hf: HallFields, n: int, seed: int = 11) -> dict:
         T = np.zeros((len(pivots), len(idx)))
         for j, i in enumerate(live):
             r = np.linalg.lstsq(P, F[:, j], rcond=None)[0]
-            r[np.abs(r) < 1e-12] = 0.0
+            r[np.abs(r) * scale[pivots] < 1e-12 * scale[j]] = 0.0  # rounding, judged in the fields' sizes
             T[:, idx.index(i)] = r
         out[d] = ([live[p] for p in pivots], T)
     return out
@@ -142,7 +144,8 @@ def _first_equal(fields, robot):
         same = j
         if reps and np.all(np.isfinite(mine)):
             with np.errstate(all="ignore"):  # np.allclose(prints[.., i], mine) for every representative i at once
-                close = np.abs(prints[:, :, reps] - mine[:, :, None]) <= 1e-10 + 1e-10 * np.abs(mine)[:, :, None]
+                # relative to the field's size, so two different fields 1e-12 long are not "equal"
+                close = np.abs(prints[:, :, reps] - mine[:, :, None]) <= 1e-10 * (np.abs(mine).max() + np.abs(mine))[:, :, None]
             hits = np.flatnonzero(close.all(axis=(0, 1)))
             if len(hits):
                 same = reps[hits[0]]
@@ -208,18 +211,40 @@ class ExtendedSystem:
     def generator_sizes(self, x) -> list:
         """Per block, the lengths of its generators' fields at x, for the moves' amplitudes
         (:func:`.moves.word_for`); None for a block whose fields all have one length (nothing to
-        balance). A field that is zero or undefined at x gets the geometric mean of the others."""
+        balance). A length is at least :data:`VANISHING` times the field's typical length (over the
+        random sample points): a field that vanishes near x (``tan(theta)`` at theta = 0) is not taken
+        for one in tiny units, whose moves would be huge; a field in other units is k times longer
+        everywhere, so the floor leaves it alone. One zero or undefined both ways gets the others'
+        geometric mean."""
         E = self.matrix(np.asarray(x, dtype=float))
         out = []
-        for cols in self._generator_columns:
+        for cols, typical in zip(self._generator_columns, self._typical_sizes()):
             s = np.array([np.sqrt(E[:, c] @ E[:, c]) if c >= 0 else 0.0 for c in cols])
-            ok = np.isfinite(s) & (s > 0)
+            s = np.where(np.isfinite(s), np.maximum(s, VANISHING * typical), typical)
+            ok = s > 0
             if not ok.any() or np.all(s == s[0]):
                 out.append(None)
                 continue
             s[~ok] = np.exp(np.mean(np.log(s[ok])))
             out.append(s)
         return out
+
+    def _typical_sizes(self) -> list:
+        """Per block, the root mean square length of each generator's field over the sample points
+        of the zero tests where it is finite (0 where it is nowhere)."""
+        if "_typical" not in self.__dict__:
+            n = self.robot.n
+            E = self._matrix.many(np.asarray(_sample_points(n), dtype=float)) if n else None
+            with np.errstate(all="ignore"):
+                L = np.sqrt(np.einsum("kij,kij->kj", E, E))  # (points, columns)
+            L = np.where(np.isfinite(L), L, np.nan)
+            typical = []
+            for cols in self._generator_columns:
+                t = np.array([np.sqrt(np.nanmean(L[:, c] ** 2)) if c >= 0 and np.isfinite(L[:, c]).any() else 0.0
+                              for c in cols])
+                typical.append(t)
+            self._typical = typical
+        return self._typical
 
     def column_scales(self, sizes) -> np.ndarray | None:
         """Per column, 1 / (the product of its generators' sizes over its leaves): the columns of E
