@@ -525,3 +525,26 @@ strata:
     assert time.perf_counter() - t < 4.0
     assert not result.converged and "time limit of 0.5 s ran out" in result.stop["reason"]
     assert assert_replays(result, tmp_path / "stiff.yaml", goal={"y": 1.0}) == pytest.approx(result.error)
+
+
+def test_a_field_that_overflows_nearby_ends_without_a_numpy_warning(tmp_path):
+    """(stop 25) turn = exp(400 x) is 1e225 a little way off: a pass thrown far away printed numpy's
+    "RuntimeWarning: overflow encountered in dot" on the user's terminal (the error's norm). And a
+    generator's length floored by its typical length (1e225 over the sample points) made every flow
+    of a pass that long; the floor is now never above the block's longest length where the pass starts.
+    The plan ends honestly, as before the floor (not converged, replayed), with no warning."""
+    import warnings
+
+    text = """name: big
+state: [x, y, theta]
+inputs: [drive, turn]
+strata:
+  - {name: s, contacts: [], fields: {drive: {x: cos(theta), y: sin(theta)}, turn: {theta: exp(400*x)}}}
+"""
+    (tmp_path / "big.yaml").write_text(text)
+    robot = build_robot(parse_spec(text, str(tmp_path / "big.yaml")))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        result = plan(robot, goal={"y": 0.5})
+    assert not result.converged and "no contraction" in result.stop["reason"]
+    assert assert_replays(result, tmp_path / "big.yaml", goal={"y": 0.5}) == pytest.approx(result.error)

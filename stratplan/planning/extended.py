@@ -212,16 +212,20 @@ class ExtendedSystem:
         """Per block, the lengths of its generators' fields at x, for the moves' amplitudes
         (:func:`.moves.word_for`); None for a block whose fields all have one length (nothing to
         balance). A length is at least :data:`VANISHING` times the field's typical length (over the
-        random sample points): a field that vanishes near x (``tan(theta)`` at theta = 0) is not taken
-        for one in tiny units, whose moves would be huge; a field in other units is k times longer
-        everywhere, so the floor leaves it alone. One zero or undefined both ways gets the others'
-        geometric mean."""
+        random sample points) or the block's longest length at x, whichever is less: a field that
+        vanishes near x (``tan(theta)`` at theta = 0) is not taken for one in tiny units, whose moves
+        would be huge; a field in other units is k times longer everywhere, so the floor leaves it
+        alone. One zero or undefined both ways gets the others' geometric mean."""
         E = self.matrix(np.asarray(x, dtype=float))
         out = []
         for cols, typical in zip(self._generator_columns, self._typical_sizes()):
             s = np.array([np.sqrt(E[:, c] @ E[:, c]) if c >= 0 else 0.0 for c in cols])
-            s = np.where(np.isfinite(s), np.maximum(s, VANISHING * typical), typical)
-            ok = s > 0
+            s[~np.isfinite(s)] = 0.0
+            # never above the longest here: exp(400 x) is 1e225 somewhere, and a length taken from
+            # there made every flow of the pass that long
+            floor = VANISHING * np.minimum(typical, s.max())
+            s = np.maximum(s, floor)
+            ok = np.isfinite(s) & (s > 0)
             if not ok.any() or np.all(s == s[0]):
                 out.append(None)
                 continue
@@ -235,14 +239,13 @@ class ExtendedSystem:
         if "_typical" not in self.__dict__:
             n = self.robot.n
             E = self._matrix.many(np.asarray(_sample_points(n), dtype=float)) if n else None
-            with np.errstate(all="ignore"):
-                L = np.sqrt(np.einsum("kij,kij->kj", E, E))  # (points, columns)
-            L = np.where(np.isfinite(L), L, np.nan)
             typical = []
-            for cols in self._generator_columns:
-                t = np.array([np.sqrt(np.nanmean(L[:, c] ** 2)) if c >= 0 and np.isfinite(L[:, c]).any() else 0.0
-                              for c in cols])
-                typical.append(t)
+            with np.errstate(all="ignore"):  # a field may overflow at a sample point: inf, then left out
+                L = np.sqrt(np.einsum("kij,kij->kj", E, E))  # (points, columns)
+                L = np.where(np.isfinite(L), L, np.nan)
+                for cols in self._generator_columns:
+                    typical.append(np.array([np.sqrt(np.nanmean(L[:, c] ** 2))
+                                             if c >= 0 and np.isfinite(L[:, c]).any() else 0.0 for c in cols]))
             self._typical = typical
         return self._typical
 
@@ -273,22 +276,23 @@ class ExtendedSystem:
         n = self.robot.n
         E = self._matrix.many(X)
         use = self._columns_up_to(degree)
-        if scale is not None:
-            E = E * scale  # fields of unit-length generators; v is scaled back below
         if use is not None:
             E = E[:, :, use]
+        # the solve in the units of unit-length generators (v is scaled back below); the tests of
+        # size and rank on the fields themselves, as rank_message reports them
+        Es = E if scale is None else E * (scale if use is None else scale[use])
         V = np.zeros((X.shape[0], len(self.columns)))
         with np.errstate(all="ignore"):
             if not np.abs(E).max(initial=0.0) < LARGEST_VALUE:
                 return V, int(np.argmin(computable(E, axis=(1, 2))))
             if E.shape[2] < n:
                 return V, 0
-            vs = self._square_solve(E, Xdot) if E.shape[2] == n else None
+            vs = self._square_solve(Es, Xdot) if E.shape[2] == n else None
             if vs is None:  # the minimum-norm solution by SVD; the rank test on unit columns
                 low = _rank_lost(np.linalg.svd(normalized_columns(E), compute_uv=False), n)
                 if low.any():
                     return V, int(np.argmax(low))
-                U, S, Wt = np.linalg.svd(E, full_matrices=False)
+                U, S, Wt = np.linalg.svd(Es, full_matrices=False)
                 coef = np.einsum("kij,ki->kj", U[:, :, :n], Xdot) / S[:, :n]
                 vs = np.einsum("kjl,kj->kl", Wt[:, :n, :], coef)
         if use is None:

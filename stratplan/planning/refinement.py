@@ -161,7 +161,8 @@ class Refinement:
             self.seconds["replay"] += time.perf_counter() - tr
             return Attempt(step, x, np.inf, f"replay: {exc.message}", moves)
         self.seconds["replay"] += time.perf_counter() - tr
-        error = float(np.linalg.norm(rep.final - target))
+        with np.errstate(over="ignore"):  # a pass thrown 1e200 away: error inf, not numpy's warning on screen
+            error = float(np.linalg.norm(rep.final - target))
         failure = None
         bad = self.robot.limit_violation(rep.states, self.opt.limits) if self.samples else None
         if bad is not None:
