@@ -8,6 +8,7 @@ rest with scipy's DOP853 at tight tolerances. This is the ground truth every pla
 """
 from __future__ import annotations
 
+import contextvars
 import math
 import time
 from contextlib import contextmanager
@@ -43,20 +44,20 @@ class _OutOfTime(_Budget):
     """The deadline of :func:`integration_deadline` passed during an integration."""
 
 
-#: perf_counter() time after which counted integrations stop (:func:`integration_deadline`)
-_DEADLINE = [math.inf]
+#: perf_counter() time after which counted integrations stop (:func:`integration_deadline`); a
+#: context variable, so plans in other threads keep their own deadlines
+_DEADLINE = contextvars.ContextVar("stratplan_integration_deadline", default=math.inf)
 
 
 @contextmanager
 def integration_deadline(at: float):
     """Within this block every counted integration stops at ``at`` (time.perf_counter()): a plan's
     time limit is kept inside one stiff flow too, which could take minutes (200,000 evaluations)."""
-    before = _DEADLINE[0]
-    _DEADLINE[0] = min(before, at)
+    token = _DEADLINE.set(min(_DEADLINE.get(), at))
     try:
         yield
     finally:
-        _DEADLINE[0] = before
+        _DEADLINE.reset(token)
 
 
 def _counted(f, limit=None):
@@ -69,7 +70,7 @@ def _counted(f, limit=None):
         calls[0] += 1
         if calls[0] > limit:
             raise _Budget
-        if not calls[0] % 64 and time.perf_counter() > _DEADLINE[0]:
+        if not calls[0] % 64 and time.perf_counter() > _DEADLINE.get():
             raise _OutOfTime
         return f(t, y)
 

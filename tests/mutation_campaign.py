@@ -187,7 +187,7 @@ MUTANTS = [
     ("units: fictitious inputs left in unit-length units", "stratplan/planning/extended.py",
      "return (V if scale is None else V * scale), None", "return V, None"),
     ("deadline: never checked inside a flow", "stratplan/replay.py",
-     "if not calls[0] % 64 and time.perf_counter() > _DEADLINE[0]:", "if False:"),
+     "if not calls[0] % 64 and time.perf_counter() > _DEADLINE.get():", "if False:"),
 ]
 
 

@@ -2,6 +2,7 @@
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from stratplan.model import build_robot
 from stratplan.replay import replay_moves
@@ -61,3 +62,34 @@ def test_a_move_that_begins_with_a_contact_off_the_ground_is_refused():
     done = replay_moves(robot, start, [lift, lower, drive], check_contacts=True).final
     np.testing.assert_allclose(done[robot.state.index("h1")], 0.0, atol=1e-15)
     assert done[robot.state.index("x")] == pytest.approx(np.sin(0.5 * 0.2) / 0.5, abs=1e-14)  # theta' = l, x' = cos(theta)
+
+
+def test_a_plans_deadline_does_not_reach_plans_in_other_threads():
+    """(stop 25, review) The deadline inside flows was one module-level value, so a plan with a short
+    time limit in one thread stopped the integrations of plans in others (16 plans on 4 threads is a
+    case we support). It is a context variable now: each thread keeps its own."""
+    import threading
+    import time
+
+    from stratplan.replay import _counted, _OutOfTime, integration_deadline
+
+    seen = []
+
+    def other():
+        f = _counted(lambda t, y: y)
+        try:
+            for _ in range(200):
+                f(0.0, 1.0)
+            seen.append("ran")
+        except _OutOfTime:
+            seen.append("stopped")
+
+    with integration_deadline(time.perf_counter() - 1.0):
+        worker = threading.Thread(target=other)
+        worker.start()
+        worker.join()
+        mine = _counted(lambda t, y: y)
+        with pytest.raises(_OutOfTime):
+            for _ in range(200):
+                mine(0.0, 1.0)
+    assert seen == ["ran"]

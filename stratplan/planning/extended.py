@@ -225,7 +225,7 @@ class ExtendedSystem:
             # there made every flow of the pass that long
             floor = VANISHING * np.minimum(typical, s.max())
             s = np.maximum(s, floor)
-            ok = np.isfinite(s) & (s > 0)
+            ok = s > 0
             if not ok.any() or np.all(s == s[0]):
                 out.append(None)
                 continue
@@ -238,7 +238,7 @@ class ExtendedSystem:
         of the zero tests where it is finite (0 where it is nowhere)."""
         if "_typical" not in self.__dict__:
             n = self.robot.n
-            E = self._matrix.many(np.asarray(_sample_points(n), dtype=float)) if n else None
+            E = self._matrix.many(np.asarray(_sample_points(n), dtype=float))
             typical = []
             with np.errstate(all="ignore"):  # a field may overflow at a sample point: inf, then left out
                 L = np.sqrt(np.einsum("kij,kij->kj", E, E))  # (points, columns)
