@@ -209,6 +209,17 @@ def _units(batch, degree: int, fields: float) -> list:
     return list(batch[keep] / norms[keep, None])
 
 
+def _compiled_degree(robot: Robot, stratum, d: int, hf, new):
+    """The stratum's nonzero brackets of degree d as one compiled function, built once per robot: a
+    diagnosis checks several states (:func:`check_controllability` at each), and compiling every
+    bracket again at each cost a broken octopod a minute."""
+    memo = robot.__dict__.setdefault("_closure_functions", {})
+    key = (stratum.name, tuple(stratum.inputs), d, tuple(new))
+    if key not in memo:
+        memo[key] = compile_vector(sympy.Matrix.hstack(*[hf.fields[i] for i in new]), robot.x, cse=False)
+    return memo[key]
+
+
 def closure_at(robot: Robot, stratum, x0, depth: int) -> StratumClosure:
     """Rank at x0 of the involutive closure of the stratum's distribution, from its P. Hall basis
     degree by degree up to ``depth``. Stops early, with the closure complete, when the rank is full,
@@ -228,7 +239,7 @@ def closure_at(robot: Robot, stratum, x0, depth: int) -> StratumClosure:
             complete = True
             d -= 1
             break
-        f = compile_vector(sympy.Matrix.hstack(*[hf.fields[i] for i in new]), robot.x, cse=False)
+        f = _compiled_degree(robot, stratum, d, hf, new)
         with np.errstate(all="ignore"):
             here = np.asarray(f(x0), float).T
         bad = [i for i, v in zip(new, here) if not computable(v)]

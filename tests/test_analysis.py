@@ -131,3 +131,18 @@ def test_a_point_where_the_brackets_vanish_longer_than_around_it_is_looked_at_de
     assert exc.value.code == 1
     assert capsys.readouterr().out.splitlines()[-1] == ("NOT controllable: missing directions: z (a closure was cut at depth 3: "
                                             "deeper brackets may add them; try --depth 6)")
+
+
+def test_a_second_check_compiles_no_bracket_again(robots_dir, monkeypatch):
+    """(stop 26) A failed plan's diagnosis checks controllability at up to four states; each check
+    compiled every bracket of every stratum again (489 lambdify calls, most of a minute, for a
+    broken octopod). The compiled brackets are kept per robot."""
+    import stratplan.analysis as analysis
+
+    robot = load_robot(robots_dir / "hexapod.yaml")
+    first = check_controllability(robot)
+    calls = []
+    real = analysis.compile_vector
+    monkeypatch.setattr(analysis, "compile_vector", lambda *a, **k: calls.append(1) or real(*a, **k))
+    again = check_controllability(robot, at={"x": 0.3, "theta": 0.2})
+    assert calls == [] and again.rank == first.rank == robot.n

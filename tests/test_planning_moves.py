@@ -208,3 +208,26 @@ def test_random_nilpotent_systems_in_other_input_units_stay_exact(tmp_path_facto
     text, state = random_system_text(weights, m, coeffs, False, scales)
     spread = max(scales) / min(scales)  # the inputs' rounding grows with it
     assert one_pass_error(tmp_path_factory, text, dict(zip(state, goal))) < 1e-12 * spread, text
+
+
+@pytest.mark.parametrize("k", [1e-4, 1e4])
+def test_a_robot_whose_inputs_all_share_other_units_gets_the_same_plan(tmp_path, k):
+    """(stop 26) Every field k times longer is the same robot with its inputs in other units: the
+    same moves, each amplitude / k, and an exact plan. When the fields all had one length the
+    planner skipped the balancing, so the minimum-norm solve ran on columns 1e4, 1e8 and 1e12 long:
+    its rounding (1e-9 in the state) passed the resolution test, which was absolute in the inputs'
+    units, and the one-pass error was 1.2e-7 where round-off was due (0.65 in another draw, where
+    the thresholds of the moves were also in the inputs' units)."""
+    coeffs = [1, -1, -2, -1, 0, 0, -1, 1, 1, 0, 1, -1, 1, 1, 1, 2, -2, 2, 1, 0] + [0] * 40
+    goal = dict(zip(["x1", "x2", "x3", "x4", "x5"], [-0.423, -0.735, 0.025, -0.496, 0.006]))
+    plans = {}
+    for scale in (1.0, k):
+        text, _ = random_system_text((1, 1, 2, 3, 3), 2, coeffs, False, [scale, scale])
+        (tmp_path / f"{scale}.yaml").write_text(text)
+        robot = build_robot(parse_spec(text, str(tmp_path / f"{scale}.yaml")))
+        plans[scale] = plan(robot, goal=goal, iterations=1, fixed_segments=True, tol=1e-14)
+        write_outputs(plans[scale], tmp_path / f"out{scale}", plots=False)
+        assert replayed_error(tmp_path / f"out{scale}", tmp_path / f"{scale}.yaml", goal=goal)[1] < 1e-12
+    ref = np.array([m.amplitude for m in plans[1.0].moves])
+    got = np.array([m.amplitude for m in plans[k].moves]) * k
+    assert got.shape == ref.shape and np.allclose(got, ref, rtol=1e-9, atol=1e-12)

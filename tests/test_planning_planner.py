@@ -441,3 +441,16 @@ strata:
     for k, moves in plans.items():
         assert [i for i, _ in moves] == [i for i, _ in plans[1.0]], k
         np.testing.assert_allclose([a for _, a in moves], [a for _, a in plans[1.0]], rtol=1e-6, err_msg=str(k))
+
+
+def test_the_time_limit_cuts_the_search_for_an_order_and_its_diagnosis(robots_dir):
+    """(stop 26) A robot that loses rank at its order made the planner build every higher order up
+    to 6 and run check-controllability at four states before any pass, whatever --time-limit said:
+    a broken octopod took 71 s with --time-limit 20. Past the limit the search stops, and the
+    message says so and which check to run."""
+    robot = load_robot(robots_dir / "car_trailer.yaml")
+    with pytest.raises(PlanningError, match="smallest order that spans along the path is 4"):
+        plan(robot, goal={"y": 0.5}, order=2)
+    with pytest.raises(PlanningError, match=r"no order up to 2 spans.*time limit ran out.*check-controllability "
+                                            r"--at x=0,y=0,theta=0,phi=0,theta1=0"):
+        plan(robot, goal={"y": 0.5}, order=2, time_limit=1e-9)

@@ -38,16 +38,17 @@ def backward_coordinates(ext: ExtendedSystem, gamma, degree: int | None = None, 
     ``method="ode"``, h' = A(h) v is integrated with DOP853. ``sizes``: the generators' lengths
     per block (:meth:`.ExtendedSystem.generator_sizes`), for inputs that do not depend on their units."""
     scale = None if sizes is None else ext.column_scales(sizes)
+    lengths = ext.basis_lengths(sizes)  # resolution and tolerances are judged in the state's units
     if method == "spectral":
-        h = _spectral_coordinates(ext, gamma, degree, scale)
+        h = _spectral_coordinates(ext, gamma, degree, scale, lengths)
         if h is not None:
             return h
     elif method != "ode":
         raise ValueError(f"method must be 'spectral' or 'ode', not {method!r}")
-    return _ode_coordinates(ext, gamma, degree, scale)
+    return _ode_coordinates(ext, gamma, degree, scale, lengths)
 
 
-def _spectral_coordinates(ext: ExtendedSystem, gamma, degree, scale):
+def _spectral_coordinates(ext: ExtendedSystem, gamma, degree, scale, lengths):
     algebras = ext.algebras
     for N in NODE_COUNTS:
         t = cheb_nodes(N)
@@ -55,15 +56,16 @@ def _spectral_coordinates(ext: ExtendedSystem, gamma, degree, scale):
         V, bad = ext.fictitious_inputs_many(X, Xdot, degree, scale)
         if bad is not None:
             raise PlanningError(ext.rank_message(X[bad], float(t[bad])))
-        if not resolved(V):
-            continue
         out = []
-        for alg, Vb in zip(algebras, ext.split_many(V)):
+        blocks = ext.split_many(V)
+        if not all(resolved(Vb * Lb) for Vb, Lb in zip(blocks, lengths)):
+            continue
+        for alg, Vb, Lb in zip(algebras, blocks, lengths):
             H = np.zeros_like(Vb)
             for _ in range(alg.k):
                 R = alg.backward_rates_many(H, Vb)
                 H = cumulative_integral(R)
-            if not resolved(R):
+            if not resolved(R * Lb):
                 break
             out.append(H[-1].copy())
         else:
@@ -71,7 +73,7 @@ def _spectral_coordinates(ext: ExtendedSystem, gamma, degree, scale):
     return None
 
 
-def _ode_coordinates(ext: ExtendedSystem, gamma, degree, scale):
+def _ode_coordinates(ext: ExtendedSystem, gamma, degree, scale, lengths):
     dims = ext.block_dims
     offsets = np.cumsum([0] + dims)
     algebras = ext.algebras
@@ -83,7 +85,7 @@ def _ode_coordinates(ext: ExtendedSystem, gamma, degree, scale):
 
     try:
         sol = _solve_ivp()(_counted(rates), (0.0, 1.0), np.zeros(offsets[-1]), method="DOP853",
-                        rtol=COORD_RTOL, atol=COORD_ATOL)
+                        rtol=COORD_RTOL, atol=COORD_ATOL / np.concatenate(lengths))
     except _OutOfTime:
         raise PlanningError("the time limit ran out while integrating the P. Hall coordinates: the fictitious "
                             "inputs are stiff along this path. Try more --segments or another path") from None

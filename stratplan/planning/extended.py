@@ -210,8 +210,8 @@ class ExtendedSystem:
 
     def generator_sizes(self, x) -> list:
         """Per block, the lengths of its generators' fields at x, for the moves' amplitudes
-        (:func:`.moves.word_for`); None for a block whose fields all have one length (nothing to
-        balance). A length is at least :data:`VANISHING` times the field's typical length (over the
+        (:func:`.moves.word_for`) and the thresholds of what is worth realising; None for a block
+        whose fields are all zero or undefined. A length is at least :data:`VANISHING` times the field's typical length (over the
         random sample points) or the block's longest length at x, whichever is less: a field that
         vanishes near x (``tan(theta)`` at theta = 0) is not taken for one in tiny units, whose moves
         would be huge; a field in other units is k times longer everywhere, so the floor leaves it
@@ -226,7 +226,7 @@ class ExtendedSystem:
             floor = VANISHING * np.minimum(typical, s.max())
             s = np.maximum(s, floor)
             ok = s > 0
-            if not ok.any() or np.all(s == s[0]):
+            if not ok.any():
                 out.append(None)
                 continue
             s[~ok] = np.exp(np.mean(np.log(s[ok])))
@@ -249,12 +249,24 @@ class ExtendedSystem:
             self._typical = typical
         return self._typical
 
+    def basis_lengths(self, sizes) -> list:
+        """Per block, per Hall element, the length in the state of a unit fictitious input or P. Hall
+        coordinate: the product of its generators' sizes over its leaves (1 where ``sizes`` is None).
+        Tests of accuracy judge inputs and coordinates in these units, not in the inputs' own."""
+        sizes = [None] * len(self.hall) if sizes is None else sizes
+        return [np.array([leaf_size(hf.algebra, i, s) for i in range(len(hf.basis))]) for hf, s in zip(self.hall, sizes)]
+
+    def column_lengths(self, sizes) -> np.ndarray:
+        """:meth:`basis_lengths` of the columns of E."""
+        lengths = self.basis_lengths(sizes)
+        return np.array([lengths[c.block][c.element] for c in self.columns])
+
     def column_scales(self, sizes) -> np.ndarray | None:
         """Per column, 1 / (the product of its generators' sizes over its leaves): the columns of E
         times these are the extended fields of generators of unit length (None: no block has sizes)."""
         if all(s is None for s in sizes):
             return None
-        return np.array([1.0 / leaf_size(self.hall[c.block].algebra, c.element, sizes[c.block]) for c in self.columns])
+        return 1.0 / self.column_lengths(sizes)
 
     def fictitious_inputs(self, x, xdot, t=None, degree: int | None = None, scale=None):
         """Minimum-norm v with E(x) v = xdot (Eq. 4) over the fields of degree <= ``degree`` (default

@@ -63,6 +63,14 @@ def leaf_size(algebra: FreeNilpotentLieAlgebra, index: int, sizes=None) -> float
     return leaf_size(algebra, b.left, sizes) * leaf_size(algebra, b.right, sizes)
 
 
+def unbalanced(sizes):
+    """``sizes`` where the generators' lengths differ, else None: equal lengths need no balancing,
+    and the amplitudes stay the ones computed without them (the same bits)."""
+    if sizes is None or np.all(np.asarray(sizes) == sizes[0]):
+        return None
+    return sizes
+
+
 def word_for(algebra: FreeNilpotentLieAlgebra, index: int, c: float, sizes=None):
     """Word whose log is ``c B_index`` to leading order, with the root and sign rules.
 
@@ -121,6 +129,7 @@ def synthesize_moves(algebra: FreeNilpotentLieAlgebra, h, reduction=None, correc
     """
     h = np.asarray(h, dtype=float)
     size = [leaf_size(algebra, i, sizes) for i in range(algebra.dim)]  # a coefficient's length in the state
+    sizes = unbalanced(sizes)  # the thresholds above are in the state even where the amplitudes need no balance
     first = _reduced(algebra, h, reduction)  # only the first guess; the target keeps h itself
     word = []
     for i in reversed(range(algebra.dim)):

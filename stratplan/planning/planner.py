@@ -222,7 +222,8 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
                   "replay may end elsewhere); a smooth field, tanh(x/eps) say, is safer")
     top = problem.order if isinstance(problem.order, int) else max(s.order for s in strata)
     scheme, rapid = resolve_switching(robot, strata, switching, top, notes)
-    ext = choose_extended_system(robot, strata, bottom_problem, "exact" if scheme == "exact" else "blocks", notes)
+    ext = choose_extended_system(robot, strata, bottom_problem, "exact" if scheme == "exact" else "blocks", notes,
+                                 deadline=t + problem.time_limit)
     input_degree = ext.spanning_degree(path)
     tube_check = _tube(robot, problem, path)
     seconds["analysis"] += time.perf_counter() - t

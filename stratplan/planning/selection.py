@@ -3,6 +3,8 @@ the nilpotent approximation (``auto``: the smallest that spans), and the switchi
 for decoupled strata, as the paper; exact or rapid switching for coupled ones)."""
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from ..analysis import computable
@@ -44,12 +46,14 @@ def extended_system(robot: Robot, strata, orders: dict, switching: str = "blocks
 
 
 def choose_extended_system(robot: Robot, strata, problem: PlanningProblem, switching: str = "blocks",
-                           notes: set | None = None):
+                           notes: set | None = None, deadline: float | None = None):
     """The extended system at the problem's order (``"auto"``: the smallest uniform order up to
     :data:`MAX_AUTO_ORDER` that spans along the path). PlanningError when the order cannot span,
     naming the missing directions and the smallest order that would. When no order was chosen at all
     (none in the robot file, its task or the call) and the default 2 does not span, the smallest
-    order that does is taken, and ``notes`` says so."""
+    order that does is taken, and ``notes`` says so. ``deadline`` (a ``time.perf_counter`` value):
+    past it no higher order is tried and the failure's diagnosis is cut short (a broken octopod
+    took a minute of symbolic work to say it loses rank)."""
     if problem.order == "auto":
         candidates = range(1, MAX_AUTO_ORDER + 1)
     else:
@@ -59,8 +63,11 @@ def choose_extended_system(robot: Robot, strata, problem: PlanningProblem, switc
         if failure is None:
             return ext
         candidates = range(max(orders.values()) + 1, MAX_AUTO_ORDER + 1)
-    searched = MAX_AUTO_ORDER
+    searched, late = MAX_AUTO_ORDER, False
     for k in candidates:
+        if _past(deadline) and not (problem.order == "auto" and k == 1):
+            searched, late = k - 1, True
+            break
         try:
             higher = extended_system(robot, strata, {s.name: k for s in strata}, switching)
         except PlanningError:  # the algebra of this order is too large: search no further
@@ -83,15 +90,20 @@ def choose_extended_system(robot: Robot, strata, problem: PlanningProblem, switc
         if problem.order == "auto":
             ext, failure = higher, higher.rank_failure(problem.path)
     t, x = failure
+    at = dict(zip(robot.state, map(float, x)))
+    if late or _past(deadline):
+        where = ",".join(f"{k}={v:.6g}" for k, v in at.items())
+        raise PlanningError(f"{ext.rank_message(x, t, hint=False)}; no order up to {searched} spans along the path, "
+                            "and the time limit ran out before higher orders and the diagnosis: run "
+                            f"check-controllability --at {where} (or plan with a larger --time-limit)")
     from ..analysis import check_controllability
 
-    at = dict(zip(robot.state, map(float, x)))
     rep = check_controllability(robot, at=at)  # its own default depth: what the command would print
     deepest = max(c.degree for c in rep.strata)
     hint = "Choose another path, one that avoids this state"
     if not rep.controllable:
         verdict = f"not controllable there (rank {rep.rank} of {rep.dimension}, missing: {'; '.join(rep.missing)})"
-        if _nowhere_controllable(robot, x, rep.rank):
+        if not _past(deadline) and _nowhere_controllable(robot, x, rep.rank):
             hint = ("Nor at other states with the same contacts: the fields (with these parameters) do not reach "
                     "those directions; check the robot file's fields and parameters")
     elif deepest > searched:  # a chained form of 12 states: degree 11
@@ -106,6 +118,10 @@ def choose_extended_system(robot: Robot, strata, problem: PlanningProblem, switc
                 "pole) or too large: choose a path or start that avoids this state, or rescale the robot's units")
     raise PlanningError(f"{ext.rank_message(x, t, hint=False)}; no order up to {searched} spans along the path; "
                         f"check-controllability at that state: {verdict}. {hint}")
+
+
+def _past(deadline: float | None) -> bool:
+    return deadline is not None and time.perf_counter() > deadline
 
 
 def _nowhere_controllable(robot: Robot, x, rank: int, tries: int = 3) -> bool:
