@@ -47,12 +47,18 @@ def directions(vectors, n: int) -> np.ndarray:
     return a[keep] / norms[keep, None] if keep.any() else np.zeros((0, n))
 
 
-def normalized_columns(E: np.ndarray) -> np.ndarray:
+def normalized_columns(E: np.ndarray, units: np.ndarray | None = None) -> np.ndarray:
     """The columns of each matrix in a batch (k, n, p) scaled to unit length, the ones shorter than
-    :data:`ZERO_FRACTION` of the longest at that point set to zero (finite input expected)."""
+    :data:`ZERO_FRACTION` of the longest at that point set to zero (finite input expected). With
+    ``units`` (k, p), each column's length is measured in its own unit (the product of its
+    generators' lengths; see :func:`_units`), and against 1 as well; a unit of 0 keeps the plain rule."""
     norms = np.sqrt(np.einsum("kij,kij->kj", E, E))
-    big = norms.max(axis=1, keepdims=True)
-    keep = norms > ZERO_FRACTION * big
+    keep = norms > ZERO_FRACTION * norms.max(axis=1, keepdims=True)
+    if units is not None:
+        has = units > 0
+        rel = np.where(has, norms / np.where(has, units, 1.0), 0.0)
+        big = np.maximum(rel.max(axis=1, keepdims=True), 1.0)
+        keep = np.where(has, rel > ZERO_FRACTION * big, keep)
     return np.where(keep[:, None, :], E / np.where(keep, norms, 1.0)[:, None, :], 0.0)
 
 
@@ -195,18 +201,47 @@ def zero_within_degree(norms, degrees, fields: float | None = None) -> np.ndarra
     return norms <= ZERO_FRACTION * np.array([longest[d] for d in degrees])
 
 
-def _longest(batch) -> float:
-    return float(np.linalg.norm(batch, axis=1).max()) if len(batch) else 0.0
+def _generator_lengths(hf, new, batch):
+    """Per generator, its field's length at a point (from the degree-1 ``batch``, rows ``new``), at
+    least 1e-3 of the longest (a field that vanishes there keeps its brackets' scale); None where
+    every field vanishes."""
+    norms = np.linalg.norm(batch, axis=1) if len(batch) else np.zeros(0)
+    longest = float(norms.max(initial=0.0))
+    if not longest > 0:
+        return None
+    out = np.full(len(hf.generators), longest)
+    for i, v in zip(new, norms):
+        out[hf.basis[i].generator] = max(float(v), 1e-3 * longest)
+    return out
 
 
-def _units(batch, degree: int, fields: float) -> list:
-    """The brackets of one degree at a point as unit directions, the zero ones (:func:`zero_within_degree`,
-    beside the longest field ``fields``) dropped."""
+def _leaf_product(basis, i: int, lengths) -> float:
+    """The product of ``lengths`` over the leaves of Hall element i: the scale of its bracket."""
+    b = basis[i]
+    if b.is_generator:
+        return float(lengths[b.generator])
+    return _leaf_product(basis, b.left, lengths) * _leaf_product(basis, b.right, lengths)
+
+
+def _units(batch, degree: int, scales) -> list:
+    """The brackets of one degree at a point as unit directions, the zero ones dropped: no longer
+    than ZERO_FRACTION of the longest of their degree, each measured against ``scales`` (the product
+    of its generators' lengths there), and of 1 (a generator's own length). A bracket of degree d
+    scales as the fields' lengths to the d-th power, so the test does not depend on the units of
+    the inputs: fields 1e-30 long made [drive, turn] (1e-60) zero beside them, and the check said
+    the unicycle was not controllable. ``scales`` None (every field vanishes there): against the
+    longest of the degree alone."""
     if len(batch) == 0:
         return []
     norms = np.linalg.norm(batch, axis=1)
-    keep = ~zero_within_degree(norms, np.full(len(norms), degree), fields)
+    rel = norms if scales is None else norms / np.asarray(scales)
+    floor = 0.0 if scales is None else 1.0
+    keep = ~(rel <= ZERO_FRACTION * max(rel.max(), floor))
     return list(batch[keep] / norms[keep, None])
+
+
+def _scales(hf, rows, lengths):
+    return None if lengths is None else [_leaf_product(hf.basis, i, lengths) for i in rows]
 
 
 def _compiled_degree(robot: Robot, stratum, d: int, hf, new):
@@ -230,7 +265,7 @@ def closure_at(robot: Robot, stratum, x0, depth: int) -> StratumClosure:
                     memo_key=tuple((stratum.name, i) for i in stratum.inputs))
     generic = np.random.default_rng(3).uniform(-1.1, 1.1, size=(3, robot.n))
     vectors, at_generic, count, complete, d = [], [[] for _ in generic], 0, False, 1
-    field_scale, generic_scale = 0.0, [0.0] * len(generic)  # the longest field (degree 1) there
+    lengths, generic_lengths = None, [None] * len(generic)  # the generators' lengths there (degree 1)
     ranks = (0, (0,) * len(generic))
     for d in range(1, depth + 1):
         hf.extend_to(d)
@@ -248,15 +283,17 @@ def closure_at(robot: Robot, stratum, x0, depth: int) -> StratumClosure:
             raise PlanningError(f"the field {hf.label(bad[0])} of stratum {stratum.name!r} is not defined at "
                                 f"this point ({state}): it is {NOT_COMPUTABLE}, so no rank can be given; choose "
                                 "another point with --at, or rescale the robot's units")
-        vectors += _units(here, d, field_scale)
         if d == 1:
-            field_scale = _longest(here)
+            lengths = _generator_lengths(hf, new, here)
+        vectors += _units(here, d, _scales(hf, new, lengths))
         with np.errstate(all="ignore"):
             for k, (vs, p) in enumerate(zip(at_generic, generic)):
-                there = np.array([v for v in np.asarray(f(p), float).T if computable(v)]).reshape(-1, robot.n)
-                vs += _units(there, d, generic_scale[k])
+                values = np.asarray(f(p), float).T
+                ok = [j for j, v in enumerate(values) if computable(v)]
+                there, rows = values[ok].reshape(-1, robot.n), [new[j] for j in ok]
                 if d == 1:
-                    generic_scale[k] = _longest(there)
+                    generic_lengths[k] = _generator_lengths(hf, rows, there)
+                vs += _units(there, d, _scales(hf, rows, generic_lengths[k]))
         count += len(new)
         now = (rank(vectors, robot.n), tuple(rank(vs, robot.n) for vs in at_generic))
         # a degree that adds nothing anywhere ends the closure, unless x0 is a singular point of the

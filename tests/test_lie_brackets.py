@@ -32,6 +32,27 @@ def test_bracket_antisymmetry_and_jacobi(f, g, h):
     assert is_zero_field(jac, X)
 
 
+@settings(max_examples=15, deadline=None)
+@given(field, field, st.integers(-40, 40))
+def test_the_zero_test_does_not_depend_on_the_fields_units(f, g, p):
+    """(stop 26) The same fields in other units (times 10^p) have the same zero brackets: the zero
+    test is relative. A cut at 1e-25 called a field 1e-30 long zero, and plan crashed on a robot
+    whose every field it dropped."""
+    k = sympy.Rational(10) ** p
+    fk, gk = f * k, g * k
+    assert is_zero_field(lie_bracket(fk, gk, X) + lie_bracket(gk, fk, X), X)
+    assert is_zero_field(lie_bracket(fk, gk, X), X) == is_zero_field(lie_bracket(f, g, X), X)
+    assert is_zero_field(fk, X) == is_zero_field(f, X)
+
+
+def test_a_zero_that_does_not_simplify_is_zero_in_any_units():
+    a, b, c = X
+    zero = sympy.sin(a + b) - sympy.sin(a) * sympy.cos(b) - sympy.cos(a) * sympy.sin(b)
+    for k in (sympy.Rational(1, 10 ** 30), 1, 10 ** 30):
+        assert zero * k != 0 and is_zero_field(sympy.Matrix([zero * k, 0, 0]), X)
+        assert not is_zero_field(sympy.Matrix([k * sympy.cos(c), 0, 0]), X)
+
+
 def test_bracket_convention():
     """[f, g] = (dg/dx) f - (df/dx) g: for f = d/dx1 and g = x1 d/dx2 it is +d/dx2."""
     x1, x2 = sympy.symbols("x1 x2")

@@ -454,3 +454,27 @@ def test_the_time_limit_cuts_the_search_for_an_order_and_its_diagnosis(robots_di
     with pytest.raises(PlanningError, match=r"no order up to 2 spans.*time limit ran out.*check-controllability "
                                             r"--at x=0,y=0,theta=0,phi=0,theta1=0"):
         plan(robot, goal={"y": 0.5}, order=2, time_limit=1e-9)
+
+
+@pytest.mark.parametrize("k", ["1e-30", "1e30"])
+def test_a_car_in_any_units_gets_the_same_plan(robots_dir, tmp_path, k):
+    """(stop 26) The car with every field k times longer is the same car with its inputs in other
+    units: the same moves, each amplitude / k, replayed to the task's tol. At k = 1e-30 the symbolic
+    zero test (absolute below 1e-25) dropped every field and plan crashed; with it fixed, the rank
+    tests (relative to the longest field) dropped the brackets (1e-60, 1e-90) and check said the
+    car was not controllable; at k = 1e30 plan said the fields differ in size by 1e60."""
+    text = (robots_dir / "car.yaml").read_text()
+    scaled = text.replace("drive: [cos(theta), sin(theta), tan(phi), 0]",
+                          f"drive: [{k}*cos(theta), {k}*sin(theta), {k}*tan(phi), 0]")
+    scaled = scaled.replace("steer: [0, 0, 0, 1]", f"steer: [0, 0, 0, {k}]")
+    assert scaled.count(k) == 4
+    (tmp_path / "car.yaml").write_text(scaled)
+    robot = load_robot(tmp_path / "car.yaml")
+    from stratplan import check_controllability
+
+    assert check_controllability(robot).controllable
+    ref = plan(load_robot(robots_dir / "car.yaml"), task="sideways")
+    got = plan(robot, task="sideways")
+    assert got.converged and [(m.stratum, m.input) for m in got.moves] == [(m.stratum, m.input) for m in ref.moves]
+    assert np.allclose([m.amplitude * float(k) for m in got.moves], [m.amplitude for m in ref.moves], rtol=1e-9)
+    assert assert_replays(got, tmp_path / "car.yaml", task="sideways") <= got.problem.tol

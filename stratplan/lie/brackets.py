@@ -77,11 +77,16 @@ def _sample_points(n, count=4, seed=7):
     return rng.uniform(-1.3, 1.3, size=(count, n))
 
 
-#: at 30 digits a value above this is not zero; one below ``ZERO_AT_30`` is zero (the rounding of a
-#: zero that does not simplify is about 1e-30 of its terms); one between is evaluated again at 60
-#: digits and is zero only below ``ZERO_AT_60``. So a bracket of three fields 1e-4 long (1e-12) is
-#: not zero, as it was with one cut at 1e-10, and the common cases cost no second evaluation.
-NONZERO_AT_30, ZERO_AT_30, ZERO_AT_60 = 1e-10, 1e-25, 1e-35
+#: a value found at 30 digits is evaluated again at 60: a true value stays (the two agree to about
+#: 1e-30), the rounding of a zero that does not simplify falls by about 1e-30, and a fall below
+#: ``ZERO_DROP`` of the 30-digit value is a zero. So the test is relative, at both ends: a bracket of
+#: three fields 1e-4 long (1e-12) is not zero, nor is a field written in units where it is 1e-30
+#: long (a cut at 1e-25 made it zero, and plan crashed), and a zero whose terms are 1e30 is zero.
+ZERO_DROP = 1e-15
+
+
+def _value(e, x, p, digits: int) -> float:
+    return abs(complex(e.xreplace({xi: sympy.Float(pi, digits) for xi, pi in zip(x, p)}).evalf(digits)))
 
 
 def is_zero_field(v, x) -> bool:
@@ -92,18 +97,16 @@ def is_zero_field(v, x) -> bool:
         return True
     x = list(x)
     for p in _sample_points(len(x)):
-        point = {xi: sympy.Float(pi, 30) for xi, pi in zip(x, p)}
         for e in comps:
             try:
-                value, cut = abs(complex(e.xreplace(point).evalf(30))), NONZERO_AT_30
-                if ZERO_AT_30 < value <= NONZERO_AT_30:  # small, or the rounding of large terms
-                    value = abs(complex(e.xreplace({xi: sympy.Float(pi, 60) for xi, pi in zip(x, p)}).evalf(60)))
-                    cut = ZERO_AT_60
+                value = _value(e, x, p, 30)
+                if value > 0:  # a value, or the rounding of a zero: 60 digits tell which
+                    value = value if _value(e, x, p, 60) > ZERO_DROP * value else 0.0
             except (TypeError, ValueError):
                 return all(sympy.simplify(c) == 0 for c in comps)
             if not np.isfinite(value):
                 return all(sympy.simplify(c) == 0 for c in comps)
-            if value > cut:
+            if value > 0:
                 return False
     return True
 
