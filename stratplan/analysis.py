@@ -201,18 +201,16 @@ def zero_within_degree(norms, degrees, fields: float | None = None) -> np.ndarra
     return norms <= ZERO_FRACTION * np.array([longest[d] for d in degrees])
 
 
-def _generator_lengths(hf, new, batch):
+def _generator_lengths(hf, new, batch, typical):
     """Per generator, its field's length at a point (from the degree-1 ``batch``, rows ``new``), at
-    least 1e-3 of the longest (a field that vanishes there keeps its brackets' scale); None where
-    every field vanishes."""
-    norms = np.linalg.norm(batch, axis=1) if len(batch) else np.zeros(0)
-    longest = float(norms.max(initial=0.0))
-    if not longest > 0:
-        return None
-    out = np.full(len(hf.generators), longest)
-    for i, v in zip(new, norms):
-        out[hf.basis[i].generator] = max(float(v), 1e-3 * longest)
-    return out
+    least 1e-3 of its ``typical`` length (the longest at the generic points): a field that vanishes
+    there (``tan(theta)`` at 0) keeps its brackets' scale, and a field 1e20 times shorter than
+    another is not lifted to the other's. None where every field vanishes."""
+    lengths = np.zeros(len(hf.generators))
+    for i, v in zip(new, np.linalg.norm(batch, axis=1) if len(batch) else []):
+        lengths[hf.basis[i].generator] = v
+    lengths = np.maximum(lengths, 1e-3 * typical)
+    return lengths if lengths.max(initial=0.0) > 0 else None
 
 
 def _leaf_product(basis, i: int, lengths) -> float:
@@ -283,17 +281,22 @@ def closure_at(robot: Robot, stratum, x0, depth: int) -> StratumClosure:
             raise PlanningError(f"the field {hf.label(bad[0])} of stratum {stratum.name!r} is not defined at "
                                 f"this point ({state}): it is {NOT_COMPUTABLE}, so no rank can be given; choose "
                                 "another point with --at, or rescale the robot's units")
-        if d == 1:
-            lengths = _generator_lengths(hf, new, here)
-        vectors += _units(here, d, _scales(hf, new, lengths))
         with np.errstate(all="ignore"):
-            for k, (vs, p) in enumerate(zip(at_generic, generic)):
-                values = np.asarray(f(p), float).T
-                ok = [j for j, v in enumerate(values) if computable(v)]
-                there, rows = values[ok].reshape(-1, robot.n), [new[j] for j in ok]
-                if d == 1:
-                    generic_lengths[k] = _generator_lengths(hf, rows, there)
-                vs += _units(there, d, _scales(hf, rows, generic_lengths[k]))
+            values = [np.asarray(f(p), float).T for p in generic]
+        ok = [[j for j, v in enumerate(vals) if computable(v)] for vals in values]
+        if d == 1:  # each generator's longest at the generic points: the floor of its length anywhere
+            typical = np.zeros(len(hf.generators))
+            for vals, keep in zip(values, ok):
+                for j in keep:
+                    g = hf.basis[new[j]].generator
+                    typical[g] = max(typical[g], float(np.linalg.norm(vals[j])))
+            lengths = _generator_lengths(hf, new, here, typical)
+        vectors += _units(here, d, _scales(hf, new, lengths))
+        for k, (vs, vals, keep) in enumerate(zip(at_generic, values, ok)):
+            there, rows = vals[keep].reshape(-1, robot.n), [new[j] for j in keep]
+            if d == 1:
+                generic_lengths[k] = _generator_lengths(hf, rows, there, typical)
+            vs += _units(there, d, _scales(hf, rows, generic_lengths[k]))
         count += len(new)
         now = (rank(vectors, robot.n), tuple(rank(vs, robot.n) for vs in at_generic))
         # a degree that adds nothing anywhere ends the closure, unless x0 is a singular point of the

@@ -478,3 +478,26 @@ def test_a_car_in_any_units_gets_the_same_plan(robots_dir, tmp_path, k):
     assert got.converged and [(m.stratum, m.input) for m in got.moves] == [(m.stratum, m.input) for m in ref.moves]
     assert np.allclose([m.amplitude * float(k) for m in got.moves], [m.amplitude for m in ref.moves], rtol=1e-9)
     assert assert_replays(got, tmp_path / "car.yaml", task="sideways") <= got.problem.tol
+
+
+@pytest.mark.parametrize("drive, turn", [("1", "1e20"), ("1e-20", "1"), ("1e12", "1e-12")])
+def test_a_unicycle_with_inputs_in_very_different_units_gets_the_same_plan(robots_dir, tmp_path, drive, turn):
+    """(stop 26) Fields 1e20 apart: the zero tests measured brackets against the longest field
+    (the check called the unicycle not controllable at 1e20 once its floor was 1e-3 of the longest
+    field, not of the field's own typical length), and the relations between fields (lstsq with its
+    default cut) dropped the shorter field from the moves: the plan never moved x and ended 0.49
+    from the goal. Now the same moves as at 1:1, each amplitude divided by its field's factor."""
+    text = (robots_dir / "unicycle.yaml").read_text()
+    scaled = text.replace("drive: [cos(theta), sin(theta), 0]", f"drive: [{drive}*cos(theta), {drive}*sin(theta), 0]")
+    scaled = scaled.replace("turn: [0, 0, 1]", f"turn: [0, 0, {turn}]")
+    (tmp_path / "u.yaml").write_text(scaled)
+    robot = load_robot(tmp_path / "u.yaml")
+    from stratplan import check_controllability
+
+    assert check_controllability(robot).controllable
+    ref = plan(load_robot(robots_dir / "unicycle.yaml"), task="parallel_park")
+    got = plan(robot, task="parallel_park")
+    factor = {"drive": float(drive), "turn": float(turn)}
+    assert got.converged and [m.input for m in got.moves] == [m.input for m in ref.moves]
+    assert np.allclose([m.amplitude * factor[m.input] for m in got.moves], [m.amplitude for m in ref.moves], rtol=1e-9)
+    assert assert_replays(got, tmp_path / "u.yaml", task="parallel_park") <= got.problem.tol

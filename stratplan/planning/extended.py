@@ -185,15 +185,15 @@ class ExtendedSystem:
 
     def column_units(self, E) -> np.ndarray:
         """(points, columns) for a batch E of the full matrix: per column, the product over its
-        leaves of its block's generators' lengths at each point, each at least 1e-3 of the block's
-        longest there (0 where all vanish). A bracket of degree d scales as the d-th power of the
+        leaves of its block's generators' lengths at each point, each at least 1e-3 of its typical
+        length (0 where that is 0 too). A bracket of degree d scales as the d-th power of the
         fields, so a zero test against these does not depend on the inputs' units."""
         L = np.sqrt(np.einsum("kij,kij->kj", E, E))
         out = np.zeros(L.shape)
         with np.errstate(all="ignore"):
-            for b, cols in enumerate(self._generator_columns):
+            for b, (cols, typical) in enumerate(zip(self._generator_columns, self._typical_sizes())):
                 g = np.stack([L[:, c] if c >= 0 else np.zeros(len(L)) for c in cols], axis=1)
-                g = np.maximum(g, 1e-3 * g.max(axis=1, keepdims=True))
+                g = np.maximum(g, 1e-3 * typical[None, :])
                 mine = [j for j, c in enumerate(self.columns) if c.block == b]
                 counts = self._leaf_counts(b)[[self.columns[j].element for j in mine]]
                 out[:, mine] = np.prod(g[:, None, :] ** counts[None, :, :], axis=2)

@@ -41,12 +41,13 @@ def field_relations(hf: HallFields, n: int, seed: int = 11) -> dict:
             sv = np.linalg.svd(trial, compute_uv=False)
             if sv[-1] > 1e-9 * sv[0]:
                 pivots.append(j)
-        P = F[:, pivots]
-        T = np.zeros((len(pivots), len(idx)))
+        unit = np.maximum(scale, 1e-300)
+        P = F[:, pivots] / unit[pivots]  # unit columns: lstsq's cut of small singular values would
+        T = np.zeros((len(pivots), len(idx)))  # drop a field 1e20 times shorter than another
         for j, i in enumerate(live):
-            r = np.linalg.lstsq(P, F[:, j], rcond=None)[0]
-            r[np.abs(r) * scale[pivots] < 1e-12 * scale[j]] = 0.0  # rounding, judged in the fields' sizes
-            T[:, idx.index(i)] = r
+            r = np.linalg.lstsq(P, F[:, j] / unit[j], rcond=None)[0]
+            r[np.abs(r) < 1e-12] = 0.0  # rounding, judged in the fields' sizes
+            T[:, idx.index(i)] = r * unit[j] / unit[pivots]
         out[d] = ([live[p] for p in pivots], T)
     return out
 
