@@ -50,15 +50,15 @@ def directions(vectors, n: int) -> np.ndarray:
 def normalized_columns(E: np.ndarray, units: np.ndarray | None = None) -> np.ndarray:
     """The columns of each matrix in a batch (k, n, p) scaled to unit length, the ones shorter than
     :data:`ZERO_FRACTION` of the longest at that point set to zero (finite input expected). With
-    ``units`` (k, p), each column's length is measured in its own unit (the product of its
-    generators' lengths; see :func:`_units`), and against 1 as well; a unit of 0 keeps the plain rule."""
+    ``units`` (p,), a column kept by the same rule in its own unit (the product of its
+    generators' typical lengths, beside 1; see :func:`_units`) is kept too."""
     norms = np.sqrt(np.einsum("kij,kij->kj", E, E))
     keep = norms > ZERO_FRACTION * norms.max(axis=1, keepdims=True)
-    if units is not None:
+    if units is not None:  # nonzero by either rule (see _units)
         has = units > 0
         rel = np.where(has, norms / np.where(has, units, 1.0), 0.0)
         big = np.maximum(rel.max(axis=1, keepdims=True), 1.0)
-        keep = np.where(has, rel > ZERO_FRACTION * big, keep)
+        keep |= has & (rel > ZERO_FRACTION * big)
     return np.where(keep[:, None, :], E / np.where(keep, norms, 1.0)[:, None, :], 0.0)
 
 
@@ -201,16 +201,8 @@ def zero_within_degree(norms, degrees, fields: float | None = None) -> np.ndarra
     return norms <= ZERO_FRACTION * np.array([longest[d] for d in degrees])
 
 
-def _generator_lengths(hf, new, batch, typical):
-    """Per generator, its field's length at a point (from the degree-1 ``batch``, rows ``new``), at
-    least 1e-3 of its ``typical`` length (the longest at the generic points): a field that vanishes
-    there (``tan(theta)`` at 0) keeps its brackets' scale, and a field 1e20 times shorter than
-    another is not lifted to the other's. None where every field vanishes."""
-    lengths = np.zeros(len(hf.generators))
-    for i, v in zip(new, np.linalg.norm(batch, axis=1) if len(batch) else []):
-        lengths[hf.basis[i].generator] = v
-    lengths = np.maximum(lengths, 1e-3 * typical)
-    return lengths if lengths.max(initial=0.0) > 0 else None
+def _longest(batch) -> float:
+    return float(np.linalg.norm(batch, axis=1).max()) if len(batch) else 0.0
 
 
 def _leaf_product(basis, i: int, lengths) -> float:
@@ -221,20 +213,24 @@ def _leaf_product(basis, i: int, lengths) -> float:
     return _leaf_product(basis, b.left, lengths) * _leaf_product(basis, b.right, lengths)
 
 
-def _units(batch, degree: int, scales) -> list:
-    """The brackets of one degree at a point as unit directions, the zero ones dropped: no longer
-    than ZERO_FRACTION of the longest of their degree, each measured against ``scales`` (the product
-    of its generators' lengths there), and of 1 (a generator's own length). A bracket of degree d
-    scales as the fields' lengths to the d-th power, so the test does not depend on the units of
-    the inputs: fields 1e-30 long made [drive, turn] (1e-60) zero beside them, and the check said
-    the unicycle was not controllable. ``scales`` None (every field vanishes there): against the
-    longest of the degree alone."""
+def _units(batch, degree: int, scales, fields: float) -> list:
+    """The brackets of one degree at a point as unit directions, the zero ones dropped. Zero takes
+    both rules: no longer than ZERO_FRACTION of the longest of the degree or of the longest field
+    (``fields``; :func:`zero_within_degree`), and the same measured in each bracket's own unit
+    (``scales``: the product of its generators' typical lengths, beside 1, a generator's own). The
+    second keeps the test free of the inputs' units (fields 1e-30 long made [drive, turn], 1e-60,
+    zero by the first, and the unicycle "not controllable"); the first keeps a unit field beside
+    brackets of sec(phi)^8 (the car near its pole), whose size no product of lengths predicts.
+    ``scales`` None (every field vanishes there): the first rule alone."""
     if len(batch) == 0:
         return []
     norms = np.linalg.norm(batch, axis=1)
-    rel = norms if scales is None else norms / np.asarray(scales)
-    floor = 0.0 if scales is None else 1.0
-    keep = ~(rel <= ZERO_FRACTION * max(rel.max(), floor))
+    zero = zero_within_degree(norms, np.full(len(norms), degree), fields)
+    if scales is not None:  # a unit of 0 (a field nowhere finite at the generic points) takes no part
+        scales = np.asarray(scales, float)
+        rel = np.where(scales > 0, norms / np.where(scales > 0, scales, 1.0), 0.0)
+        zero &= ~(rel > ZERO_FRACTION * max(rel.max(), 1.0))
+    keep = ~zero
     return list(batch[keep] / norms[keep, None])
 
 
@@ -263,7 +259,8 @@ def closure_at(robot: Robot, stratum, x0, depth: int) -> StratumClosure:
                     memo_key=tuple((stratum.name, i) for i in stratum.inputs))
     generic = np.random.default_rng(3).uniform(-1.1, 1.1, size=(3, robot.n))
     vectors, at_generic, count, complete, d = [], [[] for _ in generic], 0, False, 1
-    lengths, generic_lengths = None, [None] * len(generic)  # the generators' lengths there (degree 1)
+    lengths = None  # the generators' typical lengths: the units of the brackets' zero test
+    field_scale, generic_scale = 0.0, [0.0] * len(generic)  # the longest field (degree 1) there
     ranks = (0, (0,) * len(generic))
     for d in range(1, depth + 1):
         hf.extend_to(d)
@@ -284,19 +281,20 @@ def closure_at(robot: Robot, stratum, x0, depth: int) -> StratumClosure:
         with np.errstate(all="ignore"):
             values = [np.asarray(f(p), float).T for p in generic]
         ok = [[j for j, v in enumerate(vals) if computable(v)] for vals in values]
-        if d == 1:  # each generator's longest at the generic points: the floor of its length anywhere
+        if d == 1:  # each generator's typical length: its longest at the generic points
             typical = np.zeros(len(hf.generators))
             for vals, keep in zip(values, ok):
                 for j in keep:
                     g = hf.basis[new[j]].generator
                     typical[g] = max(typical[g], float(np.linalg.norm(vals[j])))
-            lengths = _generator_lengths(hf, new, here, typical)
-        vectors += _units(here, d, _scales(hf, new, lengths))
+            lengths = typical if typical.max() > 0 else None
+            field_scale = _longest(here)
+        vectors += _units(here, d, _scales(hf, new, lengths), field_scale)
         for k, (vs, vals, keep) in enumerate(zip(at_generic, values, ok)):
             there, rows = vals[keep].reshape(-1, robot.n), [new[j] for j in keep]
             if d == 1:
-                generic_lengths[k] = _generator_lengths(hf, rows, there, typical)
-            vs += _units(there, d, _scales(hf, rows, generic_lengths[k]))
+                generic_scale[k] = _longest(there)
+            vs += _units(there, d, _scales(hf, rows, lengths), generic_scale[k])
         count += len(new)
         now = (rank(vectors, robot.n), tuple(rank(vs, robot.n) for vs in at_generic))
         # a degree that adds nothing anywhere ends the closure, unless x0 is a singular point of the

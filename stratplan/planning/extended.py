@@ -183,33 +183,17 @@ class ExtendedSystem:
             self._typical = typical
         return self._typical
 
-    def column_units(self, E) -> np.ndarray:
-        """(points, columns) for a batch E of the full matrix: per column, the product over its
-        leaves of its block's generators' lengths at each point, each at least 1e-3 of its typical
-        length (0 where that is 0 too). A bracket of degree d scales as the d-th power of the
-        fields, so a zero test against these does not depend on the inputs' units."""
-        L = np.sqrt(np.einsum("kij,kij->kj", E, E))
-        out = np.zeros(L.shape)
-        with np.errstate(all="ignore"):
-            for b, (cols, typical) in enumerate(zip(self._generator_columns, self._typical_sizes())):
-                g = np.stack([L[:, c] if c >= 0 else np.zeros(len(L)) for c in cols], axis=1)
-                g = np.maximum(g, 1e-3 * typical[None, :])
-                mine = [j for j, c in enumerate(self.columns) if c.block == b]
-                counts = self._leaf_counts(b)[[self.columns[j].element for j in mine]]
-                out[:, mine] = np.prod(g[:, None, :] ** counts[None, :, :], axis=2)
-        return np.where(np.isfinite(out), out, 0.0)
-
-    def _leaf_counts(self, b: int) -> np.ndarray:
-        """Per Hall element of block b, how often each generator is among its leaves."""
-        memo = self.__dict__.setdefault("_leaf_memo", {})
-        if b not in memo:
-            basis = self.hall[b].basis
-            counts = np.zeros((len(basis), len(self.blocks[b].generators)))
-            for i, e in enumerate(basis):
-                counts[i] = [1.0 if e.is_generator and e.generator == g else 0.0 for g in range(counts.shape[1])] \
-                    if e.is_generator else counts[e.left] + counts[e.right]
-            memo[b] = counts
-        return memo[b]
+    def column_units(self) -> np.ndarray:
+        """Per column, the product over its leaves of its generators' typical lengths (over the
+        sample points; 0 where a field is nowhere finite): the column's size in the inputs' units.
+        A bracket of degree d scales as the d-th power of the fields, so a zero test against these
+        does not depend on the units. Typical, not local, lengths: units are global, and a field
+        that vanishes or blows up near a point (a pole of tan) is geometry, not units."""
+        if "_units" not in self.__dict__:
+            with np.errstate(all="ignore"):
+                units = self.column_lengths(self._typical_sizes())
+            self._units = np.where(np.isfinite(units), units, 0.0)
+        return self._units
 
     def basis_lengths(self, sizes) -> list:
         """Per block, per Hall element, the length in the state of a unit fictitious input or P. Hall
@@ -248,7 +232,7 @@ class ExtendedSystem:
         Returns (V, bad): V has a row per point, ``bad`` the index of the first point where the
         fields lose rank (or are not finite), else None."""
         n = self.robot.n
-        E = full = self._matrix.many(X)
+        E = self._matrix.many(X)
         use = self._columns_up_to(degree)
         if use is not None:
             E = E[:, :, use]
@@ -263,8 +247,7 @@ class ExtendedSystem:
                 return V, 0
             vs = self._square_solve(Es, Xdot) if E.shape[2] == n else None
             if vs is None:  # the minimum-norm solution by SVD; the rank test on unit columns
-                units = self.column_units(full)
-                units = units if use is None else units[:, use]
+                units = self.column_units() if use is None else self.column_units()[use]
                 low = _rank_lost(np.linalg.svd(normalized_columns(E, units), compute_uv=False), n)
                 if low.any():
                     return V, int(np.argmax(low))
@@ -331,12 +314,10 @@ class ExtendedSystem:
             memo[key] = (path, (0.0, X[0]))
             return memo[key][1]
         with np.errstate(all="ignore"):
-            full = self._matrix.many(X)
-            E = full[:, :, use]
+            E = self._matrix.many(X)[:, :, use]
             bad = ~computable(E, axis=(1, 2))
-            full = np.where(bad[:, None, None], 0.0, full)
-            units = self.column_units(full)[:, use]
-            bad |= _rank_lost(np.linalg.svd(normalized_columns(full[:, :, use], units), compute_uv=False), n)
+            bad |= _rank_lost(np.linalg.svd(normalized_columns(np.where(bad[:, None, None], 0.0, E),
+                                                               self.column_units()[use]), compute_uv=False), n)
         failure = None
         if bad.any():
             k = int(np.argmax(bad))
