@@ -122,3 +122,24 @@ def test_a_lift_field_that_does_not_move_its_contact_at_the_swing_start(tmp_path
     write_outputs(result, out, plots=False)
     _, err, _ = replayed_error(out, path, goal={"x": 0.2})
     assert err < result.problem.tol
+
+
+def test_a_hexapod_in_other_units_lifts_its_feet_the_same(tmp_path):
+    """(stop 26) The hexapod with every field times k = 1e-20 (inputs in other units): the lift
+    fields' rate (1e-20 h per unit of input) was below an absolute 1e-9, so clearance was skipped
+    ("no clearance for A on S2: its lift field u3 does not move it") and the plan had 56 moves
+    instead of 88. Judged against the rate's typical size, the plan is the same, inputs / k."""
+    import re
+
+    src = (ROBOTS / "hexapod.yaml").read_text().replace("parameters: {l: 0.5}", "parameters: {l: 0.5, k: 1e-20}")
+    src = re.sub(r"(      u\d: )\[(.*)\]", lambda m: m.group(1) + "[" + ", ".join(
+        c if c.strip() == "0" else f"k*({c.strip()})" for c in m.group(2).split(",")) + "]", src)
+    src = re.sub(r"(      u\d: )\{(.*)\}", lambda m: m.group(1) + "{" + ", ".join(
+        f"{a}: k*({b.strip()})" for a, b in (i.split(":", 1) for i in m.group(2).split(", "))) + "}", src)
+    (tmp_path / "hexapod.yaml").write_text(src)
+    scaled = plan(load_robot(tmp_path / "hexapod.yaml"), task="straight")
+    ref = plan(load_robot(ROBOTS / "hexapod.yaml"), task="straight")
+    assert scaled.notes == []
+    assert [(m.stratum, m.input) for m in scaled.moves] == [(m.stratum, m.input) for m in ref.moves]
+    assert np.allclose([m.amplitude * 1e-20 for m in scaled.moves], [m.amplitude for m in ref.moves], atol=1e-13)
+    assert assert_replays(scaled, tmp_path / "hexapod.yaml", task="straight") <= scaled.problem.tol

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import sympy
 
-from ..lie.brackets import bracket_is_zero, jacobian
+from ..lie.brackets import _sample_points, bracket_is_zero, jacobian
 from ..errors import PlanningError
 from ..model.compile import compile_vector
 
@@ -43,6 +43,20 @@ def lift_input(robot, stratum, contact):
             if best is None or score < best[0]:
                 best = (score, j, rate, constant)
         cache[key] = None if best is None else (best[1], compile_vector([best[2]], robot.x), best[3])
+    return cache[key]
+
+
+def _typical_rate(robot, stratum, contact, rate_fn) -> float:
+    """The root mean square of a lift field's rate of the contact over the zero tests' sample points
+    (where finite; 1 where it is nowhere)."""
+    key = ("typical", stratum.name, contact)
+    cache = _cache(robot)
+    if key not in cache:
+        with np.errstate(all="ignore"):
+            r = np.asarray(rate_fn.many(np.asarray(_sample_points(robot.n), float)), float).ravel()
+        r = np.abs(r[np.isfinite(r)])
+        top = float(r.max(initial=0.0))
+        cache[key] = top * float(np.sqrt(np.mean((r / top) ** 2))) if top > 0 else 1.0
     return cache[key]
 
 
@@ -148,7 +162,9 @@ def add_clearance(robot, bottom, step, x, clearance, notes):
                               f"{stratum.inputs[j]} does not commute with the swing")
                     continue
                 rate = float(rate_fn(x)[0, 0])
-                if not (np.isfinite(rate) and abs(rate) > 1e-9):  # tan(theta) at theta = 0: no lift from here
+                # tan(theta) at theta = 0: no lift from here; judged against the rate's typical size,
+                # so a lift field in other units (1e-20 h per unit input) still lifts
+                if not (np.isfinite(rate) and abs(rate) > 1e-9 * _typical_rate(robot, stratum, contact, rate_fn)):
                     notes.add(f"no clearance for {contact} on {name}: its lift field {stratum.inputs[j]} does not "
                               "move it at the state where the swing begins")
                     continue
