@@ -221,7 +221,7 @@ def _units(batch, degree: int, scales, fields: float) -> list:
     second keeps the test free of the inputs' units (fields 1e-30 long made [drive, turn], 1e-60,
     zero by the first, and the unicycle "not controllable"); the first keeps a unit field beside
     brackets of sec(phi)^8 (the car near its pole), whose size no product of lengths predicts.
-    ``scales`` None (every field vanishes there): the first rule alone."""
+    ``scales`` None (no field finite at the generic points): the first rule alone."""
     if len(batch) == 0:
         return []
     norms = np.linalg.norm(batch, axis=1)
