@@ -1,6 +1,7 @@
 """Analysis of a stratified robot: controllability (paper Eq. 9) and strata decoupling (Section 4)."""
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -249,12 +250,12 @@ def _compiled_degree(robot: Robot, stratum, d: int, hf, new):
     return memo[key]
 
 
-def closure_at(robot: Robot, stratum, x0, depth: int) -> StratumClosure:
+def closure_at(robot: Robot, stratum, x0, depth: int, deadline: float | None = None) -> StratumClosure:
     """Rank at x0 of the involutive closure of the stratum's distribution, from its P. Hall basis
     degree by degree up to ``depth``. Stops early, with the closure complete, when the rank is full,
     when a whole degree vanishes (nilpotent), or when a degree adds no direction at x0 nor at random
     points and x0 has the rank of the random points (the distribution spanned so far is then
-    involutive there)."""
+    involutive there). TimeoutError past ``deadline`` (a ``time.perf_counter`` value)."""
     hf = HallFields(stratum.fields, robot.x, depth, stratum.inputs, upto=1, memo=robot.cache,
                     memo_key=tuple((stratum.name, i) for i in stratum.inputs))
     generic = np.random.default_rng(3).uniform(-1.1, 1.1, size=(3, robot.n))
@@ -263,6 +264,8 @@ def closure_at(robot: Robot, stratum, x0, depth: int) -> StratumClosure:
     field_scale, generic_scale = 0.0, [0.0] * len(generic)  # the longest field (degree 1) there
     ranks = (0, (0,) * len(generic))
     for d in range(1, depth + 1):
+        if deadline is not None and time.perf_counter() > deadline:
+            raise TimeoutError(f"the closure of {stratum.name} was cut at degree {d}")
         hf.extend_to(d)
         new = [i for i in hf.indices_of_degree(d) if not hf.zero[i]]
         if not new:
@@ -308,11 +311,13 @@ def closure_at(robot: Robot, stratum, x0, depth: int) -> StratumClosure:
     return StratumClosure(stratum.name, stratum.contacts, rank(vectors, robot.n), d, count, complete, vectors)
 
 
-def check_controllability(robot: Robot, at: dict | None = None, depth: int | None = None) -> ControllabilityReport:
+def check_controllability(robot: Robot, at: dict | None = None, depth: int | None = None,
+                          deadline: float | None = None) -> ControllabilityReport:
     """Eq. 9: the involutive closures of the strata at a point must together span the tangent space.
 
     ``at`` gives state values (default all zeros); ``depth`` the largest bracket degree (default the
     dimension of the state). The strata considered are those whose contacts all touch at the point.
+    ``deadline`` (a ``time.perf_counter`` value): TimeoutError past it, between bracket degrees.
     """
     at = robot.as_named(at, "--at")
     x0 = _point(robot, at)
@@ -327,7 +332,7 @@ def check_controllability(robot: Robot, at: dict | None = None, depth: int | Non
             if s.name not in done:
                 done.add(s.name)
                 _check_defined_at(robot, s, at, x0)
-                closures.append(closure_at(robot, s, x0, depth))
+                closures.append(closure_at(robot, s, x0, depth, deadline))
         if rank([v for c in closures for v in c.vectors], robot.n) == robot.n:
             break
     if not closures:

@@ -146,3 +146,15 @@ def test_a_second_check_compiles_no_bracket_again(robots_dir, monkeypatch):
     monkeypatch.setattr(analysis, "compile_vector", lambda *a, **k: calls.append(1) or real(*a, **k))
     again = check_controllability(robot, at={"x": 0.3, "theta": 0.2})
     assert calls == [] and again.rank == first.rank == robot.n
+
+
+def test_a_check_stops_at_its_deadline(robots_dir):
+    """(stop 26) The failed plan's diagnosis runs check-controllability within the plan's time
+    limit: a check past its deadline raises TimeoutError between bracket degrees (the planner then
+    names the check to run), and one with time left gives the usual report."""
+    import time
+
+    robot = load_robot(robots_dir / "octopod.yaml")
+    with pytest.raises(TimeoutError):
+        check_controllability(robot, deadline=time.perf_counter() - 1.0)
+    assert check_controllability(robot, deadline=time.perf_counter() + 600).controllable

@@ -91,19 +91,22 @@ def choose_extended_system(robot: Robot, strata, problem: PlanningProblem, switc
             ext, failure = higher, higher.rank_failure(problem.path)
     t, x = failure
     at = dict(zip(robot.state, map(float, x)))
-    if late or _past(deadline):
-        where = ",".join(f"{k}={v:.6g}" for k, v in at.items())
-        raise PlanningError(f"{ext.rank_message(x, t, hint=False)}; no order up to {searched} spans along the path, "
-                            "and the time limit ran out before higher orders and the diagnosis: run "
-                            f"check-controllability --at {where} (or plan with a larger --time-limit)")
     from ..analysis import check_controllability
 
-    rep = check_controllability(robot, at=at)  # its own default depth: what the command would print
+    try:
+        if late or _past(deadline):
+            raise TimeoutError
+        rep = check_controllability(robot, at=at, deadline=deadline)  # its own default depth: what the command prints
+    except TimeoutError:
+        where = ",".join(f"{k}={v:.6g}" for k, v in at.items())
+        raise PlanningError(f"{ext.rank_message(x, t, hint=False)}; no order up to {searched} spans along the path, "
+                            "and the time limit ran out before higher orders or the diagnosis: run "
+                            f"check-controllability --at {where} (or plan with a larger --time-limit)") from None
     deepest = max(c.degree for c in rep.strata)
     hint = "Choose another path, one that avoids this state"
     if not rep.controllable:
         verdict = f"not controllable there (rank {rep.rank} of {rep.dimension}, missing: {'; '.join(rep.missing)})"
-        if not _past(deadline) and _nowhere_controllable(robot, x, rep.rank):
+        if _nowhere_controllable(robot, x, rep.rank, deadline):
             hint = ("Nor at other states with the same contacts: the fields (with these parameters) do not reach "
                     "those directions; check the robot file's fields and parameters")
     elif deepest > searched:  # a chained form of 12 states: degree 11
@@ -124,7 +127,7 @@ def _past(deadline: float | None) -> bool:
     return deadline is not None and time.perf_counter() > deadline
 
 
-def _nowhere_controllable(robot: Robot, x, rank: int, tries: int = 3) -> bool:
+def _nowhere_controllable(robot: Robot, x, rank: int, deadline: float | None = None, tries: int = 3) -> bool:
     """Whether check-controllability finds no more rank than ``rank`` at a few other states near x
     (the coordinates no contact expression uses moved at random, so the same contacts touch): the
     robot, not the state, lacks the directions (the hexapod with l = 0 never turns)."""
@@ -137,9 +140,9 @@ def _nowhere_controllable(robot: Robot, x, rank: int, tries: int = 3) -> bool:
         y = np.array(x, float)
         y[free] += rng.uniform(-0.6, 0.6, len(free))
         try:
-            if check_controllability(robot, at=dict(zip(robot.state, map(float, y)))).rank > rank:
+            if check_controllability(robot, at=dict(zip(robot.state, map(float, y))), deadline=deadline).rank > rank:
                 return False
-        except StratplanError:  # a field undefined there: no verdict from this state
+        except (StratplanError, TimeoutError):  # a field undefined there, or no time left: no verdict
             return False
     return True
 
