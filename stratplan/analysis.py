@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import sympy
 
+from .lie.algebra import leaf_product
 from .lie.brackets import HallFields, bracket_is_zero, display_field, lie_bracket
 from .errors import PlanningError, UsageError
 from .model.compile import compile_vector
@@ -56,10 +57,7 @@ def normalized_columns(E: np.ndarray, units: np.ndarray | None = None) -> np.nda
     norms = np.sqrt(np.einsum("kij,kij->kj", E, E))
     keep = norms > ZERO_FRACTION * norms.max(axis=1, keepdims=True)
     if units is not None:  # nonzero by either rule (see _units)
-        has = units > 0
-        rel = np.where(has, norms / np.where(has, units, 1.0), 0.0)
-        big = np.maximum(rel.max(axis=1, keepdims=True), 1.0)
-        keep |= has & (rel > ZERO_FRACTION * big)
+        keep |= _long_in_units(norms, units)
     return np.where(keep[:, None, :], E / np.where(keep, norms, 1.0)[:, None, :], 0.0)
 
 
@@ -206,12 +204,13 @@ def _longest(batch) -> float:
     return float(np.linalg.norm(batch, axis=1).max()) if len(batch) else 0.0
 
 
-def _leaf_product(basis, i: int, lengths) -> float:
-    """The product of ``lengths`` over the leaves of Hall element i: the scale of its bracket."""
-    b = basis[i]
-    if b.is_generator:
-        return float(lengths[b.generator])
-    return _leaf_product(basis, b.left, lengths) * _leaf_product(basis, b.right, lengths)
+def _long_in_units(norms, units) -> np.ndarray:
+    """Which lengths (last axis) are longer than ZERO_FRACTION of the longest there, each measured
+    in its own unit, and of 1; a unit of 0 (a field nowhere finite at the sample points) is never."""
+    units = np.asarray(units, float)
+    has = units > 0
+    rel = np.where(has, norms / np.where(has, units, 1.0), 0.0)
+    return has & (rel > ZERO_FRACTION * np.maximum(rel.max(axis=-1, keepdims=True), 1.0))
 
 
 def _units(batch, degree: int, scales, fields: float) -> list:
@@ -226,17 +225,14 @@ def _units(batch, degree: int, scales, fields: float) -> list:
     if len(batch) == 0:
         return []
     norms = np.linalg.norm(batch, axis=1)
-    zero = zero_within_degree(norms, np.full(len(norms), degree), fields)
-    if scales is not None:  # a unit of 0 (a field nowhere finite at the generic points) takes no part
-        scales = np.asarray(scales, float)
-        rel = np.where(scales > 0, norms / np.where(scales > 0, scales, 1.0), 0.0)
-        zero &= ~(rel > ZERO_FRACTION * max(rel.max(), 1.0))
-    keep = ~zero
+    keep = ~zero_within_degree(norms, np.full(len(norms), degree), fields)
+    if scales is not None:
+        keep |= _long_in_units(norms, scales)
     return list(batch[keep] / norms[keep, None])
 
 
 def _scales(hf, rows, lengths):
-    return None if lengths is None else [_leaf_product(hf.basis, i, lengths) for i in rows]
+    return None if lengths is None else [leaf_product(hf.basis, i, lengths) for i in rows]
 
 
 def _compiled_degree(robot: Robot, stratum, d: int, hf, new):

@@ -168,7 +168,7 @@ MUTANTS = [
     ("analysis: a closure stops at a point of lower rank", "stratplan/analysis.py",
      "now == ranks and now[0] >= max(now[1], default=0)", "now == ranks"),
     ("analysis: rounding counted as a direction", "stratplan/analysis.py",
-     "    keep = ~zero\n    return list(batch[keep]", "    keep = norms > 0\n    return list(batch[keep]"),
+     "keep = ~zero_within_degree(norms, np.full(len(norms), degree), fields)", "keep = norms > 0"),
     ("analysis: zero beside the longest bracket of any degree", "stratplan/analysis.py",
      "vectors += _units(here, d, _scales(hf, new, lengths), field_scale)", "vectors += list(here)"),
     ("analysis: Eq. 9 from the first stratum alone", "stratplan/analysis.py",

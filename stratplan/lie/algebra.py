@@ -30,6 +30,7 @@ from .tensor import TruncatedTensorAlgebra
 __all__ = [
     "HallElement",
     "hall_basis",
+    "leaf_product",
     "witt_dimension",
     "nilpotent_dimension",
     "FreeNilpotentLieAlgebra",
@@ -99,6 +100,15 @@ def hall_basis(m: int, k: int) -> tuple[HallElement, ...]:
     for i, j in sorted(new):
         basis.append(HallElement(len(basis), k, left=i, right=j))
     return tuple(basis)
+
+
+def leaf_product(basis, index: int, lengths) -> float:
+    """The product of ``lengths`` over the leaves of element ``index`` (with repeats): with each
+    generator's field ``lengths[g]`` long, the scale of the element's bracket."""
+    e = basis[index]
+    if e.is_generator:
+        return float(lengths[e.generator])
+    return leaf_product(basis, e.left, lengths) * leaf_product(basis, e.right, lengths)
 
 
 def format_element(basis, index: int, names) -> str:

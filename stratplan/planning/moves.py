@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..lie.algebra import FreeNilpotentLieAlgebra
+from ..lie.algebra import FreeNilpotentLieAlgebra, leaf_product
 
 __all__ = ["Move", "bracket_word", "leaf_size", "word_for", "synthesize_moves", "merge_moves", "invert_word"]
 
@@ -55,12 +55,7 @@ def bracket_word(algebra: FreeNilpotentLieAlgebra, index: int, a: float, sizes=N
 def leaf_size(algebra: FreeNilpotentLieAlgebra, index: int, sizes=None) -> float:
     """The product of ``sizes`` over the leaves of B_index (with repeats): the length, in the state,
     of a unit coefficient of B_index when each generator's field has length sizes[g]."""
-    if sizes is None:
-        return 1.0
-    b = algebra.basis[index]
-    if b.is_generator:
-        return float(sizes[b.generator])
-    return leaf_size(algebra, b.left, sizes) * leaf_size(algebra, b.right, sizes)
+    return 1.0 if sizes is None else leaf_product(algebra.basis, index, sizes)
 
 
 def unbalanced(sizes):
