@@ -197,8 +197,9 @@ def check_decoupling_cmd(robot, param, as_json):
 @click.option("--path", "path", metavar="K=EXPR(t),...", help="A path, t from 0 to 1 (fixes start and goal).")
 @click.option("--segments", type=int, help="Cut the path into at least N equal pieces (the planner subdivides "
               "where needed).")
-@click.option("--fixed-segments", is_flag=True, default=None,
-              help="Exactly --segments pieces, each iterated from the reached state (the paper's scheme).")
+@click.option("--fixed-segments/--no-fixed-segments", default=None,
+              help="Exactly --segments pieces, each iterated from the reached state (the paper's scheme); "
+              "--no-fixed-segments overrides a task's fixed_segments: true.")
 @click.option("--order", metavar="K|auto", help="Nilpotent approximation order for every stratum, or auto: "
               "the smallest that spans along the path (up to 6).")
 @click.option("--tol", type=float, help="Target error (default 1e-6).")

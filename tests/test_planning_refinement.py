@@ -216,6 +216,28 @@ def test_fixed_segments_keep_the_papers_scheme():
     assert adaptive.converged and assert_replays(adaptive, hexapod, goal={"x": 1, "y": 1}) < 1e-9
 
 
+def test_fixed_segments_that_stop_helping_say_so_and_can_be_undone(tmp_path):
+    """Found at stop 27: the hexapod with l = 30 on its task `straight` (fixed_segments: true in the
+    file) stopped after one pass of segment 1, the next having ended farther, and said "after 10
+    passes"; its hint to drop --fixed-segments could not be followed, the task setting it. Now the
+    reason counts the kept passes and names the one thrown away, and --no-fixed-segments plans it."""
+    hexapod = ROBOTS / "hexapod.yaml"
+    robot = load_robot(hexapod, params={"l": 30})
+    fixed = plan(robot, "straight")
+    assert not fixed.converged and fixed.rejected[0].reason == "no improvement"
+    assert assert_replays(fixed, hexapod, task="straight") > 0.1  # the best prefix, replayed
+    reason = fixed.stop["reason"]
+    assert "segment 1 of 4" in reason and "after 1 pass the next one ended" in reason and "10 passes" not in reason
+    assert f"{fixed.rejected[0].error:.3g} away" in reason and "--no-fixed-segments" in fixed.stop["hint"]
+    p = cli("plan", hexapod, "--task", "straight", "--param", "l=30", "--no-fixed-segments", "--out", tmp_path,
+            "--no-plots", "--quiet")
+    assert p.returncode == 0, p.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["fixed_segments"] is False and summary["segments"] == 4
+    final, err, _ = replayed_error(tmp_path, hexapod, task="straight", params={"l": 30})
+    assert err <= summary["tol"]
+
+
 def test_far_goals_converge():
     for name, goal in [("unicycle", {"y": 50}), ("hexapod", {"x": 50}), ("car", {"y": 2})]:
         path = ROBOTS / f"{name}.yaml"

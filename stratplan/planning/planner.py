@@ -23,6 +23,7 @@ from .moves import synthesize_moves
 from .polish import polish_effort
 from .paths import ContactPath, PathPiece, ShiftedPath, StraightPath, Tube
 from .problem import PlanningProblem, check_path_inside, resolve_problem
+from .endings import UNFIX
 from .refinement import DEFAULT_TUBE_FRACTION, Options, PassRecord, Refinement
 from .selection import choose_extended_system, choose_strata, extended_system, resolve_switching, \
     smallest_spanning_order
@@ -245,7 +246,7 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
     if walk.violation is not None:
         converged = False
         notes.add(f"the plan leaves a limit or the tube ({walk.violation}); with fixed segments nothing is "
-                  "refined: drop --fixed-segments to let the planner subdivide")
+                  f"refined: {UNFIX} to let the planner subdivide")
     if not converged and not problem.path_exprs:
         x = _best_prefix(walk, problem.goal, x)
     moves = walk.moves
@@ -280,7 +281,7 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
             result.stop = walk.shortfall
         elif walk.violation is not None:
             result.stop = {"reason": f"the plan leaves a limit or the tube ({walk.violation})",
-                           "hint": "drop --fixed-segments to let the planner subdivide"}
+                           "hint": f"{UNFIX} to let the planner subdivide"}
         else:
             result.stop = {"reason": f"the error at the goal, {final_error:.3g}, is above tol {problem.tol:g}",
                            "hint": "give more --segments or a looser --tol"}

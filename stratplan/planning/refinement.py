@@ -29,6 +29,7 @@ import numpy as np
 from ..errors import PlanningError
 from ..replay import integration_deadline, replay_moves
 from .aiming import correct_aim
+from .endings import Stop, hint, out_of_time, shortfall
 from .paths import PathPiece, ShiftedPath, StraightPath, arc_length
 
 __all__ = ["PassRecord", "Refinement", "Options", "CONTRACTION", "STRONG", "AIM_RATIO", "MIN_STEP", "AIM_GROW",
@@ -57,8 +58,6 @@ MIN_STEP = 1e-7
 AIM_STREAK = 3
 #: ... and the most chances passed over after more failures in a row (2^(k - AIM_STREAK) - 1 after k)
 AIM_BACKOFF = 15
-#: a pass that does not contract at a step this short (a fraction of the path's length) is not cured by shorter ones
-WEAK_STEP = 0.01
 DEFAULT_MAX_MOVES = 100_000
 #: seconds of planning (the symbolic preparation is not counted)
 DEFAULT_TIME_LIMIT = 30.0
@@ -109,12 +108,6 @@ class Attempt:
         return self.failure is None or (self.failure.startswith("tube") and self.outside <= self.error)
 
 
-class _Stop(Exception):
-    def __init__(self, reason, hint):
-        super().__init__(reason)
-        self.reason, self.hint = reason, hint
-
-
 class Refinement:
     """Walks the segments of ``path`` from ``x``; ``make_step(gamma)`` plans one pass along gamma
     (a list of (stratum, input, amplitude)), ``new_moves(step, segment, iteration)`` turns it into
@@ -144,7 +137,7 @@ class Refinement:
         that fails (its failure says why)."""
         self.trials += 1
         if time.perf_counter() - self.started > self.opt.time_limit:
-            raise self._out_of_time(segment)
+            raise out_of_time(self.opt.time_limit, segment, self.segments, self.passes)
         tp = time.perf_counter()
         try:
             step = self.make_step(gamma, x)
@@ -233,7 +226,7 @@ class Refinement:
     # ---- keeping ---------------------------------------------------------------------------------
     def keep(self, att: Attempt, target, segment, iteration, aimed, step_length):
         if len(self.moves) + len(att.moves) > self.opt.max_moves:  # the budget is a cap on the plan written
-            raise _Stop(f"the next pass ({len(att.moves)} moves) would take the plan past {self.opt.max_moves} moves "
+            raise Stop(f"the next pass ({len(att.moves)} moves) would take the plan past {self.opt.max_moves} moves "
                         f"(it has {len(self.moves)})", "raise --max-moves, or give more --segments or a lower --order")
         self.moves.extend(att.moves)
         self.x = att.final.copy()
@@ -258,7 +251,7 @@ class Refinement:
                     converged &= ok
                     if progress is not None:
                         progress(seg, segments)
-        except _Stop as stop:
+        except Stop as stop:
             self.stop = {"reason": stop.reason, "hint": stop.hint}
             return self.x, False
         return x, converged
@@ -270,6 +263,7 @@ class Refinement:
         t0, t1 = (seg - 1) / n, seg / n
         target = self.path.point(t1)
         err = float(np.linalg.norm(x - target))
+        kept, worse = 0, None
         for it in range(1, self.opt.iterations + 1):
             if err <= self.opt.tol:
                 break
@@ -281,21 +275,21 @@ class Refinement:
                 self.violation = f"segment {seg}: {att.failure}"  # fixed segments do not refine
             if it > 1 and not att.error < err:
                 self.reject(att, target, seg, it, 0.0, "no improvement")
+                worse = att.error
                 break
             self.keep(att, target, seg, it, False, 0.0)
+            kept += 1
             x, err = att.final, att.error
         if err > self.opt.tol:
-            self._short(seg, err)
+            self._short(seg, err, kept, worse)
         return x, err <= self.opt.tol
 
-    def _short(self, seg, err):
-        """Record the first segment whose passes ran out above tol (the plan's honest end, when
-        nothing else stopped it)."""
+    def _short(self, seg, err, kept=None, worse=None):
+        """Record the first segment whose passes ended above tol (the plan's honest end, when nothing
+        else stopped it)."""
         if self.shortfall is None:
-            k = self.opt.iterations
-            self.shortfall = {"reason": f"after {k} pass{'es' if k != 1 else ''} at the end of segment {seg} of "
-                                        f"{self.segments} its error is {err:.3g}, above tol {self.opt.tol:g}",
-                              "hint": "raise --iterations, give more --segments, or a looser --tol"}
+            self.shortfall = shortfall(seg, self.segments, err, self.opt.tol, self.opt.iterations, self.opt.fixed,
+                                       kept, worse)
 
     def _adaptive_segment(self, x, seg):
         """Walk segment ``seg`` from x in steps along its arc (the trust region), then refine at its
@@ -353,7 +347,7 @@ class Refinement:
                 radius = step / 2
                 self.rejected_step = step
                 if radius < self.floor:
-                    raise _Stop(self._stalled(seg, x, reasons), self._hint(reasons))
+                    raise Stop(self._stalled(seg, x, reasons), self._hint(reasons))
                 continue
             self.keep(kept, target, seg, it, aimed, step)
             x = kept.final
@@ -394,7 +388,7 @@ class Refinement:
         projected = len(self.moves) + left / step * max(moves, 1)
         if projected > self.opt.max_moves:
             why = f"; the steps are cut short by: {reasons[-1]}" if reasons else ""
-            raise _Stop(f"at this pace (steps of {step:.2g} along the path, {moves} moves each) the plan would "
+            raise Stop(f"at this pace (steps of {step:.2g} along the path, {moves} moves each) the plan would "
                         f"need about {projected:.3g} moves, more than the budget of {self.opt.max_moves}{why}",
                         self._hint(reasons) if reasons else "raise --max-moves, or give a nearer goal")
 
@@ -406,39 +400,10 @@ class Refinement:
         offset, length = self.correction
         return target + offset * min(1.0, e0 / max(length, 1e-300))
 
-    # ---- an honest end ---------------------------------------------------------------------------
+    # ---- an honest end (:mod:`.endings`) ---------------------------------------------------------
     def _stalled(self, seg, x, reasons) -> str:
-        last = reasons[-1]
         return (f"no step along segment {seg} of {self.segments} helps, even one of {self.floor:.2g} "
-                f"(the last: {last})")
-
-    def _out_of_time(self, segment) -> _Stop:
-        """The stop at the time limit; when nearly every pass was kept, the time went to the number of
-        segments (each needs its passes), and fewer of them is what helps."""
-        kept = sum(p.accepted for p in self.passes)
-        thrown = len(self.passes) - kept
-        reason = f"the time limit of {self.opt.time_limit:g} s ran out"
-        if self.segments > 1:
-            reason += f" at segment {segment} of {self.segments}"
-        if self.segments > 1 and kept >= 8 and thrown <= kept // 4:
-            return _Stop(reason, f"raise --time-limit, or give fewer --segments: {kept} passes were kept and {thrown} "
-                                 f"thrown away, so the time went to the {self.segments} segments, each with its own passes")
-        return _Stop(reason, "raise --time-limit, or give more --segments or a nearer goal")
+                f"(the last: {reasons[-1]})")
 
     def _hint(self, reasons) -> str:
-        last = reasons[-1]
-        if last.startswith("limit"):
-            return "a limit blocks the way: widen it (limits: or --limit) or choose a goal or path that stays inside"
-        if last.startswith("tube"):
-            return "the tube is too narrow for this system: widen --tube or add --segments"
-        if "loses rank" in last or "not defined" in last:
-            return "the system loses rank or a field is undefined near there: choose a goal or path away from it"
-        if last.startswith("replay"):
-            return "a field is singular or blows up along the way: choose a goal or path away from it"
-        step, ratio = self.weak or (np.inf, 0.0)
-        if last.startswith("no contraction") and step <= WEAK_STEP * self.length:
-            return (f"even steps of {step:.2g} end {ratio:.2g} times as far from their targets as they began (a pass "
-                    "is kept when it halves that): here a pass's error shrinks hardly faster than its step, so more "
-                    "--segments or a nearer goal do not help; try a higher --order, or state coordinates in which "
-                    "the fields are nearer to polynomial")
-        return "try a higher --order, more --segments, or a nearer goal"
+        return hint(reasons, self.weak, self.length)
