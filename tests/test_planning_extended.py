@@ -52,3 +52,23 @@ def test_a_rank_lost_to_the_size_of_the_fields_is_called_so():
     text = str(err.value)
     assert "loses rank numerically" in text and "smooth:steer count as zero beside" in text, text
     assert "missing directions: phi" not in text and "farther from the pole" in text
+
+
+def test_a_rank_lost_to_the_states_units_is_called_so():
+    """Found at stop 27: the hexapod with l = 1e30 (its brackets move y 2e30 times as fast as x) was
+    refused with 'missing directions: x; phi1; ...', then 'check-controllability at that state:
+    controllable there. Choose another path': a contradiction, and a hint that cannot help. Each
+    row scaled to 1 spans, so the rank is lost to the state's units, and the message says so."""
+    from stratplan.errors import StratplanError
+
+    robot = load_robot(Path(__file__).resolve().parents[1] / "robots" / "hexapod.yaml", params={"l": 1e30})
+    with pytest.raises(StratplanError) as err:
+        plan(robot, "straight")
+    text = str(err.value)
+    assert "loses rank numerically" in text and "the state's units" in text and "as fast as x, phi1" in text, text
+    assert "missing directions" not in text and "Choose another path" not in text
+    assert "controllable there" in text and "rank is lost in floating point" in text
+    sane = load_robot(Path(__file__).resolve().parents[1] / "robots" / "hexapod.yaml")
+    strata = sane.strata_around(sane.stratum("S12"))
+    ext = extended_system(sane, strata, {s.name: 2 for s in strata})
+    assert ext.scale_loss(ext.matrix([0.0] * 7)) is None

@@ -334,15 +334,9 @@ class ExtendedSystem:
         if not computable(E):
             return (f"the extended system is not defined{where} (state {state}): a field or bracket is "
                     f"{NOT_COMPUTABLE}" + ("; choose another path" if hint else ""))
-        drowned = self._drowned_columns(E)
-        if drowned:
-            norms = np.linalg.norm(E, axis=0)
-            return (f"the extended system loses rank numerically{where} (state {state}): its fields differ in size "
-                    f"by a factor of {norms.max() / norms[drowned].min():.1g} there (near a pole of a field, or parameters "
-                    f"of very different sizes), so "
-                    f"{', '.join(self.columns[j].label for j in drowned[:4])} count as zero beside "
-                    f"{self.columns[int(np.argmax(norms))].label}; choose a goal or path farther from the pole, or "
-                    "rescale the parameters")
+        lost = self.scale_loss(E)
+        if lost:
+            return f"the extended system loses rank numerically{where} (state {state}): {lost}"
         missing = "; ".join(describe_direction(v, self.robot.state) for v in complement(E.T, self.robot.n))
         if not missing:  # spanning, but too ill-conditioned for Eq. 4 to be solved accurately
             text = (f"the extended system is nearly singular{where} (state {state}): the smallest singular value "
@@ -353,7 +347,36 @@ class ExtendedSystem:
                 f"state {state}); missing directions: {missing}")
         return text + (". Choose another path or a higher --order" if hint else "")
 
-    def _drowned_columns(self, E) -> list:
+    def scale_loss(self, E) -> str | None:
+        """Why the rank of E (n x p at one point) is lost to scale rather than direction, or None: some
+        columns are too short beside the longest (:meth:`drowned_columns`), or some coordinates move
+        too slowly beside another (the state's units: :meth:`lost_to_units`)."""
+        drowned = self.drowned_columns(E)
+        if drowned:
+            norms = np.linalg.norm(E, axis=0)
+            return (f"its fields differ in size by a factor of {norms.max() / norms[drowned].min():.1g} there (near a "
+                    f"pole of a field, or parameters of very different sizes), so "
+                    f"{', '.join(self.columns[j].label for j in drowned[:4])} count as zero beside "
+                    f"{self.columns[int(np.argmax(norms))].label}; choose a goal or path farther from the pole, or "
+                    "rescale the parameters")
+        if not self.lost_to_units(E):
+            return None
+        rows = np.abs(E).max(axis=1)
+        slow = [k for k, r in zip(self.robot.state, rows) if r <= RANK_RTOL * rows.max()] or ["another coordinate"]
+        fast = self.robot.state[int(np.argmax(rows))]
+        return (f"its fields and brackets move {fast} {rows.max() / rows[rows > 0].min():.1g} times as fast as "
+                f"{', '.join(slow[:4])}, so those directions count as zero beside {fast} (a rank lost to the "
+                "state's units); state the coordinates in units of similar size, or rescale the parameters")
+
+    def lost_to_units(self, E) -> bool:
+        """Whether E (n x p at one point) spans once each of its rows is scaled to 1 but not as it is:
+        some coordinates move too slowly beside another (l = 1e30 in the hexapod) for float64."""
+        from ..analysis import rank
+
+        rows = np.abs(E).max(axis=1)
+        return rank(E.T, self.robot.n) < rank((E / np.where(rows > 0, rows, 1.0)[:, None]).T, self.robot.n)
+
+    def drowned_columns(self, E) -> list:
         """Columns of E (n x p at one point) that the rank test calls zero beside the longest column,
         though they are not zero beside the columns of their own degree and the fields: a rank lost to
         scale, not to direction (a car steered near pi/2: a unit field beside brackets of 1e25)."""

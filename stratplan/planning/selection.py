@@ -116,7 +116,10 @@ def choose_extended_system(robot: Robot, strata, problem: PlanningProblem, switc
                 "brackets of lower degree span")
     else:
         verdict = "controllable there"
-    if not computable(ext.matrix(x)):  # a higher order does not help: its brackets are undefined too
+    E = ext.matrix(x)
+    if rep.controllable and computable(E) and not ext.drowned_columns(E) and ext.lost_to_units(E):
+        hint = "The rank is lost in floating point, not by the fields (what to change is said above)"
+    if not computable(E):  # a higher order does not help: its brackets are undefined too
         hint = ("Some bracket of the fields is not defined there (acos, asin or sqrt at the edge of its domain, a "
                 "pole) or too large: choose a path or start that avoids this state, or rescale the robot's units")
     raise PlanningError(f"{ext.rank_message(x, t, hint=False)}; no order up to {searched} spans along the path; "
