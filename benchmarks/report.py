@@ -5,12 +5,13 @@ import math
 from pathlib import Path
 
 from command import SECTION as COMMAND_SECTION
+from limits import SECTION as LIMITS_SECTION
 from profiles import SECTION as PROFILES_SECTION
 from scaling import growth_exponent
 
 
-#: sections that command.py and profiles.py write into REPORT.md, kept when run.py rewrites it
-KEPT_SECTIONS = (COMMAND_SECTION, PROFILES_SECTION)
+#: sections that command.py, profiles.py and limits.py write into REPORT.md, kept when run.py rewrites it
+KEPT_SECTIONS = (COMMAND_SECTION, PROFILES_SECTION, LIMITS_SECTION)
 
 
 def _s(x, digits=3):
@@ -324,7 +325,8 @@ def write(results, path: Path):
              "`benchmarks/common.py` (tasks, the common replay, effort), `benchmarks/peers.py` (the CasADi and "
              "python-control formulations), `benchmarks/scaling.py` (the studies), `benchmarks/report.py` "
              "(this file). `python benchmarks/command.py` (about five minutes) measures whole commands and "
-             "`python benchmarks/profiles.py` the smooth profile on every library task; each rewrites only its "
+             "`python benchmarks/profiles.py` the smooth profile on every library task, `python benchmarks/limits.py` "
+             "goals at a steering limit; each rewrites only its "
              "own section, which a run of run.py keeps.\n")
     path.write_text(keep_sections("\n".join(L) + "\n", path.read_text() if path.exists() else ""))
 

@@ -67,6 +67,48 @@ def test_synthesis_is_exact_in_the_free_group(mk, values):
     assert all(a.generator != b.generator for a, b in zip(moves, moves[1:]))  # merged
 
 
+@settings(max_examples=40, deadline=None)
+@given(st.sampled_from([(2, 2), (2, 3), (3, 2), (2, 4), (3, 3)]), st.lists(st.floats(-2, 2), min_size=14, max_size=14),
+       st.lists(st.sampled_from([0.0, 1.0, -1.0, 0.5, -3.0]), min_size=3, max_size=3))
+def test_words_turned_from_a_bound_are_exact_and_go_no_nearer_to_it(mk, values, rates):
+    """(stop 27) A guarded quantity (excursions): each commutator takes, of itself and its mirror
+    image, the orientation whose first-order excursion toward the bound is smaller. Each oriented
+    word is still the bracket to leading order, the synthesis still exact in the free group, and no
+    word goes further toward the bound than the unguarded one."""
+    from stratplan.planning.moves import excursion
+
+    L = free_nilpotent_algebra(*mk)
+    weights, room = rates[:mk[0]], (0.2, 0.1)
+    for i in range(L.dim):
+        c = values[i] or 0.5
+        plain, turned = word_for(L, i, c), word_for(L, i, c, weights=weights, room=room)
+        assert excursion(turned, weights, room) <= excursion(plain, weights, room)
+        d = L.basis[i].degree
+        lead = [j for j in L.elements_of_degree(d)]
+        got = L.first_kind(L.moves_to_group(turned), degree=d)[lead]
+        want = L.first_kind(L.moves_to_group(plain), degree=d)[lead]
+        assert np.abs(got - want).max() < 1e-9 * max(1.0, abs(c))
+    h = np.array(values[:L.dim])
+    moves = synthesize_moves(L, h, weights=weights, room=room)
+    got = L.moves_to_group([(m.generator, m.amplitude) for m in moves])
+    assert np.abs(got - L.from_backward(h)).max() < 1e-10
+
+
+def test_a_bracket_turned_from_a_bound_keeps_its_excursion_on_the_inside():
+    """[X, Y] = X, Y, -X, -Y goes +a along Y first for either sign of its coefficient (the inverse
+    word Y, X, -Y, -X too); guarding a quantity that Y raises turns it to -a first."""
+    from stratplan.planning.moves import excursion
+
+    L = free_nilpotent_algebra(2, 2)
+    room = (np.inf, 0.3)  # 0.3 below the bound: +0.5 along Y would cross it
+    for c in (0.25, -0.25):
+        assert excursion(word_for(L, 2, c), [0.0, 1.0], room) == pytest.approx(0.5 / 0.3)
+        turned = word_for(L, 2, c, weights=[0.0, 1.0], room=room)
+        assert excursion(turned, [0.0, 1.0], room) == 0.0 and min(np.cumsum([a for g, a in turned if g == 1])) < 0
+        assert L.first_kind(L.moves_to_group(turned))[2] == pytest.approx(c, abs=1e-12)
+        assert word_for(L, 2, c, weights=[0.0, 1.0], room=(np.inf, 0.6)) == word_for(L, 2, c)  # it does not cross
+
+
 def test_free_step_three_move_count():
     """METHOD-NOTES: the free step-3 two-input system is steered exactly in about 23 moves."""
     L = free_nilpotent_algebra(2, 3)

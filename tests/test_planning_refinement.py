@@ -86,6 +86,29 @@ def test_the_library_trailer_stays_inside_its_steering_limit(tmp_path, goal):
     assert np.abs(states[:, 3]).max() <= 1.2 + 1e-9  # phi, at 16 instants inside every move
 
 
+@pytest.mark.parametrize("robot, goal, before", [("car", {"phi": 1.2, "y": 0.3}, None),
+                                                 ("car", {"phi": 1.19, "y": 0.3}, 36238),
+                                                 ("car_trailer", {"phi": 1.1, "y": 0.3}, 44375),
+                                                 ("car_trailer", {"phi": 1.2, "y": 0.3}, None)])
+def test_goals_at_a_limit_are_reached_with_commutators_turned_inside(tmp_path, robot, goal, before):
+    """Found at stop 27: a goal at or next to the steering limit |phi| <= 1.2. Every commutator's
+    excursion along steer went +a first, past the bound, so the planner could only shorten its steps
+    (the moves' amplitude shrinks as a root of the step): the car to phi = 1.19 took 36,238 moves and
+    25 s, the trailer to phi = 1.1 44,375, and the goals on the bound did not converge at all (None).
+    A pass that leaves a limit is now planned again with the commutators that would cross the bound
+    turned away from it (excursions): 51, 51, 814 and 578 moves."""
+    path = ROBOTS / f"{robot}.yaml"
+    limits = {"phi": (-1.2, 1.2)}
+    result = plan(load_robot(path), goal=goal, tol=1e-9, limits=limits)
+    assert result.converged and (before is None or len(result.moves) < before / 10)
+    assert any("turned to keep phi from that bound" in r.reason for r in result.rejected)
+    write_outputs(result, tmp_path, plots=False)
+    final, states = dense_replay(tmp_path, path, goal=goal)
+    _, want = requested(path, goal=goal)
+    assert np.linalg.norm(final - want) < 1e-9
+    assert np.abs(states[:, 3]).max() <= 1.2 + 1e-9  # phi, at 16 instants inside every move
+
+
 def test_a_limit_that_blocks_ends_honestly(tmp_path):
     p = cli("plan", "robots/unicycle.yaml", "--goal", "y=1", "--limit", "theta=-0.001:0.001", "--tol", "1e-9",
             "--out", tmp_path, "--no-plots")

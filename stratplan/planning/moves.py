@@ -21,10 +21,12 @@ import numpy as np
 
 from ..lie.algebra import FreeNilpotentLieAlgebra, leaf_product
 
-__all__ = ["Move", "bracket_word", "leaf_size", "word_for", "synthesize_moves", "merge_moves", "invert_word"]
+__all__ = ["Move", "bracket_word", "leaf_size", "word_for", "excursion", "synthesize_moves", "merge_moves", "invert_word"]
 
 #: residual components shorter than this (in the state) are left alone (they are round-off)
 RESIDUAL_TOL = 1e-13
+#: a commutator is turned from a guarded bound only when it would use more than this part of the room
+CLOSE = 1.0
 
 
 @dataclass(frozen=True)
@@ -40,15 +42,18 @@ def invert_word(word):
     return [(g, -a) for g, a in reversed(word)]
 
 
-def bracket_word(algebra: FreeNilpotentLieAlgebra, index: int, a: float, sizes=None):
+def bracket_word(algebra: FreeNilpotentLieAlgebra, index: int, a: float, sizes=None, mirror=None):
     """Word whose log is ``a^d B_index / prod(sizes of its leaves)`` plus terms of degree above d
     (nested commutators). A leaf along generator g has amplitude ``a / sizes[g]``, so each flow moves
-    the state about ``a`` however the fields are scaled (``sizes``: the fields' lengths; None: 1)."""
+    the state about ``a`` however the fields are scaled (``sizes``: the fields' lengths; None: 1).
+    ``mirror`` (a flag per generator, or None): the leaves along flagged generators have amplitude
+    ``-a / sizes[g]``, which multiplies the leading term by (-1)^(their number)."""
     b = algebra.basis[index]
     if b.is_generator:
-        return [(b.generator, a if sizes is None else a / sizes[b.generator])]
-    p = bracket_word(algebra, b.left, a, sizes)
-    q = bracket_word(algebra, b.right, a, sizes)
+        amplitude = a if sizes is None else a / sizes[b.generator]
+        return [(b.generator, -amplitude if mirror is not None and mirror[b.generator] else amplitude)]
+    p = bracket_word(algebra, b.left, a, sizes, mirror)
+    q = bracket_word(algebra, b.right, a, sizes, mirror)
     return p + q + invert_word(p) + invert_word(q)
 
 
@@ -66,7 +71,7 @@ def unbalanced(sizes):
     return sizes
 
 
-def word_for(algebra: FreeNilpotentLieAlgebra, index: int, c: float, sizes=None):
+def word_for(algebra: FreeNilpotentLieAlgebra, index: int, c: float, sizes=None, weights=None, room=(np.inf, 1.0)):
     """Word whose log is ``c B_index`` to leading order, with the root and sign rules.
 
     Odd degree: amplitude ``cbrt``-like signed root of c. Even degree: amplitude ``|c|^(1/d)`` and,
@@ -75,13 +80,36 @@ def word_for(algebra: FreeNilpotentLieAlgebra, index: int, c: float, sizes=None)
     size: every flow then moves the state by the same length, so a field written in other units
     (``k d/dtheta`` with k = 1000) gets the same moves in the state, its input scaled by 1/k, instead
     of one flow k times longer than the others (far outside where the commutator's expansion holds).
+    ``weights`` (per generator, or None): how fast a unit input along each generator moves a guarded
+    quantity, and ``room`` how far it may go (down, up) (:mod:`.excursions`). A commutator then
+    takes, of itself and its mirror image (the flows along the weighted generators run the other
+    way, the word inverted where that turned the bracket's sign), the one whose excursion uses the
+    smaller part of the room.
     """
     d = algebra.basis[index].degree
     r = (abs(c) * leaf_size(algebra, index, sizes)) ** (1.0 / d)
     if d % 2 == 1:
-        return bracket_word(algebra, index, float(np.sign(c)) * r, sizes)
-    w = bracket_word(algebra, index, r, sizes)
-    return w if c > 0 else invert_word(w)
+        word = bracket_word(algebra, index, float(np.sign(c)) * r, sizes)
+    else:
+        w = bracket_word(algebra, index, r, sizes)
+        word = w if c > 0 else invert_word(w)
+    if d == 1 or weights is None or not any(weights[g] for g, _ in word) or excursion(word, weights, room) <= CLOSE:
+        return word
+    # the flagged leaves negated, the sign set right by inverting the word: an inverse visits the
+    # same partial sums of each generator's amplitudes (the excursions), in reverse order
+    flags = [w != 0 for w in weights]
+    a = float(np.sign(c)) * r if d % 2 == 1 else r
+    m = bracket_word(algebra, index, a, sizes, flags)
+    sign = np.sign(a) ** d * leaf_product(algebra.basis, index, [-1.0 if f else 1.0 for f in flags])
+    mirrored = m if sign * c > 0 else invert_word(m)
+    return mirrored if excursion(mirrored, weights, room) < excursion(word, weights, room) else word
+
+
+def excursion(word, weights, room=(np.inf, 1.0)) -> float:
+    """How much of the room (down, up) a word's flows use, to first order: the partial sums of
+    ``weights[g] * amplitude`` along the word, the highest over ``up`` and the lowest over ``down``."""
+    sums = np.cumsum([weights[g] * a for g, a in word])
+    return float(max(np.max(sums, initial=0.0) / room[1], -np.min(sums, initial=0.0) / room[0]))
 
 
 def merge_moves(word, tol: float = 0.0):
@@ -108,7 +136,17 @@ def _reduced(algebra, coeffs, reduction):
     return out
 
 
-def synthesize_moves(algebra: FreeNilpotentLieAlgebra, h, reduction=None, correct: bool = True, sizes=None):
+def _room_after(word, weights, room):
+    """The room (down, up) left to the guarded quantity after ``word`` (to first order), where the
+    next commutator starts; at least 1e-12 each way."""
+    if weights is None:
+        return room
+    moved = float(sum(weights[g] * a for g, a in word))
+    return max(room[0] + moved, 1e-12), max(room[1] - moved, 1e-12)
+
+
+def synthesize_moves(algebra: FreeNilpotentLieAlgebra, h, reduction=None, correct: bool = True, sizes=None,
+                     weights=None, room=(np.inf, 1.0)):
     """Moves realising ``S = e^{h_s B_s} ... e^{h_1 B_1}`` (backward P. Hall coordinates h).
 
     ``reduction`` (optional) maps a degree d to ``(pivots, T)``: the vector fields of the Hall
@@ -120,6 +158,9 @@ def synthesize_moves(algebra: FreeNilpotentLieAlgebra, h, reduction=None, correc
     With ``correct=False`` only the leading words are used (the paper's order-2 recipe).
     ``sizes``: the lengths of the generators' fields where the moves start (see :func:`word_for`);
     the correction realises what the moves really produce, so any sizes keep the result exact.
+    ``weights`` (per generator) and ``room`` (where the moves start): each commutator oriented so
+    that its excursion uses the smaller part of the room left where it starts (:func:`word_for`);
+    exact as well, for the same reason.
     Returns a list of :class:`Move`.
     """
     h = np.asarray(h, dtype=float)
@@ -131,7 +172,7 @@ def synthesize_moves(algebra: FreeNilpotentLieAlgebra, h, reduction=None, correc
         # leading words for degrees 1 and 2 (the paper's recipe); higher degrees are left to the
         # graded correction, which realises them once instead of twice (fewer moves)
         if algebra.basis[i].degree <= 2 and abs(first[i]) * size[i] > RESIDUAL_TOL:
-            word += word_for(algebra, i, first[i], sizes)
+            word += word_for(algebra, i, first[i], sizes, weights, _room_after(word, weights, room))
     word = merge_moves(word)
     if correct:
         target = algebra.from_backward(h)
@@ -144,7 +185,8 @@ def synthesize_moves(algebra: FreeNilpotentLieAlgebra, h, reduction=None, correc
             extra = []
             for i in algebra.elements_of_degree(d):
                 if abs(residual[i]) * size[i] > RESIDUAL_TOL:
-                    extra += word_for(algebra, i, residual[i], sizes)
+                    extra += word_for(algebra, i, residual[i], sizes, weights,
+                                      _room_after(word + extra, weights, room))
             if extra:
                 extra = merge_moves(extra)
                 undo = algebra.multiply(algebra.moves_to_group(invert_word(extra)), undo)

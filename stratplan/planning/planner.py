@@ -28,6 +28,7 @@ from .refinement import DEFAULT_TUBE_FRACTION, Options, PassRecord, Refinement
 from .selection import choose_extended_system, choose_strata, extended_system, resolve_switching, \
     smallest_spanning_order
 from .timing import effort, time_moves
+from .excursions import excursion_weights
 from .transitions import DEFAULT_CLEARANCE, add_clearance, lift_to, lower_contacts
 
 __all__ = ["PlannedMove", "PassRecord", "PlanResult", "plan", "plan_pass", "backward_coordinates", "extended_system",
@@ -125,17 +126,21 @@ class PlanResult:
         return [out[k] for k in sorted(out)]
 
 
-def plan_pass(ext: ExtendedSystem, gamma, degree: int | None = None, rapid: int = 1) -> list:
+def plan_pass(ext: ExtendedSystem, gamma, degree: int | None = None, rapid: int = 1, guard=None) -> list:
     """One pass of the algorithm along gamma (s in [0, 1]): per block, the moves (stratum, input,
     amplitude) realising its backward P. Hall product, blocks one after another. With ``rapid`` = K
-    the pass is K such rounds along K equal pieces of gamma (the paper's frequent switching)."""
+    the pass is K such rounds along K equal pieces of gamma (the paper's frequent switching).
+    ``guard``: a limited quantity (:class:`.excursions.Guard`) each commutator keeps its excursions
+    away from, as far as its orientation allows (:func:`.moves.word_for`)."""
     out = []
     for r in range(rapid):
         piece = gamma if rapid == 1 else PathPiece(gamma, r / rapid, (r + 1) / rapid, gamma.point(r / rapid))
         sizes = ext.generator_sizes(piece.point(0.0))
         for b, h in enumerate(backward_coordinates(ext, piece, degree, sizes=sizes)):
             gens = ext.blocks[b].generators
-            for mv in synthesize_moves(ext.algebras[b], h, ext.reductions[b], sizes=sizes[b]):
+            weights, room = excursion_weights(ext.robot, piece.point(0.0), guard, gens) or (None, None)
+            for mv in synthesize_moves(ext.algebras[b], h, ext.reductions[b], sizes=sizes[b], weights=weights,
+                                       room=room):
                 out.append((*gens[mv.generator], float(mv.amplitude)))
     return out
 
@@ -229,8 +234,8 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
     tube_check = _tube(robot, problem, path)
     seconds["analysis"] += time.perf_counter() - t
 
-    def make_step(gamma, x):
-        return add_clearance(robot, bottom, plan_pass(ext, gamma, input_degree, rapid), x, clearance, notes)
+    def make_step(gamma, x, guard=None):
+        return add_clearance(robot, bottom, plan_pass(ext, gamma, input_degree, rapid, guard), x, clearance, notes)
 
     def new_moves(step, segment, iteration):
         return [PlannedMove(segment, iteration, s, u, a) for s, u, a in step]

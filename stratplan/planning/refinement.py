@@ -30,6 +30,7 @@ from ..errors import PlanningError
 from ..replay import integration_deadline, replay_moves
 from .aiming import correct_aim
 from .endings import Stop, hint, out_of_time, shortfall
+from .excursions import guard_for
 from .paths import PathPiece, ShiftedPath, StraightPath, arc_length
 
 __all__ = ["PassRecord", "Refinement", "Options", "CONTRACTION", "STRONG", "AIM_RATIO", "MIN_STEP", "AIM_GROW",
@@ -100,6 +101,7 @@ class Attempt:
     failure: str | None  # None when executable, inside the limits and the tube
     moves: list = field(default_factory=list)
     outside: float = 0.0  # how far beyond the tube it went
+    limit: tuple | None = None  # (the quantity, how far past its bound) of a pass that left a limit
 
     def aimable(self) -> bool:
         """Whether correcting the aim can make the pass good: it is executable and inside the limits,
@@ -123,6 +125,7 @@ class Refinement:
         self.jacobian = None
         self.aim_failures, self.aims_to_skip = 0, 0  # aims that failed in a row, chances to pass over
         self.correction = None  # (aim - target, step length) of the last corrected pass
+        self.guard = None  # the limited quantity the commutators keep their excursions from (.excursions)
         self.rejected_step = np.inf  # the length of the last step thrown away
         self.stop = None
         self.weak = None  # (step, error / distance) of the last pass thrown away for not contracting
@@ -132,15 +135,16 @@ class Refinement:
         self.floor = max(MIN_STEP * self.length, 1e-9)
 
     # ---- one pass -------------------------------------------------------------------------------
-    def attempt(self, x, gamma, target, segment, iteration) -> Attempt:
+    def attempt(self, x, gamma, target, segment, iteration, guard=None) -> Attempt:
         """Plan a pass along gamma from x, replay it with every check; never raises for a pass
-        that fails (its failure says why)."""
+        that fails (its failure says why). ``guard``: a quantity to guard (default: the walk's)."""
         self.trials += 1
         if time.perf_counter() - self.started > self.opt.time_limit:
             raise out_of_time(self.opt.time_limit, segment, self.segments, self.passes)
+        guard = self.guard if guard is None else guard
         tp = time.perf_counter()
         try:
-            step = self.make_step(gamma, x)
+            step = self.make_step(gamma, x, guard) if guard else self.make_step(gamma, x)
         except PlanningError as exc:
             self.seconds["planning"] += time.perf_counter() - tp
             return Attempt([], x, np.inf, f"planning: {exc.message}")
@@ -161,7 +165,9 @@ class Refinement:
         if bad is not None:
             k, what, value, bound = bad
             failure = f"limit: {what} reaches {value:.4g} (bound {bound:g})"
-        elif self.opt.tube is not None:
+            return Attempt(step, rep.final, error, failure, moves, limit=(guard_for(what, self.opt.limits),
+                                                                          abs(value - bound)))
+        if self.opt.tube is not None:
             dev = self.opt.tube.deviation(rep.states, *self._window(segment))
             if dev > self.opt.tube.radius:
                 failure = f"tube: {dev:.3g} from the path (tube {self.opt.tube.radius:.3g})"
@@ -218,6 +224,23 @@ class Refinement:
             self.aims_to_skip -= 1
             return False
         return True
+
+    def _other_side(self, att: Attempt, x, gamma, target, seg, it, step) -> Attempt:
+        """A pass that left a limit, planned again with that quantity guarded (:mod:`.excursions`)
+        unless it already was; the better of the two is returned, the other recorded as thrown away.
+        A guard that helped is kept for the passes after it."""
+        guard = att.limit[0]
+        if guard == self.guard:
+            return att
+        other = self.attempt(x, gamma, target, seg, it, guard)
+        if other.failure is None or (other.limit is not None and other.limit[1] < att.limit[1]):
+            self.reject(att, target, seg, it, step, f"{att.failure}; planned again with its commutators turned "
+                                                    f"to keep {guard[0]} from that bound")
+            self.guard = guard
+            return other
+        self.reject(other, target, seg, it, step, f"{other.failure or 'no better'} with its commutators turned to "
+                                                  f"keep {guard[0]} from that bound")
+        return att
 
     def _aimed(self, success: bool):
         self.aim_failures = 0 if success else self.aim_failures + 1
@@ -322,7 +345,10 @@ class Refinement:
             e0 = float(np.linalg.norm(x - target))
             it = refinements + 1
             a0 = self._warm_aim(target, e0)
-            att = self.attempt(x, sub if a0 is None else ShiftedPath(sub, x, a0), target, seg, it)
+            gamma = sub if a0 is None else ShiftedPath(sub, x, a0)
+            att = self.attempt(x, gamma, target, seg, it)
+            if att.limit is not None:
+                att = self._other_side(att, x, gamma, target, seg, it, step)
             good = att.failure is None and (att.error <= self.opt.tol or att.error <= CONTRACTION * e0)
             strong = good and (att.error <= self.opt.tol or att.error <= STRONG * e0)
             kept, aimed = None, False

@@ -1,0 +1,70 @@
+"""Which side a commutator's excursions take: guarding a limited quantity.
+
+A bracket direction is realised by a commutator word, X, Y, -X, -Y for [X, Y]: on the way the state
+leaves the path by about the moves' amplitude, and always to the same side (the flows along Y go
++a first whatever the sign of the bracket's coefficient). Its mirror image, the flows along some
+generators run the other way and the word inverted where that turned the bracket's sign, realises
+the same bracket with the excursion along those fields on the other side. A pass that leaves a
+limit, or puts a contact below the ground, is planned once more with that quantity *guarded*: each
+commutator takes the orientation whose first-order excursion uses the smaller part of the room
+between the quantity and its bounds (:func:`.moves.word_for`), and the graded correction keeps the
+pass exact on nilpotent systems.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["Guard", "guard_for", "excursion_weights"]
+
+#: a field moves a quantity when its rate is above this fraction of the field's length
+MOVES = 1e-9
+
+
+class Guard(tuple):
+    """(quantity, low, high): a state coordinate's name or ``"contact NAME"`` (low 0, high inf: the
+    ground), and its bounds."""
+
+    __slots__ = ()
+
+    def __new__(cls, quantity: str, low: float, high: float):
+        return super().__new__(cls, (quantity, float(low), float(high)))
+
+    def room(self, value: float) -> tuple:
+        """How far ``value`` may go (down, up) before a bound (at least 1e-12: a value on a bound)."""
+        return max(value - self[1], 1e-12), max(self[2] - value, 1e-12)
+
+
+def guard_for(what: str, limits: dict) -> Guard:
+    """The guard for a violation of ``what`` as :meth:`.Robot.limit_violation` names it."""
+    if what.startswith("contact "):
+        return Guard(what, 0.0, np.inf)
+    low, high = limits[what]
+    return Guard(what, low, high)
+
+
+def _value_and_gradient(robot, x, quantity: str):
+    if quantity.startswith("contact "):
+        values, jacobian = robot.contact_functions([quantity[len("contact "):]])
+        return float(values(x[None, :]).ravel()[0]), jacobian(x[None, :]).reshape(-1)
+    k = robot.state.index(quantity)
+    gradient = np.zeros(robot.n)
+    gradient[k] = 1.0
+    return float(x[k]), gradient
+
+
+def excursion_weights(robot, x, guard: Guard | None, generators):
+    """(weights, room) for :func:`.moves.synthesize_moves`: per generator ((stratum, input) pairs),
+    how fast a unit input along its field at x moves the guarded quantity (0 for a field that does
+    not move it), and the room (down, up) the quantity has at x; None without a guard."""
+    if guard is None:
+        return None
+    x = np.asarray(x, float)
+    value, gradient = _value_and_gradient(robot, x, guard[0])
+    out = []
+    for s, u in generators:
+        stratum = robot.stratum(s)
+        g = stratum.field_vector(stratum.inputs.index(u), x)
+        with np.errstate(all="ignore"):
+            rate, length = float(gradient @ g), float(np.linalg.norm(g))
+        out.append(rate if np.isfinite(rate) and abs(rate) > MOVES * length else 0.0)
+    return (out, guard.room(value)) if any(out) else None
