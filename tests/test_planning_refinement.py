@@ -109,6 +109,22 @@ def test_goals_at_a_limit_are_reached_with_commutators_turned_inside(tmp_path, r
     assert np.abs(states[:, 3]).max() <= 1.2 + 1e-9  # phi, at 16 instants inside every move
 
 
+def test_a_field_that_lowers_the_guarded_quantity_is_turned_the_other_way(tmp_path):
+    """(stop 27, a surviving mutant) The car with its steering reversed (phi' = -u2): a guard that
+    took only the size of each field's rate, not its sign, turned the commutators toward the bound
+    (31,009 moves, not converged); with the sign, 52 moves."""
+    text = (ROBOTS / "car.yaml").read_text().replace("steer: [0, 0, 0, 1]", "steer: [0, 0, 0, -1]")
+    path = tmp_path / "car_reversed.yaml"
+    path.write_text(text)
+    goal = {"phi": 1.2, "y": 0.3}
+    result = plan(build_robot(parse_spec(text, str(path))), goal=goal, tol=1e-9, limits={"phi": (-1.2, 1.2)})
+    assert result.converged and len(result.moves) < 500
+    write_outputs(result, tmp_path / "out", plots=False)
+    final, states = dense_replay(tmp_path / "out", path, goal=goal)
+    assert np.linalg.norm(final - requested(path, goal=goal)[1]) < 1e-9
+    assert np.abs(states[:, 3]).max() <= 1.2 + 1e-9
+
+
 def test_a_limit_that_blocks_ends_honestly(tmp_path):
     p = cli("plan", "robots/unicycle.yaml", "--goal", "y=1", "--limit", "theta=-0.001:0.001", "--tol", "1e-9",
             "--out", tmp_path, "--no-plots")

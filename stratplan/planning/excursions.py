@@ -6,9 +6,11 @@ leaves the path by about the moves' amplitude, and always to the same side (the 
 generators run the other way and the word inverted where that turned the bracket's sign, realises
 the same bracket with the excursion along those fields on the other side. A pass that leaves a
 limit, or puts a contact below the ground, is planned once more with that quantity *guarded*: each
-commutator takes the orientation whose first-order excursion uses the smaller part of the room
-between the quantity and its bounds (:func:`.moves.word_for`), and the graded correction keeps the
-pass exact on nilpotent systems.
+commutator whose first-order excursion would cross a bound from where it starts takes, of itself and
+its mirror image, the one that uses the smaller part of the room (:func:`.moves.word_for`; the others
+keep their orientation), and the graded correction keeps the pass exact on nilpotent systems. One
+quantity is guarded at a time, the last that a pass crossed, and the guard stays on for the passes
+after it.
 """
 from __future__ import annotations
 

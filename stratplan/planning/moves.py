@@ -81,10 +81,10 @@ def word_for(algebra: FreeNilpotentLieAlgebra, index: int, c: float, sizes=None,
     (``k d/dtheta`` with k = 1000) gets the same moves in the state, its input scaled by 1/k, instead
     of one flow k times longer than the others (far outside where the commutator's expansion holds).
     ``weights`` (per generator, or None): how fast a unit input along each generator moves a guarded
-    quantity, and ``room`` how far it may go (down, up) (:mod:`.excursions`). A commutator then
-    takes, of itself and its mirror image (the flows along the weighted generators run the other
-    way, the word inverted where that turned the bracket's sign), the one whose excursion uses the
-    smaller part of the room.
+    quantity, and ``room`` how far it may go (down, up) (:mod:`.excursions`). A commutator whose
+    excursion would use more than the room (cross a bound) then takes, of itself and its mirror
+    image (the flows along the weighted generators run the other way, the word inverted where that
+    turned the bracket's sign), the one whose excursion uses the smaller part of it.
     """
     d = algebra.basis[index].degree
     r = (abs(c) * leaf_size(algebra, index, sizes)) ** (1.0 / d)
