@@ -139,6 +139,20 @@ def update_report(text: str, path: Path, heading: str = SECTION):
     path.write_text(report)
 
 
+def section_main(doc: str, write, heading: str, argv=None) -> int:
+    """The command line of a script that measures one section of REPORT.md (``write()`` measures and
+    returns its text): ``--print`` only prints it, else it replaces that section of ``--report``."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
+    ap.add_argument("--print", action="store_true", help="print the table, do not touch REPORT.md")
+    ap.add_argument("--report", default=str(HERE / "REPORT.md"))
+    args = ap.parse_args(argv)
+    text = write()
+    print(text)
+    if not args.print:
+        update_report(text, Path(args.report), heading)
+    return 0
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)

@@ -10,7 +10,6 @@ went. Target: every goal reached within tol, inside the limit at every instant s
 """
 from __future__ import annotations
 
-import argparse
 import sys
 import tempfile
 import time
@@ -18,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from command import update_report
+from command import section_main
 from common import ROBOTS
 from independent_replay import replay_controls, requested_problem
 
@@ -75,15 +74,7 @@ def section(rows) -> str:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--print", action="store_true", help="print the table, do not touch REPORT.md")
-    ap.add_argument("--report", default=str(HERE / "REPORT.md"))
-    args = ap.parse_args(argv)
-    text = section(measure())
-    print(text)
-    if not args.print:
-        update_report(text, Path(args.report), SECTION)
-    return 0
+    return section_main(__doc__, lambda: section(measure()), SECTION, argv)
 
 
 if __name__ == "__main__":
