@@ -143,3 +143,26 @@ def test_a_hexapod_in_other_units_lifts_its_feet_the_same(tmp_path):
     assert [(m.stratum, m.input) for m in scaled.moves] == [(m.stratum, m.input) for m in ref.moves]
     assert np.allclose([m.amplitude * 1e-20 for m in scaled.moves], [m.amplitude for m in ref.moves], atol=1e-13)
     assert assert_replays(scaled, tmp_path / "hexapod.yaml", task="straight") <= scaled.problem.tol
+
+
+def test_the_clearance_fits_under_a_limit_on_the_lifted_coordinate(tmp_path):
+    """Found at stop 27: `--limit h1=0:0.04` on the hexapod, whose default clearance lifts h1 to 0.05,
+    ended 'no step helps ... h1 reaches 0.05 (bound 0.04); widen it'. The default clearance is now
+    lowered to half the limit (with a note), and a clearance given above it is an input error."""
+    from stratplan.errors import UsageError
+
+    path = ROBOTS / "hexapod.yaml"
+    robot = load_robot(path)
+    goal = {"x": 1, "y": 1}
+    result = plan(robot, goal=goal, tol=1e-9, limits={"h1": (0.0, 0.04)})
+    assert result.converged and result.clearance == pytest.approx(0.02)
+    assert any("clearance lowered from the default 0.05 to 0.02" in n for n in result.notes)
+    write_outputs(result, tmp_path, plots=False)
+    states = []
+    final, _ = replay_controls((tmp_path / "controls.csv").read_text(), path.read_text(), requested(path, goal=goal)[0],
+                               samples=16, dense=states)
+    assert np.linalg.norm(final - requested(path, goal=goal)[1]) < 1e-9
+    h1 = np.array(states)[:, 5]
+    assert h1.max() == pytest.approx(0.02, abs=1e-9) and h1.min() >= -1e-9  # lifted, and not past the limit
+    with pytest.raises(UsageError, match="--clearance 0.05 lifts contact A above its limit h1 <= 0.04"):
+        plan(robot, goal=goal, limits={"h1": (0.0, 0.04)}, clearance=0.05)

@@ -29,7 +29,7 @@ from .selection import choose_extended_system, choose_strata, extended_system, r
     smallest_spanning_order
 from .timing import effort, time_moves
 from .excursions import excursion_weights
-from .transitions import DEFAULT_CLEARANCE, add_clearance, lift_to, lower_contacts
+from .transitions import DEFAULT_CLEARANCE, add_clearance, clearance_within_limits, lift_to, lower_contacts
 
 __all__ = ["PlannedMove", "PassRecord", "PlanResult", "plan", "plan_pass", "backward_coordinates", "extended_system",
            "MOVE_DURATION"]
@@ -183,13 +183,14 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
     if optimize and problem.profile != "constant":
         raise UsageError("--optimize effort writes piecewise-constant inputs (several at once); "
                          "drop --profile smooth (or profile: smooth in the task)")
+    given = clearance is not None
     clearance = DEFAULT_CLEARANCE if clearance is None else clearance
     if isinstance(clearance, bool) or not isinstance(clearance, (int, float, np.number)) or not clearance >= 0 \
             or not np.isfinite(clearance):
         raise UsageError("--clearance must be 0 or a positive finite number")
-    clearance = float(clearance)
     seconds = {"analysis": 0.0, "planning": 0.0, "replay": 0.0}
     notes: set = set()
+    clearance = clearance_within_limits(robot, problem.limits, float(clearance), given, notes)
     t = time.perf_counter()
     start_touch, goal_touch = robot.touching(problem.start), robot.touching(problem.goal)
     for what, touch in (("start", start_touch), ("goal", goal_touch)):

@@ -13,7 +13,7 @@ import numpy as np
 import sympy
 
 from ..lie.brackets import _sample_points, bracket_is_zero, jacobian
-from ..errors import PlanningError
+from ..errors import PlanningError, UsageError
 from ..model.compile import compile_vector
 
 __all__ = ["lift_input", "lower_contacts", "lift_to", "add_clearance", "DEFAULT_CLEARANCE"]
@@ -134,6 +134,27 @@ def lift_to(robot, goal, bottom, replay_one):
     down, low = _descend(robot, goal, bottom.contacts, replay_one, "the goal")
     up = [(s, i, -a) for s, i, a in reversed(down)]
     return low, up
+
+
+def clearance_within_limits(robot, limits: dict, clearance: float, given: bool, notes) -> float:
+    """The clearance, at most what the limits allow a contact that is one limited coordinate (h1 <= 0.04
+    caps the lift of contact h1): a clearance given above it is an input error; the default is lowered
+    to half of it, and a note says so."""
+    room = {}
+    for contact, expr in robot.contacts.items():
+        name = str(expr)
+        if name in limits and name in robot.state:
+            room[contact] = (name, float(limits[name][1]))
+    if not room or clearance <= min(high for _, high in room.values()):
+        return clearance
+    contact, (name, high) = min(room.items(), key=lambda item: item[1][1])
+    if given:
+        raise UsageError(f"--clearance {clearance:g} lifts contact {contact} above its limit {name} <= {high:g}: "
+                         f"give --clearance {max(high, 0.0):g} or less (0 disables the lift)")
+    lowered = max(high, 0.0) / 2
+    notes.add(f"clearance lowered from the default {clearance:g} to {lowered:g}: the limit {name} <= {high:g} "
+              f"caps the lift of contact {contact}")
+    return lowered
 
 
 def add_clearance(robot, bottom, step, x, clearance, notes):
