@@ -88,7 +88,6 @@ def test_the_library_trailer_stays_inside_its_steering_limit(tmp_path, goal):
 
 @pytest.mark.parametrize("robot, goal, before", [("car", {"phi": 1.2, "y": 0.3}, None),
                                                  ("car", {"phi": 1.19, "y": 0.3}, 36238),
-                                                 ("car_trailer", {"phi": 1.1, "y": 0.3}, 44375),
                                                  ("car_trailer", {"phi": 1.2, "y": 0.3}, None)])
 def test_goals_at_a_limit_are_reached_with_commutators_turned_inside(tmp_path, robot, goal, before):
     """Found at stop 27: a goal at or next to the steering limit |phi| <= 1.2. Every commutator's
@@ -96,7 +95,8 @@ def test_goals_at_a_limit_are_reached_with_commutators_turned_inside(tmp_path, r
     (the moves' amplitude shrinks as a root of the step): the car to phi = 1.19 took 36,238 moves and
     25 s, the trailer to phi = 1.1 44,375, and the goals on the bound did not converge at all (None).
     A pass that leaves a limit is now planned again with the commutators that would cross the bound
-    turned away from it (excursions): 51, 51, 814 and 578 moves."""
+    turned away from it (excursions): 51, 51 and 578 moves (the trailer to phi = 1.1: 814, in
+    benchmarks/limits.py)."""
     path = ROBOTS / f"{robot}.yaml"
     limits = {"phi": (-1.2, 1.2)}
     result = plan(load_robot(path), goal=goal, tol=1e-9, limits=limits)
