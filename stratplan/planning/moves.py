@@ -88,21 +88,23 @@ def word_for(algebra: FreeNilpotentLieAlgebra, index: int, c: float, sizes=None,
     """
     d = algebra.basis[index].degree
     r = (abs(c) * leaf_size(algebra, index, sizes)) ** (1.0 / d)
-    if d % 2 == 1:
-        word = bracket_word(algebra, index, float(np.sign(c)) * r, sizes)
-    else:
-        w = bracket_word(algebra, index, r, sizes)
-        word = w if c > 0 else invert_word(w)
+    a = float(np.sign(c)) * r if d % 2 == 1 else r
+    word = _signed_word(algebra, index, a, c, sizes)
     if d == 1 or weights is None or not any(weights[g] for g, _ in word) or excursion(word, weights, room) <= CLOSE:
         return word
-    # the flagged leaves negated, the sign set right by inverting the word: an inverse visits the
-    # same partial sums of each generator's amplitudes (the excursions), in reverse order
-    flags = [w != 0 for w in weights]
-    a = float(np.sign(c)) * r if d % 2 == 1 else r
-    m = bracket_word(algebra, index, a, sizes, flags)
-    sign = np.sign(a) ** d * leaf_product(algebra.basis, index, [-1.0 if f else 1.0 for f in flags])
-    mirrored = m if sign * c > 0 else invert_word(m)
+    mirrored = _signed_word(algebra, index, a, c, sizes, [rate != 0 for rate in weights])
     return mirrored if excursion(mirrored, weights, room) < excursion(word, weights, room) else word
+
+
+def _signed_word(algebra, index: int, a: float, c: float, sizes, mirror=None):
+    """The bracket word of amplitude ``a`` (its flagged leaves negated), inverted where its leading
+    coefficient's sign is not that of c: an inverse visits the same partial sums of each
+    generator's amplitudes (its excursions), in reverse order."""
+    w = bracket_word(algebra, index, a, sizes, mirror)
+    sign = np.sign(a) ** algebra.basis[index].degree
+    if mirror is not None:
+        sign *= leaf_product(algebra.basis, index, [-1.0 if f else 1.0 for f in mirror])
+    return w if sign * c > 0 else invert_word(w)
 
 
 def excursion(word, weights, room=(np.inf, 1.0)) -> float:
@@ -136,12 +138,12 @@ def _reduced(algebra, coeffs, reduction):
     return out
 
 
-def _room_after(word, weights, room):
-    """The room (down, up) left to the guarded quantity after ``word`` (to first order), where the
+def _room_after(weights, room, *words):
+    """The room (down, up) left to the guarded quantity after ``words`` (to first order), where the
     next commutator starts; at least 1e-12 each way."""
     if weights is None:
         return room
-    moved = float(sum(weights[g] * a for g, a in word))
+    moved = float(sum(weights[g] * a for word in words for g, a in word))
     return max(room[0] + moved, 1e-12), max(room[1] - moved, 1e-12)
 
 
@@ -172,7 +174,7 @@ def synthesize_moves(algebra: FreeNilpotentLieAlgebra, h, reduction=None, correc
         # leading words for degrees 1 and 2 (the paper's recipe); higher degrees are left to the
         # graded correction, which realises them once instead of twice (fewer moves)
         if algebra.basis[i].degree <= 2 and abs(first[i]) * size[i] > RESIDUAL_TOL:
-            word += word_for(algebra, i, first[i], sizes, weights, _room_after(word, weights, room))
+            word += word_for(algebra, i, first[i], sizes, weights, _room_after(weights, room, word))
     word = merge_moves(word)
     if correct:
         target = algebra.from_backward(h)
@@ -185,8 +187,7 @@ def synthesize_moves(algebra: FreeNilpotentLieAlgebra, h, reduction=None, correc
             extra = []
             for i in algebra.elements_of_degree(d):
                 if abs(residual[i]) * size[i] > RESIDUAL_TOL:
-                    extra += word_for(algebra, i, residual[i], sizes, weights,
-                                      _room_after(word + extra, weights, room))
+                    extra += word_for(algebra, i, residual[i], sizes, weights, _room_after(weights, room, word, extra))
             if extra:
                 extra = merge_moves(extra)
                 undo = algebra.multiply(algebra.moves_to_group(invert_word(extra)), undo)
