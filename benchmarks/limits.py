@@ -1,12 +1,14 @@
-"""Goals at or next to a steering limit (issue 12, limits): the car and the car with a trailer with
-|phi| <= 1.2, goals on the bound or just inside it, nothing else given but ``tol`` 1e-9.
+"""Goals at or next to a limit (issue 12, limits): the car and the car with a trailer with |phi| <= 1.2,
+and the hexapod and the biped with their legs' angles limited, goals on a bound or just inside it,
+nothing else given but ``tol`` 1e-9.
 
     python benchmarks/limits.py            # about a minute on 2 cores; rewrites its section of REPORT.md
     python benchmarks/limits.py --print    # only print the table
 
 Each plan is written to controls.csv and replayed by tests/independent_replay.py at 16 instants
-inside every move: *error* is its distance to the goal, *largest |phi|* the farthest the steering
-went. Target: every goal reached within tol, inside the limit at every instant sampled.
+inside every move: *error* is its distance to the goal, *largest |q|* the farthest each limited
+coordinate went (every limit here is symmetric). Target: every goal reached within tol, inside the
+limits at every instant sampled.
 """
 from __future__ import annotations
 
@@ -25,33 +27,50 @@ from stratplan import load_robot, plan, write_outputs
 
 HERE = Path(__file__).resolve().parent
 SECTION = "## Goals at a limit"
-LIMIT = 1.2
 TOL = 1e-9
-CASES = [("car", {"phi": 1.19, "y": 0.3}), ("car", {"phi": 1.2, "y": 0.3}), ("car", {"phi": -1.2, "y": 0.3}),
-         ("car", {"phi": 1.2, "y": 1.0}), ("car_trailer", {"phi": 1.0, "y": 0.3}),
-         ("car_trailer", {"phi": 1.1, "y": 0.3}), ("car_trailer", {"phi": 1.2, "y": 0.3}),
-         ("car_trailer", {"phi": -1.2, "y": -0.3, "theta": 0.3, "theta1": 0.3}), ("car_trailer", {"phi": 1.2, "y": 2})]
+STEERING = {"phi": (-1.2, 1.2)}
+
+
+def legs(bound):
+    return {"phi1": (-bound, bound), "phi2": (-bound, bound)}
+
+
+CASES = [("car", {"phi": 1.19, "y": 0.3}, STEERING), ("car", {"phi": 1.2, "y": 0.3}, STEERING),
+         ("car", {"phi": -1.2, "y": 0.3}, STEERING), ("car", {"phi": 1.2, "y": 1.0}, STEERING),
+         ("car_trailer", {"phi": 1.0, "y": 0.3}, STEERING), ("car_trailer", {"phi": 1.1, "y": 0.3}, STEERING),
+         ("car_trailer", {"phi": 1.2, "y": 0.3}, STEERING),
+         ("car_trailer", {"phi": -1.2, "y": -0.3, "theta": 0.3, "theta1": 0.3}, STEERING),
+         ("car_trailer", {"phi": 1.2, "y": 2}, STEERING),
+         ("hexapod", {"x": 1, "phi1": 0.2}, legs(0.2)), ("hexapod", {"x": -1, "phi1": 0.2}, legs(0.2)),
+         ("hexapod", {"x": 1, "y": 0.5, "phi2": 0.2}, legs(0.2)),
+         ("hexapod", {"x": 1, "phi1": 0.2, "phi2": -0.2}, legs(0.2)), ("hexapod", {"x": 2, "phi1": 0.3}, legs(0.3)),
+         ("biped", {"x": 1, "phi1": 0.2}, legs(0.2)),
+         # both legs at the upper bound: each pass raises one leg in its stance before the other's
+         # swing can make room (docs/method.md, "Goals at a limit")
+         ("hexapod", {"x": 0.5, "y": -0.25, "phi1": 0.5, "phi2": 0.5}, legs(0.5))]
 
 
 def measure():
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for name, goal in CASES:
+        for name, goal, limits in CASES:
             path = ROBOTS / f"{name}.yaml"
             robot, text = load_robot(path), path.read_text()
             state, x0, x1 = requested_problem(text, goal=goal)
             t = time.perf_counter()
-            result = plan(robot, goal=goal, tol=TOL, limits={"phi": (-LIMIT, LIMIT)})
+            result = plan(robot, goal=goal, tol=TOL, limits=limits)
             seconds = time.perf_counter() - t
             out = Path(tmp) / f"{name}-{len(rows)}"
             write_outputs(result, out, plots=False)
             dense = []
             final, _ = replay_controls((out / "controls.csv").read_text(), text, x0, samples=16, dense=dense)
             error = float(np.linalg.norm(final - x1))
-            phi = float(np.abs(np.array(dense)[:, state.index("phi")]).max()) if dense else 0.0
-            rows.append({"robot": path.name, "goal": ", ".join(f"{k} = {v:g}" for k, v in goal.items()),
+            dense = np.array(dense if dense else [x0])
+            farthest = {k: float(np.abs(dense[:, state.index(k)]).max()) for k in limits}
+            rows.append({"robot": path.name, "limits": limits, "goal": ", ".join(f"{k} = {v:g}" for k, v in goal.items()),
                          "seconds": seconds, "moves": len(result.moves), "trials": result.trials, "error": error,
-                         "phi": phi, "met": error <= TOL and phi <= LIMIT + 1e-9})
+                         "farthest": farthest,
+                         "met": error <= TOL and all(farthest[k] <= limits[k][1] + 1e-9 for k in limits)})
             print(f"{name} {goal}: {len(result.moves)} moves, error {error:.1e}", file=sys.stderr, flush=True)
     return rows
 
@@ -60,16 +79,20 @@ def section(rows) -> str:
     met = sum(r["met"] for r in rows)
     lines = [f"{SECTION}\n",
              f"Written by `python benchmarks/limits.py` ({time.strftime('%Y-%m-%d')}). The library's car and car "
-             f"with a trailer, steering limited to |phi| <= {LIMIT:g}, goals on the bound or next to it, `tol` "
+             "with a trailer with the steering limited to |phi| <= 1.2, and the hexapod and the biped with their "
+             "legs' angles limited; goals on a bound or next to it, `tol` "
              f"{TOL:g} and nothing else; each plan replayed independently at 16 instants inside every move. A pass "
-             "that leaves the limit is planned again with its commutators turned away from the bound "
+             "that leaves a limit is planned again with its commutators turned away from the bound and its strata's "
+             "blocks in the order that keeps the limited coordinates inside "
              "(docs/method.md, \"Goals at a limit\"). *plan s* once the robot is loaded, *trial passes* every "
-             f"pass planned and replayed. Target: within tol and inside the limit: **{met} of {len(rows)} met**.\n",
-             "| robot | goal | plan s | moves | trial passes | error | largest \\|phi\\| | met |",
-             "|---|---|---:|---:|---:|---:|---:|---|"]
+             f"pass planned and replayed. Target: within tol and inside the limits: **{met} of {len(rows)} met**.\n",
+             "| robot | goal | limits | plan s | moves | trial passes | error | largest \\|q\\| | met |",
+             "|---|---|---|---:|---:|---:|---:|---:|---|"]
     for r in rows:
-        lines.append(f"| {r['robot']} | {r['goal']} | {r['seconds']:.2f} | {r['moves']} | {r['trials']} | "
-                     f"{r['error']:.1e} | {r['phi']:.6f} | {'yes' if r['met'] else '**no**'} |")
+        limits = ", ".join(f"\\|{k}\\| <= {v[1]:g}" for k, v in r["limits"].items())
+        farthest = ", ".join(f"{k} {v:.6f}" for k, v in r["farthest"].items())
+        lines.append(f"| {r['robot']} | {r['goal']} | {limits} | {r['seconds']:.2f} | {r['moves']} | {r['trials']} | "
+                     f"{r['error']:.1e} | {farthest} | {'yes' if r['met'] else '**no**'} |")
     return "\n".join(lines) + "\n"
 
 

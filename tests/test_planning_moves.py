@@ -109,6 +109,32 @@ def test_a_bracket_turned_from_a_bound_keeps_its_excursion_on_the_inside():
         assert word_for(L, 2, c, weights=[0.0, 1.0], room=(np.inf, 0.6)) == word_for(L, 2, c)  # it does not cross
 
 
+def test_blocks_are_ordered_to_keep_every_guarded_quantity_inside():
+    """(stop 28) excursions.order_blocks: the hexapod's leg 1 at 0.15 below a bound of 0.2; its
+    stance (S1) raises it by 0.1 and its swing in the air (S2) lowers it by 0.1. Air first keeps it
+    inside; the planned order is kept when no order is better; when two guards want opposite
+    orders, the order that goes least beyond any bound wins."""
+    from stratplan.planning.excursions import Guard, order_blocks
+
+    robot = load_robot(Path(__file__).resolve().parents[1] / "robots/hexapod.yaml")
+    x = np.zeros(robot.n)
+    x[robot.state.index("phi1")] = 0.15
+    stance, air = [("S1", "u1", 0.1)], [("S2", "u1", -0.1)]
+    leg1 = Guard("phi1", -0.2, 0.2)
+    assert order_blocks(robot, x, [leg1], [stance, air]) == (1, 0)
+    assert order_blocks(robot, x, [leg1], [air, stance]) == (0, 1)
+    assert order_blocks(robot, x, [Guard("phi1", -1, 1)], [stance, air]) == (0, 1)  # nothing crosses
+    assert order_blocks(robot, x, [Guard("phi2", -0.2, 0.2)], [stance, air]) == (0, 1)  # moves not phi2
+    # leg 2 at 0.15, 0.05 below its bound too: its swing in S1 lowers it, its stance in S2 raises it
+    x[robot.state.index("phi2")] = 0.15
+    leg2 = Guard("phi2", -0.2, 0.2)
+    blocks = [[*stance, ("S1", "u2", -0.08)], [*air, ("S2", "u2", 0.08)]]
+    assert order_blocks(robot, x, [leg2], blocks) == (0, 1)
+    assert order_blocks(robot, x, [leg1, leg2], blocks) == (1, 0)  # leg 2 0.03 beyond, against leg 1's 0.05
+    blocks = [[*stance, ("S1", "u2", -0.2)], [*air, ("S2", "u2", 0.2)]]
+    assert order_blocks(robot, x, [leg1, leg2], blocks) == (0, 1)  # now leg 2 would go 0.15 beyond
+
+
 def test_free_step_three_move_count():
     """METHOD-NOTES: the free step-3 two-input system is steered exactly in about 23 moves."""
     L = free_nilpotent_algebra(2, 3)

@@ -125,6 +125,28 @@ def test_a_field_that_lowers_the_guarded_quantity_is_turned_the_other_way(tmp_pa
     assert np.abs(states[:, 3]).max() <= 1.2 + 1e-9
 
 
+@pytest.mark.parametrize("goal,limits", [
+    ({"x": 1, "phi1": 0.2}, {"phi1": (-0.2, 0.2)}),
+    ({"x": 1, "phi1": 0.2, "phi2": -0.2}, {"phi1": (-0.2, 0.2), "phi2": (-0.2, 0.2)}),
+])
+def test_a_leg_swung_to_its_bound_swings_back_in_the_air_first(tmp_path, goal, limits):
+    """(stop 28) The hexapod walking to x = 1 with a leg at the end of its range: the stance pushes
+    the leg forward and the swing in the air brings it back, so the stratum in the air must come
+    first in every pass near the bound. Before, the blocks ran in the planned order and every pass
+    crossed it ('no step helps, even one of 1e-07'); the order that keeps every limited leg inside
+    (excursions.order_blocks) converges in under 100 moves."""
+    path = ROBOTS / "hexapod.yaml"
+    result = plan(load_robot(path), goal=goal, tol=1e-9, limits=limits)
+    assert result.converged and len(result.moves) < 100, (result.stop, len(result.moves))
+    write_outputs(result, tmp_path, plots=False)
+    final, states = dense_replay(tmp_path, path, goal=goal)
+    assert np.linalg.norm(final - requested(path, goal=goal)[1]) < 1e-9
+    robot = load_robot(path)
+    for name, (low, high) in limits.items():
+        column = states[:, robot.state.index(name)]
+        assert low - 1e-9 <= column.min() and column.max() <= high + 1e-9  # at 16 instants inside every move
+
+
 def test_a_limit_that_blocks_ends_honestly(tmp_path):
     p = cli("plan", "robots/unicycle.yaml", "--goal", "y=1", "--limit", "theta=-0.001:0.001", "--tol", "1e-9",
             "--out", tmp_path, "--no-plots")

@@ -10,13 +10,20 @@ commutator whose first-order excursion would cross a bound from where it starts 
 its mirror image, the one that uses the smaller part of the room (:func:`.moves.word_for`; the others
 keep their orientation), and the graded correction keeps the pass exact on nilpotent systems. One
 quantity is guarded at a time, the last that a pass crossed, and the guard stays on for the passes
-after it.
+after it. The blocks of a guarded pass (one per stratum) run in the order whose first-order path of
+the quantity crosses its bounds least (:func:`order_blocks`): the hexapod swinging a leg to the end
+of its range must swing it back in the air before the stance pushes it there, not after.
 """
 from __future__ import annotations
 
+from itertools import permutations
+
 import numpy as np
 
-__all__ = ["Guard", "guard_for", "excursion_weights"]
+__all__ = ["Guard", "guard_for", "excursion_weights", "order_blocks"]
+
+#: blocks are reordered only when that many more of the guarded quantity's bounds are kept
+BETTER = 1e-12
 
 #: a field moves a quantity when its rate is above this fraction of the field's length
 MOVES = 1e-9
@@ -70,3 +77,38 @@ def excursion_weights(robot, x, guard: Guard | None, generators):
             rate, length = float(gradient @ g), float(np.linalg.norm(g))
         out.append(rate if np.isfinite(rate) and abs(rate) > MOVES * length else 0.0)
     return (out, guard.room(value)) if any(out) else None
+
+
+def order_blocks(robot, x, guards, blocks) -> tuple:
+    """The order to run a guarded pass's blocks in (indices into ``blocks``, lists of moves
+    (stratum, input, amplitude) that start at x): of every order, the one whose first-order paths of
+    the guarded quantities (``guards``; each move changes one by its field's rate times the move's
+    amplitude) go least beyond their bounds; the planned order unless another is better. The blocks'
+    fields commute when the strata are decoupled, so any order reaches the same end."""
+    spans = []  # per guard, per block: (lowest, highest, net) change of the quantity
+    for guard in dict.fromkeys(guards):
+        moving = [excursion_weights(robot, x, guard, [(s, u) for s, u, _ in block]) for block in blocks]
+        if not any(moving):
+            continue
+        room = next(m[1] for m in moving if m)
+        per_block = []
+        for block, m in zip(blocks, moving):
+            path = np.cumsum([0.0] + ([w * a for (_, _, a), w in zip(block, m[0])] if m else []))
+            per_block.append((float(path.min()), float(path.max()), float(path[-1])))
+        spans.append((room, per_block))
+
+    def beyond(order):
+        worst = 0.0
+        for (down, up), per_block in spans:
+            value = 0.0
+            for b in order:
+                low, high, net = per_block[b]
+                worst = max(worst, value + high - up, -down - (value + low))
+                value += net
+        return worst
+
+    planned = tuple(range(len(blocks)))
+    if not spans or len(blocks) > 6:  # 720 orders and more: keep the planned one
+        return planned
+    best = min(permutations(planned), key=beyond)
+    return best if beyond(best) < beyond(planned) - BETTER else planned

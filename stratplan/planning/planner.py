@@ -28,7 +28,7 @@ from .refinement import DEFAULT_TUBE_FRACTION, Options, PassRecord, Refinement
 from .selection import choose_extended_system, choose_strata, extended_system, resolve_switching, \
     smallest_spanning_order
 from .timing import effort, time_moves
-from .excursions import excursion_weights
+from .excursions import Guard, excursion_weights, order_blocks
 from .transitions import DEFAULT_CLEARANCE, add_clearance, clearance_within_limits, lift_to, lower_contacts
 
 __all__ = ["PlannedMove", "PassRecord", "PlanResult", "plan", "plan_pass", "backward_coordinates", "extended_system",
@@ -126,22 +126,29 @@ class PlanResult:
         return [out[k] for k in sorted(out)]
 
 
-def plan_pass(ext: ExtendedSystem, gamma, degree: int | None = None, rapid: int = 1, guard=None) -> list:
+def plan_pass(ext: ExtendedSystem, gamma, degree: int | None = None, rapid: int = 1, guard=None,
+              bounds=()) -> list:
     """One pass of the algorithm along gamma (s in [0, 1]): per block, the moves (stratum, input,
     amplitude) realising its backward P. Hall product, blocks one after another. With ``rapid`` = K
     the pass is K such rounds along K equal pieces of gamma (the paper's frequent switching).
     ``guard``: a limited quantity (:class:`.excursions.Guard`) each commutator keeps its excursions
-    away from, as far as its orientation allows (:func:`.moves.word_for`)."""
+    away from, as far as its orientation allows (:func:`.moves.word_for`); the blocks of a guarded
+    pass run in the order that keeps it and ``bounds`` (more guards) furthest inside
+    (:func:`.excursions.order_blocks`)."""
     out = []
     for r in range(rapid):
         piece = gamma if rapid == 1 else PathPiece(gamma, r / rapid, (r + 1) / rapid, gamma.point(r / rapid))
-        sizes = ext.generator_sizes(piece.point(0.0))
+        x0 = piece.point(0.0)
+        sizes = ext.generator_sizes(x0)
+        blocks = []
         for b, h in enumerate(backward_coordinates(ext, piece, degree, sizes=sizes)):
             gens = ext.blocks[b].generators
-            weights, room = excursion_weights(ext.robot, piece.point(0.0), guard, gens) or (None, None)
-            for mv in synthesize_moves(ext.algebras[b], h, ext.reductions[b], sizes=sizes[b], weights=weights,
-                                       room=room):
-                out.append((*gens[mv.generator], float(mv.amplitude)))
+            weights, room = excursion_weights(ext.robot, x0, guard, gens) or (None, None)
+            moves = synthesize_moves(ext.algebras[b], h, ext.reductions[b], sizes=sizes[b], weights=weights, room=room)
+            blocks.append([(*gens[mv.generator], float(mv.amplitude)) for mv in moves])
+        order = range(len(blocks)) if guard is None else order_blocks(ext.robot, x0, (guard, *bounds), blocks)
+        for b in order:
+            out.extend(blocks[b])
     return out
 
 
@@ -235,8 +242,11 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
     tube_check = _tube(robot, problem, path)
     seconds["analysis"] += time.perf_counter() - t
 
+    bounds = tuple(Guard(k, low, high) for k, (low, high) in problem.limits.items())
+
     def make_step(gamma, x, guard=None):
-        return add_clearance(robot, bottom, plan_pass(ext, gamma, input_degree, rapid, guard), x, clearance, notes)
+        step = plan_pass(ext, gamma, input_degree, rapid, guard, bounds)
+        return add_clearance(robot, bottom, step, x, clearance, notes)
 
     def new_moves(step, segment, iteration):
         return [PlannedMove(segment, iteration, s, u, a) for s, u, a in step]
