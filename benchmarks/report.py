@@ -326,7 +326,7 @@ def write(results, path: Path):
              "python-control formulations), `benchmarks/scaling.py` (the studies), `benchmarks/report.py` "
              "(this file). `python benchmarks/command.py` (about five minutes) measures whole commands and "
              "`python benchmarks/profiles.py` the smooth profile on every library task, `python benchmarks/limits.py` "
-             "goals at a steering limit; each rewrites only its "
+             "goals at a steering limit or a leg's; each rewrites only its "
              "own section, which a run of run.py keeps.\n")
     path.write_text(keep_sections("\n".join(L) + "\n", path.read_text() if path.exists() else ""))
 
