@@ -351,15 +351,15 @@ class ExtendedSystem:
         """Why the rank of E (n x p at one point) is lost to scale rather than direction, or None: some
         columns are too short beside the longest (:meth:`drowned_columns`), or some coordinates move
         too slowly beside another (the state's units: :meth:`lost_to_units`)."""
-        drowned = self.drowned_columns(E)
-        if drowned:
-            norms = np.linalg.norm(E, axis=0)
+        kind = self.scale_loss_kind(E)
+        if kind == "fields":
+            drowned, norms = self.drowned_columns(E), np.linalg.norm(E, axis=0)
             return (f"its fields differ in size by a factor of {norms.max() / norms[drowned].min():.1g} there (near a "
                     f"pole of a field, or parameters of very different sizes), so "
                     f"{', '.join(self.columns[j].label for j in drowned[:4])} count as zero beside "
                     f"{self.columns[int(np.argmax(norms))].label}; choose a goal or path farther from the pole, or "
                     "rescale the parameters")
-        if not self.lost_to_units(E):
+        if kind is None:
             return None
         rows = np.abs(E).max(axis=1)
         slow = [k for k, r in zip(self.robot.state, rows) if r <= RANK_RTOL * rows.max()] or ["another coordinate"]
@@ -367,6 +367,13 @@ class ExtendedSystem:
         return (f"its fields and brackets move {fast} {rows.max() / rows[rows > 0].min():.1g} times as fast as "
                 f"{', '.join(slow[:4])}, so those directions count as zero beside {fast} (a rank lost to the "
                 "state's units); state the coordinates in units of similar size, or rescale the parameters")
+
+    def scale_loss_kind(self, E) -> str | None:
+        """Which scale loses the rank of E (:meth:`scale_loss`): "fields" (:meth:`drowned_columns`,
+        asked first), "units" (:meth:`lost_to_units`) or None."""
+        if self.drowned_columns(E):
+            return "fields"
+        return "units" if self.lost_to_units(E) else None
 
     def lost_to_units(self, E) -> bool:
         """Whether E (n x p at one point) spans once each of its rows is scaled to 1 but not as it is:

@@ -117,7 +117,7 @@ def choose_extended_system(robot: Robot, strata, problem: PlanningProblem, switc
     else:
         verdict = "controllable there"
     E = ext.matrix(x)
-    if rep.controllable and computable(E) and not ext.drowned_columns(E) and ext.lost_to_units(E):
+    if rep.controllable and computable(E) and ext.scale_loss_kind(E) == "units":
         hint = "The rank is lost in floating point, not by the fields (what to change is said above)"
     if not computable(E):  # a higher order does not help: its brackets are undefined too
         hint = ("Some bracket of the fields is not defined there (acos, asin or sqrt at the edge of its domain, a "
