@@ -1,8 +1,8 @@
 """Goals at or next to a limit (issue 12, limits): the car and the car with a trailer with |phi| <= 1.2,
-and the hexapod and the biped with their legs' angles limited, goals on a bound or just inside it,
-nothing else given but ``tol`` 1e-9.
+and the hexapod, the biped and the coupled walker with their legs' angles limited, goals on a bound
+or just inside it, nothing else given but ``tol`` 1e-9.
 
-    python benchmarks/limits.py            # about a minute on 2 cores; rewrites its section of REPORT.md
+    python benchmarks/limits.py            # about three minutes on 2 cores; rewrites its section of REPORT.md
     python benchmarks/limits.py --print    # only print the table
 
 Each plan is written to controls.csv and replayed by tests/independent_replay.py at 16 instants
@@ -45,9 +45,12 @@ CASES = [("car", {"phi": 1.19, "y": 0.3}, STEERING), ("car", {"phi": 1.2, "y": 0
          ("hexapod", {"x": 1, "y": 0.5, "phi2": 0.2}, legs(0.2)),
          ("hexapod", {"x": 1, "phi1": 0.2, "phi2": -0.2}, legs(0.2)), ("hexapod", {"x": 2, "phi1": 0.3}, legs(0.3)),
          ("biped", {"x": 1, "phi1": 0.2}, legs(0.2)),
-         # both legs at the upper bound: each pass raises one leg in its stance before the other's
-         # swing can make room (docs/method.md, "Goals at a limit")
-         ("hexapod", {"x": 0.5, "y": -0.25, "phi1": 0.5, "phi2": 0.5}, legs(0.5))]
+         # both legs at the upper bound: no block order keeps both inside, the walk retreats
+         ("hexapod", {"x": 0.5, "y": -0.25, "phi1": 0.5, "phi2": 0.5}, legs(0.5)),
+         ("coupled_walker", {"x": 0.2, "y": 0.2, "phi1": -0.5}, legs(0.5)),
+         # the same, farther: the legs near the bound all along the straight path, the steps shrink
+         # long before the last approach (docs/method.md, "Goals at a limit")
+         ("hexapod", {"x": 0.71, "y": -0.47, "phi1": 0.5, "phi2": 0.5}, legs(0.5))]
 
 
 def measure():
@@ -79,11 +82,12 @@ def section(rows) -> str:
     met = sum(r["met"] for r in rows)
     lines = [f"{SECTION}\n",
              f"Written by `python benchmarks/limits.py` ({time.strftime('%Y-%m-%d')}). The library's car and car "
-             "with a trailer with the steering limited to |phi| <= 1.2, and the hexapod and the biped with their "
-             "legs' angles limited; goals on a bound or next to it, `tol` "
+             "with a trailer with the steering limited to |phi| <= 1.2, and the hexapod, the biped and the coupled "
+             "walker with their legs' angles limited; goals on a bound or next to it, `tol` "
              f"{TOL:g} and nothing else; each plan replayed independently at 16 instants inside every move. A pass "
              "that leaves a limit is planned again with its commutators turned away from the bound and its strata's "
-             "blocks in the order that keeps the limited coordinates inside "
+             "blocks in the order that keeps the limited coordinates inside, and a last approach that lands on a "
+             "bound with an error left retreats from it "
              "(docs/method.md, \"Goals at a limit\"). *plan s* once the robot is loaded, *trial passes* every "
              f"pass planned and replayed. Target: within tol and inside the limits: **{met} of {len(rows)} met**.\n",
              "| robot | goal | limits | plan s | moves | trial passes | error | largest \\|q\\| | met |",

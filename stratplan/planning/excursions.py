@@ -20,7 +20,7 @@ from itertools import permutations
 
 import numpy as np
 
-__all__ = ["Guard", "guard_for", "excursion_weights", "order_blocks"]
+__all__ = ["Guard", "guard_for", "excursion_weights", "order_blocks", "inside"]
 
 #: blocks are reordered only when that many more of the guarded quantity's bounds are kept
 BETTER = 1e-12
@@ -112,3 +112,16 @@ def order_blocks(robot, x, guards, blocks) -> tuple:
         return planned
     best = min(permutations(planned), key=beyond)
     return best if beyond(best) < beyond(planned) - BETTER else planned
+
+
+def inside(x, target, limits, state, margin):
+    """(x, target), each with every limited coordinate that either of them has nearer a bound than
+    ``margin`` moved to at least that far inside; a range narrower than 4 margins is left alone."""
+    x, target = np.array(x, float), np.array(target, float)
+    for name, (low, high) in limits.items():
+        k = state.index(name)
+        if high - low > 4 * margin and max(x[k], target[k]) > high - margin:
+            x[k], target[k] = min(x[k], high - margin), min(target[k], high - margin)
+        elif high - low > 4 * margin and min(x[k], target[k]) < low + margin:
+            x[k], target[k] = max(x[k], low + margin), max(target[k], low + margin)
+    return x, target

@@ -170,6 +170,20 @@ def _solve(A, b):
         return np.full(b.shape, np.nan)
 
 
+def leg_fraction(base, t_a, t_b, x, radius, length, chord_ratio) -> float:
+    """The part of a leg (``base`` on [t_a, t_b], from x, of arc ``length``) to aim at: at most
+    ``radius`` along its arc, and no more than keeps the step's chord at least ``chord_ratio`` of its
+    arc (a step that loops back to where it began would have nothing to aim at)."""
+    f = 1.0 if radius >= length else radius / length
+    while f > 1e-9:
+        piece = PathPiece(base, t_a, t_a + f * (t_b - t_a), x)
+        chord = float(np.linalg.norm(piece.point(1.0) - x))
+        if chord >= chord_ratio * arc_length(piece, samples=33):
+            break
+        f /= 2
+    return f
+
+
 def arc_length(path, columns=None, samples: int = 65) -> float:
     """The length of a path (in the given coordinate columns), from ``samples`` points."""
     P = path.points(np.linspace(0.0, 1.0, samples))

@@ -16,6 +16,9 @@ that grows faster than the step for the others). Around it:
   pass doubles it, and so does a pass kept on its carried aim that lands within :data:`LAND` of its
   target, though not past :data:`GROW_CAP` of the last step rejected. Below :data:`MIN_STEP` of the
   path's length, or past the budgets, the planner stops and says why.
+* **A retreat from a bound.** A last approach that crosses a limit the target is on first moves the
+  limited coordinates inside, then lands with them inside, so the next approach has room
+  (:meth:`Refinement._retreat`).
 * **Fixed segments** (``fixed_segments``, the paper's Figures 3-7): exactly the given segments, each
   iterated from the reached state (a pass that makes the error worse is not kept).
 """
@@ -30,8 +33,9 @@ from ..errors import PlanningError
 from ..replay import integration_deadline, replay_moves
 from .aiming import correct_aim
 from .endings import Stop, hint, out_of_time, shortfall
-from .excursions import guard_for
-from .paths import PathPiece, ShiftedPath, StraightPath, arc_length
+from .excursions import guard_for, inside
+from .paths import PathPiece, ShiftedPath, StraightPath, arc_length, leg_fraction
+from .sampling import samples_needed
 
 __all__ = ["PassRecord", "Refinement", "Options", "CONTRACTION", "STRONG", "AIM_RATIO", "MIN_STEP", "AIM_GROW",
            "GROW_CAP", "AIM_STREAK", "AIM_BACKOFF", "DEFAULT_MAX_MOVES", "DEFAULT_TIME_LIMIT", "DEFAULT_TUBE_FRACTION"]
@@ -127,6 +131,7 @@ class Refinement:
         self.correction = None  # (aim - target, step length) of the last corrected pass
         self.guard = None  # the limited quantity the commutators keep their excursions from (.excursions)
         self.rejected_step = np.inf  # the length of the last step thrown away
+        self.retreated = np.inf  # the distance to the target when the walk last retreated from a bound
         self.stop = None
         self.weak = None  # (step, error / distance) of the last pass thrown away for not contracting
         self.shortfall = None  # the first segment whose passes ran out above tol: reason and hint
@@ -175,29 +180,13 @@ class Refinement:
         return Attempt(step, rep.final, error, failure, moves)
 
     def _samples_for(self, stratum, j) -> int:
-        """Samples a move needs for the checks: none when it moves no limited coordinate and no
-        coordinate of a contact, or moves them in a straight line that the contacts are affine along
-        (the limits are a box: a straight move stays inside when its ends do); else 8."""
+        """Samples a move along input j of ``stratum`` needs for the checks: every one for a tube, else
+        :func:`.sampling.samples_needed`."""
         key = (stratum.name, j)
         if key not in self._sampling:
-            self._sampling[key] = self._needs_samples(stratum, j)
+            self._sampling[key] = (self.samples if self.opt.tube is not None else
+                                   samples_needed(self.robot, stratum, j, self.opt.limits, self.samples))
         return self._sampling[key]
-
-    def _needs_samples(self, stratum, j) -> int:
-        if self.opt.tube is not None:
-            return self.samples
-        robot = self.robot
-        moving = {i for i, gi in enumerate(stratum.fields[j]) if gi != 0}
-        flow = stratum.flows[j]
-        straight = flow is not None and flow.structure.depth == 0 and not flow.structure.blocks
-        limited = {robot.state.index(k) for k in self.opt.limits}
-        if moving & limited and not straight:
-            return self.samples
-        for expr in robot.contacts.values():
-            used = {i for i in moving if expr.has(robot.x[i])}
-            if used and not (straight and all(expr.diff(robot.x[a], robot.x[b]) == 0 for a in used for b in used)):
-                return self.samples
-        return 0
 
     def _window(self, segment):
         n = self.segments
@@ -333,7 +322,7 @@ class Refinement:
                 if err_end > self.opt.tol:
                     self._short(seg, err_end)
                 return x, err_end <= self.opt.tol
-            f = self._fraction(base, t_a, t_b, x, radius, length)
+            f = leg_fraction(base, t_a, t_b, x, radius, length, CHORD)
             final = f == 1.0
             t_f = t_b if final else t_a + f * (t_b - t_a)
             sub = leg if final else PathPiece(base, t_a, t_f, x)
@@ -363,6 +352,11 @@ class Refinement:
                     kept, aimed = corrected, True
                 elif good:
                     kept = att
+            if kept is None and final and att.limit is not None and e0 <= CONTRACTION * self.retreated:
+                back = self._retreat(x, target, e0, att.limit[1], seg, it, step)
+                if back is not None:
+                    x = back
+                    continue
             if kept is None:
                 self.correction = None
                 reason = att.failure or ("no contraction: ended {:.3g} from a target {:.3g} away".format(att.error, e0))
@@ -390,19 +384,30 @@ class Refinement:
             elif np.array_equal(target, base.point(t_f)):  # the path's point at t_f was aimed at
                 t_a = t_f
 
-    @staticmethod
-    def _fraction(base, t_a, t_b, x, radius, length) -> float:
-        """The part of the leg to aim at: at most the trust radius along its arc, and no more than
-        keeps the step's chord at least :data:`CHORD` of its arc (a step that loops back to where it
-        began would have nothing to aim at)."""
-        f = 1.0 if radius >= length else radius / length
-        while f > 1e-9:
-            piece = PathPiece(base, t_a, t_a + f * (t_b - t_a), x)
-            chord = float(np.linalg.norm(piece.point(1.0) - x))
-            if chord >= CHORD * arc_length(piece, samples=33):
-                break
-            f /= 2
-        return f
+    def _retreat(self, x, target, e0, over, seg, it, step):
+        """From x near a bound that the target is near too: a pass that moves only the limited
+        coordinates nearer a bound than a margin to that far inside, then a pass to the target with
+        them as far inside (:func:`.excursions.inside`), so that the last approach has room for its
+        excursions. The margin: twice the overshoot plus sqrt(e0) (the size of a degree-2 bracket's
+        moves for a distance e0). Both passes are kept when each lands within CONTRACTION of its
+        length; returns the state reached, or None."""
+        self.retreated = e0
+        inner, landing = inside(x, target, self.opt.limits, self.robot.state, 2 * over + np.sqrt(e0))
+        if np.array_equal(inner, x):
+            return None
+        passes = []
+        for goal in (inner, landing):
+            start = passes[-1].final if passes else x
+            att = self.attempt(start, StraightPath(start, goal), goal, seg, it)
+            if att.limit is not None:
+                att = self._other_side(att, start, StraightPath(start, goal), goal, seg, it, step)
+            if att.failure is not None or att.error > CONTRACTION * float(np.linalg.norm(goal - start)):
+                self.reject(att, goal, seg, it, step, f"a retreat from a bound: {att.failure or 'no contraction'}")
+                return None
+            passes.append(att)
+        for att, goal in zip(passes, (inner, landing)):
+            self.keep(att, goal, seg, it, False, step)
+        return passes[-1].final
 
     def _check_pace(self, seg, step, moves, left_on_leg, reasons):
         """Stop early, and say so, when the steps have become so short that the rest of the path would
