@@ -147,11 +147,13 @@ def test_a_leg_swung_to_its_bound_swings_back_in_the_air_first(tmp_path, goal, l
         assert low - 1e-9 <= column.min() and column.max() <= high + 1e-9  # at 16 instants inside every move
 
 
-@pytest.mark.parametrize("robot,goal", [
-    ("hexapod", {"x": 0.5, "y": -0.25, "phi1": 0.5, "phi2": 0.5}),  # blocks: both legs at the same side
-    ("coupled_walker", {"x": 0.2, "y": 0.2, "phi1": -0.5}),  # one algebra over the strata (exact switching)
+@pytest.mark.parametrize("robot,goal,heights", [
+    ("hexapod", {"x": 0.5, "y": -0.25, "phi1": 0.5, "phi2": 0.5}, False),  # blocks: both legs at the same side
+    # the feet's heights limited too: a retreat that lifted them (h = 0 is a bound) failed every time
+    ("hexapod", {"x": 0.5, "y": -0.25, "phi1": 0.5, "phi2": 0.5}, True),
+    ("coupled_walker", {"x": 0.2, "y": 0.2, "phi1": -0.5}, False),  # one algebra over the strata (exact switching)
 ])
-def test_a_walk_pinned_at_a_bound_retreats_before_it_lands(tmp_path, robot, goal):
+def test_a_walk_pinned_at_a_bound_retreats_before_it_lands(tmp_path, robot, goal, heights):
     """(stop 28) The first pass lands on the bound with an error left in x and y; every correction
     from there needs room on the bound's side (its bracket moves are about sqrt of the error), so
     before it ended 'no step helps' at 1.7e-3 (hexapod, 12 moves) or 8e-8 (coupled walker). A final
@@ -159,7 +161,8 @@ def test_a_walk_pinned_at_a_bound_retreats_before_it_lands(tmp_path, robot, goal
     inside, one lands with them inside, and the next approach has room (Refinement._retreat)."""
     path = ROBOTS / f"{robot}.yaml"
     limits = {"phi1": (-0.5, 0.5), "phi2": (-0.5, 0.5)}
-    result = plan(load_robot(path), goal=goal, tol=1e-9, limits=limits)
+    result = plan(load_robot(path), goal=goal, tol=1e-9, limits={**limits, **({"h1": (0, 0.3), "h2": (0, 0.3)}
+                                                                             if heights else {})})
     assert result.converged and len(result.moves) < 400, (result.stop, len(result.moves))
     write_outputs(result, tmp_path, plots=False)
     final, states = dense_replay(tmp_path, path, goal=goal)

@@ -114,12 +114,16 @@ def order_blocks(robot, x, guards, blocks) -> tuple:
     return best if beyond(best) < beyond(planned) - BETTER else planned
 
 
-def inside(x, target, limits, state, margin):
+def inside(robot, x, target, limits, margin):
     """(x, target), each with every limited coordinate that either of them has nearer a bound than
-    ``margin`` moved to at least that far inside; a range narrower than 4 margins is left alone."""
+    ``margin`` moved to at least that far inside; a range narrower than 4 margins and the coordinates
+    of a contact (lifting a foot would leave the stratum) are left alone."""
     x, target = np.array(x, float), np.array(target, float)
+    grounded = {s for e in robot.contacts.values() for s in e.free_symbols}
     for name, (low, high) in limits.items():
-        k = state.index(name)
+        k = robot.state.index(name)
+        if robot.x[k] in grounded:
+            continue
         if high - low > 4 * margin and max(x[k], target[k]) > high - margin:
             x[k], target[k] = min(x[k], high - margin), min(target[k], high - margin)
         elif high - low > 4 * margin and min(x[k], target[k]) < low + margin:

@@ -392,7 +392,7 @@ class Refinement:
         moves for a distance e0). Both passes are kept when each lands within CONTRACTION of its
         length; returns the state reached, or None."""
         self.retreated = e0
-        inner, landing = inside(x, target, self.opt.limits, self.robot.state, 2 * over + np.sqrt(e0))
+        inner, landing = inside(self.robot, x, target, self.opt.limits, 2 * over + np.sqrt(e0))
         if np.array_equal(inner, x):
             return None
         passes = []
