@@ -97,6 +97,8 @@ def section(rows) -> str:
         farthest = ", ".join(f"{k} {v:.6f}" for k, v in r["farthest"].items())
         lines.append(f"| {r['robot']} | {r['goal']} | {limits} | {r['seconds']:.2f} | {r['moves']} | {r['trials']} | "
                      f"{r['error']:.1e} | {farthest} | {'yes' if r['met'] else '**no**'} |")
+    if met < len(rows):
+        lines.append("\nWhy a row is not met: docs/method.md, \"Goals at a limit\" (the last paragraph).")
     return "\n".join(lines) + "\n"
 
 
