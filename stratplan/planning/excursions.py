@@ -122,10 +122,10 @@ def inside(robot, x, target, limits, margin):
     grounded = {s for e in robot.contacts.values() for s in e.free_symbols}
     for name, (low, high) in limits.items():
         k = robot.state.index(name)
-        if robot.x[k] in grounded:
+        if robot.x[k] in grounded or high - low <= 4 * margin:
             continue
-        if high - low > 4 * margin and max(x[k], target[k]) > high - margin:
+        if max(x[k], target[k]) > high - margin:
             x[k], target[k] = min(x[k], high - margin), min(target[k], high - margin)
-        elif high - low > 4 * margin and min(x[k], target[k]) < low + margin:
+        elif min(x[k], target[k]) < low + margin:
             x[k], target[k] = max(x[k], low + margin), max(target[k], low + margin)
     return x, target

@@ -398,9 +398,10 @@ class Refinement:
         passes = []
         for goal in (inner, landing):
             start = passes[-1].final if passes else x
-            att = self.attempt(start, StraightPath(start, goal), goal, seg, it)
+            gamma = StraightPath(start, goal)
+            att = self.attempt(start, gamma, goal, seg, it)
             if att.limit is not None:
-                att = self._other_side(att, start, StraightPath(start, goal), goal, seg, it, step)
+                att = self._other_side(att, start, gamma, goal, seg, it, step)
             if att.failure is not None or att.error > CONTRACTION * float(np.linalg.norm(goal - start)):
                 self.reject(att, goal, seg, it, step, f"a retreat from a bound: {att.failure or 'no contraction'}")
                 return None
