@@ -26,7 +26,8 @@ TESTS = ["tests/test_analysis.py", "tests/test_planning_extended.py", "tests/tes
          "tests/test_replay.py", "tests/test_planning_transitions.py", "tests/test_robots.py",
          "tests/test_planning_refinement.py", "tests/test_planning_polish.py", "tests/test_planning_timing.py",
          "tests/test_spec_expressions.py", "tests/test_model_cache.py", "tests/test_cli.py",
-         "tests/test_spec_reader.py", "tests/test_spec_templates.py", "tests/test_model_robot.py"]
+         "tests/test_spec_reader.py", "tests/test_spec_templates.py", "tests/test_model_robot.py",
+         "tests/test_planning_detours.py"]
 
 #: (name, file, the text replaced, its replacement): each a fault a plausible bug would make
 MUTANTS = [
@@ -71,6 +72,20 @@ MUTANTS = [
      "worst = max(worst, value + high - up, -down - (value + low))", "worst = max(worst, value + high - up)"),
     ("excursions: the order judged by the guarded quantity alone", "stratplan/planning/planner.py",
      "order_blocks(ext.robot, x0, (guard, *bounds), blocks)", "order_blocks(ext.robot, x0, (guard,), blocks)"),
+    ("detours: no free coordinates", "stratplan/planning/detours.py",
+     "            free.append(k)\n", "            pass\n"),
+    ("detours: the span tested at the start alone", "stratplan/planning/detours.py",
+     "points = [x] + list(x + NEAR", "points = [x] + 0 * list(x + NEAR"),
+    ("detours: the candidates with the least room first", "stratplan/planning/detours.py",
+     "for values in (middle, zero, end[free], x[free]):", "for values in (x[free], end[free], zero, middle):"),
+    ("detours: a detour taken that probes no better", "stratplan/planning/detours.py",
+     "best = BETTER * probe_ratio(walk, x, end, length, seg, it)", "best = np.inf"),
+    ("refinement: a detour's legs carry the last aim", "stratplan/planning/refinement.py",
+     "self.radius, self.jacobian, self.correction = np.inf, None, None", "self.radius = np.inf"),
+    ("refinement: no probe again at shorter steps", "stratplan/planning/refinement.py",
+     "REPROBE = 8.0", "REPROBE = 1e300"),
+    ("refinement: no detour on short steps", "stratplan/planning/refinement.py",
+     "short = 0 < step <= WEAK_STEP * self.length", "short = False"),
     ("refinement: no retreat from a bound", "stratplan/planning/refinement.py",
      "if kept is None and final and att.limit is not None and e0", "if False and final and att.limit is not None and e0"),
     ("excursions: the retreat lands on the bound", "stratplan/planning/excursions.py",
@@ -179,7 +194,7 @@ MUTANTS = [
     ("cache: powers read back as products", "stratplan/model/cache.py", "return sympy.Pow(*parts)", "return sympy.Mul(*parts)"),
     ("refinement: a segment's end judged at ten times tol", "stratplan/planning/refinement.py",
      "if traversed and (err_end <= self.opt.tol or", "if traversed and (err_end <= 10 * self.opt.tol or"),
-    ("refinement: a pass out of the tube in mid-pass is re-aimed", "stratplan/planning/refinement.py",
+    ("refinement: a pass out of the tube in mid-pass is re-aimed", "stratplan/planning/passes.py",
      'self.failure.startswith("tube") and self.outside <= self.error', 'self.failure.startswith("tube")'),
     ("paths: the way to a goal not kept on uneven ground", "stratplan/planning/paths.py",
      "        if np.abs(C).max() <= tol:\n            return path", "        if True:\n            return path"),

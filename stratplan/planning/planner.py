@@ -18,6 +18,7 @@ from ..errors import UsageError
 from ..model.robot import CONTACT_TOL, Robot
 from ..replay import replay_moves
 from .coordinates import backward_coordinates
+from .detours import free_coordinates
 from .extended import ExtendedSystem
 from .moves import synthesize_moves
 from .polish import polish_effort
@@ -251,8 +252,9 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
     def new_moves(step, segment, iteration):
         return [PlannedMove(segment, iteration, s, u, a) for s, u, a in step]
 
+    free = free_coordinates(robot, strata, x_low) if not problem.path_exprs and tube_check is None else ()
     options = Options(problem.tol, problem.iterations, problem.fixed, tube_check, problem.limits,
-                      problem.max_moves, problem.time_limit)
+                      problem.max_moves, problem.time_limit, free)
     walk = Refinement(robot, path, options, make_step, new_moves, seconds)
     x = problem.start.copy()
     if down:

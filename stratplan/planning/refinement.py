@@ -16,6 +16,9 @@ that grows faster than the step for the others). Around it:
   pass doubles it, and so does a pass kept on its carried aim that lands within :data:`LAND` of its
   target, though not past :data:`GROW_CAP` of the last step rejected. Below :data:`MIN_STEP` of the
   path's length, or past the budgets, the planner stops and says why.
+* **Detours.** A walk toward a goal whose steps become short probes whether passes contract better
+  with the coordinates one field moves alone set elsewhere, and walks there when they do
+  (:mod:`.detours`, :meth:`Refinement._detour`).
 * **A retreat from a bound.** A last approach that crosses a limit the target is on first moves the
   limited coordinates inside, then lands with them inside, so the next approach has room
   (:meth:`Refinement._retreat`).
@@ -25,16 +28,16 @@ that grows faster than the step for the others). Around it:
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from ..errors import PlanningError
 from ..replay import integration_deadline, replay_moves
 from .aiming import correct_aim
-from .endings import Stop, hint, out_of_time, shortfall
+from .endings import WEAK_STEP, Stop, hint, out_of_time, shortfall
+from .detours import best_detour
 from .excursions import guard_for, inside
 from .paths import PathPiece, ShiftedPath, StraightPath, arc_length, leg_fraction
+from .passes import DEFAULT_MAX_MOVES, DEFAULT_TIME_LIMIT, Attempt, Options, PassRecord
 from .sampling import samples_needed
 
 __all__ = ["PassRecord", "Refinement", "Options", "CONTRACTION", "STRONG", "AIM_RATIO", "MIN_STEP", "AIM_GROW",
@@ -63,55 +66,10 @@ MIN_STEP = 1e-7
 AIM_STREAK = 3
 #: ... and the most chances passed over after more failures in a row (2^(k - AIM_STREAK) - 1 after k)
 AIM_BACKOFF = 15
-DEFAULT_MAX_MOVES = 100_000
-#: seconds of planning (the symbolic preparation is not counted)
-DEFAULT_TIME_LIMIT = 30.0
+#: a walk that found no detour probes again at steps this many times shorter (:meth:`Refinement._detour`)
+REPROBE = 8.0
 #: a path planned without segments or a tube of its own stays within this fraction of its extent
 DEFAULT_TUBE_FRACTION = 0.25
-
-
-@dataclass(eq=False)  # a record is itself: == on its arrays would be ambiguous (list.index raised)
-class PassRecord:
-    """One pass: where it aimed, where it ended, and whether it was kept."""
-
-    segment: int
-    iteration: int
-    target: np.ndarray
-    reached: np.ndarray
-    error: float
-    moves: int
-    accepted: bool = True
-    reason: str = ""  # why a pass was thrown away
-    aimed: bool = False  # its aim was corrected (Newton)
-    step: float = 0.0  # the length of the arc it covered
-
-
-@dataclass
-class Options:
-    tol: float
-    iterations: int
-    fixed: bool
-    tube: object = None  # a paths.Tube with .radius, or None
-    limits: dict = field(default_factory=dict)
-    max_moves: int = DEFAULT_MAX_MOVES
-    time_limit: float = DEFAULT_TIME_LIMIT
-
-
-@dataclass
-class Attempt:
-    step: list  # [(stratum, input, amplitude)]
-    final: np.ndarray
-    error: float  # to the target
-    failure: str | None  # None when executable, inside the limits and the tube
-    moves: list = field(default_factory=list)
-    outside: float = 0.0  # how far beyond the tube it went
-    limit: tuple | None = None  # (the quantity, how far past its bound) of a pass that left a limit
-
-    def aimable(self) -> bool:
-        """Whether correcting the aim can make the pass good: it is executable and inside the limits,
-        and out of the tube by no more than it lands off target (an excursion in mid-pass, the size of
-        its commutator moves, is not where it lands: only a shorter step shrinks it)."""
-        return self.failure is None or (self.failure.startswith("tube") and self.outside <= self.error)
 
 
 class Refinement:
@@ -132,6 +90,7 @@ class Refinement:
         self.guard = None  # the limited quantity the commutators keep their excursions from (.excursions)
         self.rejected_step = np.inf  # the length of the last step thrown away
         self.retreated = np.inf  # the distance to the target when the walk last retreated from a bound
+        self.detoured = None  # (segment, whether a detour was taken, the step of the last probe) (:meth:`_detour`)
         self.stop = None
         self.weak = None  # (step, error / distance) of the last pass thrown away for not contracting
         self.shortfall = None  # the first segment whose passes ran out above tol: reason and hint
@@ -303,12 +262,13 @@ class Refinement:
             self.shortfall = shortfall(seg, self.segments, err, self.opt.tol, self.opt.iterations, self.opt.fixed,
                                        kept, worse)
 
-    def _adaptive_segment(self, x, seg):
+    def _adaptive_segment(self, x, seg, piece=None):
         """Walk segment ``seg`` from x in steps along its arc (the trust region), then refine at its
-        end; returns (state, whether the segment's end was reached within tol)."""
+        end; returns (state, whether the segment's end was reached within tol). ``piece``: (path, t_a,
+        t_b) to walk instead of the segment's piece of the path (a detour's leg)."""
         n = self.segments
-        target_end = self.path.point(seg / n)
-        base, t_a, t_b = self.path, (seg - 1) / n, seg / n  # the leg: base on [t_a, t_b], from x
+        base, t_a, t_b = piece or (self.path, (seg - 1) / n, seg / n)  # the leg: base on [t_a, t_b], from x
+        target_end = base.point(t_b)
         traversed, refinements, reasons = False, 0, []
         radius = getattr(self, "radius", np.inf)
         while True:
@@ -367,12 +327,16 @@ class Refinement:
                 radius = step / 2
                 self.rejected_step = step
                 if radius < self.floor:
-                    raise Stop(self._stalled(seg, x, reasons), self._hint(reasons))
+                    return self._detour(x, seg, piece, Stop(self._stalled(seg, x, reasons), self._hint(reasons)))
                 continue
             self.keep(kept, target, seg, it, aimed, step)
             x = kept.final
             if not final:
-                self._check_pace(seg, step, len(kept.moves), arc_length(PathPiece(base, t_f, t_b, x)), reasons)
+                over, slow = self._check_pace(seg, step, len(kept.moves), arc_length(PathPiece(base, t_f, t_b, x)),
+                                              reasons)
+                way = self._detour(x, seg, piece, over, step) if over is not None or slow else None
+                if way is not None:
+                    return way
             if not final and not aimed:
                 radius = 2 * step
             elif not final and kept is att and att.error <= LAND * e0:
@@ -410,19 +374,45 @@ class Refinement:
             self.keep(att, goal, seg, it, False, step)
         return passes[-1].final
 
+    def _detour(self, x, seg, piece, stop, step=np.inf):
+        """Where the walk along segment ``seg`` stalled at x (``stop`` says why, or None when it is only
+        slow, at steps of ``step``): the rest of it by the detour whose probe contracts best
+        (:mod:`.detours`), each leg walked afresh. Probed again only at steps :data:`REPROBE` times
+        shorter, and never after a detour was taken in the segment; else ``stop`` is raised (or None
+        returned, to walk on)."""
+        _, done, shortest = self.detoured if self.detoured is not None and self.detoured[0] == seg else (seg, False, np.inf)
+        if piece is None and self.opt.free and not done and (stop is not None or step <= shortest / REPROBE):
+            points = best_detour(self, x, self.path.point(seg / self.segments), seg, 0)
+            self.detoured = (seg, bool(points), min(step, shortest / REPROBE))
+            for w in points or ():  # afresh: a leg's aim and step do not carry over to another direction
+                self.radius, self.jacobian, self.correction = np.inf, None, None
+                x, ok = self._adaptive_segment(x, seg, (StraightPath(x, w), 0.0, 1.0))
+            if points:
+                return x, ok
+        if stop is not None:
+            raise stop
+        return None
+
     def _check_pace(self, seg, step, moves, left_on_leg, reasons):
-        """Stop early, and say so, when the steps have become so short that the rest of the path would
-        take more moves than the budget allows (a limit that blocks, a near-singular point)."""
+        """(over, slow) after a step: ``over`` a Stop when the steps have become so short that the rest
+        of the path would take more moves than the budget allows (a limit that blocks, a near-singular
+        point), else None; ``slow`` when the step is shorter than WEAK_STEP of the path, or the rest
+        would take more than the time left at the time this step took (where a detour may help)."""
         self.steps = getattr(self, "steps", 0) + 1
-        if self.steps < 20 or step <= 0:
-            return
+        now, last = time.perf_counter(), getattr(self, "paced", self.started)
+        self.paced = now
+        short = 0 < step <= WEAK_STEP * self.length
+        if self.steps < 20 or step <= 0:  # the first steps' times include compiling the fields
+            return None, short
         left = left_on_leg + self.length * (self.segments - seg) / self.segments
+        slow = short or (now - last) * left / step > self.opt.time_limit - (now - self.started)
         projected = len(self.moves) + left / step * max(moves, 1)
-        if projected > self.opt.max_moves:
-            why = f"; the steps are cut short by: {reasons[-1]}" if reasons else ""
-            raise Stop(f"at this pace (steps of {step:.2g} along the path, {moves} moves each) the plan would "
-                        f"need about {projected:.3g} moves, more than the budget of {self.opt.max_moves}{why}",
-                        self._hint(reasons) if reasons else "raise --max-moves, or give a nearer goal")
+        if projected <= self.opt.max_moves:
+            return None, slow
+        why = f"; the steps are cut short by: {reasons[-1]}" if reasons else ""
+        return Stop(f"at this pace (steps of {step:.2g} along the path, {moves} moves each) the plan would "
+                    f"need about {projected:.3g} moves, more than the budget of {self.opt.max_moves}{why}",
+                    self._hint(reasons) if reasons else "raise --max-moves, or give a nearer goal"), slow
 
     def _warm_aim(self, target, e0):
         """The aim of the last corrected pass, carried over (scaled by the step): consecutive steps

@@ -1,0 +1,58 @@
+"""One pass of the walk around the method (:mod:`.refinement`): what a pass attempted, the record
+kept of it in ``summary.json``, and the options of the walk."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["PassRecord", "Options", "Attempt", "DEFAULT_MAX_MOVES", "DEFAULT_TIME_LIMIT"]
+
+DEFAULT_MAX_MOVES = 100_000
+#: seconds of planning (the symbolic preparation is not counted)
+DEFAULT_TIME_LIMIT = 30.0
+
+
+@dataclass(eq=False)  # a record is itself: == on its arrays would be ambiguous (list.index raised)
+class PassRecord:
+    """One pass: where it aimed, where it ended, and whether it was kept."""
+
+    segment: int
+    iteration: int
+    target: np.ndarray
+    reached: np.ndarray
+    error: float
+    moves: int
+    accepted: bool = True
+    reason: str = ""  # why a pass was thrown away
+    aimed: bool = False  # its aim was corrected (Newton)
+    step: float = 0.0  # the length of the arc it covered
+
+
+@dataclass
+class Options:
+    tol: float
+    iterations: int
+    fixed: bool
+    tube: object = None  # a paths.Tube with .radius, or None
+    limits: dict = field(default_factory=dict)
+    max_moves: int = DEFAULT_MAX_MOVES
+    time_limit: float = DEFAULT_TIME_LIMIT
+    free: tuple = ()  # the coordinates a detour may move alone (:mod:`.detours`); () for no detours
+
+
+@dataclass
+class Attempt:
+    step: list  # [(stratum, input, amplitude)]
+    final: np.ndarray
+    error: float  # to the target
+    failure: str | None  # None when executable, inside the limits and the tube
+    moves: list = field(default_factory=list)
+    outside: float = 0.0  # how far beyond the tube it went
+    limit: tuple | None = None  # (the quantity, how far past its bound) of a pass that left a limit
+
+    def aimable(self) -> bool:
+        """Whether correcting the aim can make the pass good: it is executable and inside the limits,
+        and out of the tube by no more than it lands off target (an excursion in mid-pass, the size of
+        its commutator moves, is not where it lands: only a shorter step shrinks it)."""
+        return self.failure is None or (self.failure.startswith("tube") and self.outside <= self.error)
