@@ -49,19 +49,24 @@ CASES = [("car", {"phi": 1.19, "y": 0.3}, STEERING), ("car", {"phi": 1.2, "y": 0
          ("hexapod", {"x": 0.5, "y": -0.25, "phi1": 0.5, "phi2": 0.5}, legs(0.5)),
          ("coupled_walker", {"x": 0.2, "y": 0.2, "phi1": -0.5}, legs(0.5)),
          # the same, farther: the legs near the bound all along the straight path, the steps shrink
-         # long before the last approach (docs/method.md, "Goals at a limit")
-         ("hexapod", {"x": 0.71, "y": -0.47, "phi1": 0.5, "phi2": 0.5}, legs(0.5))]
+         # long before the last approach; a detour swings them to the middle (docs/method.md, rule 4)
+         ("hexapod", {"x": 0.71, "y": -0.47, "phi1": 0.5, "phi2": 0.5}, legs(0.5)),
+         # started steered hard, the steering kept: a pass near the pole of tan(phi) contracts poorly,
+         # a detour walks with the wheels straight (start, as the fourth item)
+         ("car_trailer", {"y": 0.5}, STEERING, {"phi": 1.2}),
+         ("car_trailer", {"y": 0.5}, STEERING, {"phi": -1.19, "theta1": 0.4})]
 
 
 def measure():
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for name, goal, limits in CASES:
+        for name, goal, limits, *start in CASES:
+            start = start[0] if start else None
             path = ROBOTS / f"{name}.yaml"
             robot, text = load_robot(path), path.read_text()
-            state, x0, x1 = requested_problem(text, goal=goal)
+            state, x0, x1 = requested_problem(text, start=start, goal=goal)
             t = time.perf_counter()
-            result = plan(robot, goal=goal, tol=TOL, limits=limits)
+            result = plan(robot, start=start, goal=goal, tol=TOL, limits=limits)
             seconds = time.perf_counter() - t
             out = Path(tmp) / f"{name}-{len(rows)}"
             write_outputs(result, out, plots=False)
@@ -70,7 +75,10 @@ def measure():
             error = float(np.linalg.norm(final - x1))
             dense = np.array(dense if dense else [x0])
             farthest = {k: float(np.abs(dense[:, state.index(k)]).max()) for k in limits}
-            rows.append({"robot": path.name, "limits": limits, "goal": ", ".join(f"{k} = {v:g}" for k, v in goal.items()),
+            told = ", ".join(f"{k} = {v:g}" for k, v in goal.items())
+            if start:
+                told += " from " + ", ".join(f"{k} = {v:g}" for k, v in start.items())
+            rows.append({"robot": path.name, "limits": limits, "goal": told,
                          "seconds": seconds, "moves": len(result.moves), "trials": result.trials, "error": error,
                          "farthest": farthest,
                          "met": error <= TOL and all(farthest[k] <= limits[k][1] + 1e-9 for k in limits)})
@@ -83,12 +91,14 @@ def section(rows) -> str:
     lines = [f"{SECTION}\n",
              f"Written by `python benchmarks/limits.py` ({time.strftime('%Y-%m-%d')}). The library's car and car "
              "with a trailer with the steering limited to |phi| <= 1.2, and the hexapod, the biped and the coupled "
-             "walker with their legs' angles limited; goals on a bound or next to it, `tol` "
+             "walker with their legs' angles limited; goals on a bound or next to it (two from a start steered to "
+             "the limit), `tol` "
              f"{TOL:g} and nothing else; each plan replayed independently at 16 instants inside every move. A pass "
              "that leaves a limit is planned again with its commutators turned away from the bound and its strata's "
              "blocks in the order that keeps the limited coordinates inside, and a last approach that lands on a "
              "bound with an error left retreats from it "
-             "(docs/method.md, \"Goals at a limit\"). *plan s* once the robot is loaded, *trial passes* every "
+             "(docs/method.md, \"Goals at a limit\"); a walk whose steps become short takes a detour with the "
+             "coordinates one field moves alone set elsewhere (rule 4). *plan s* once the robot is loaded, *trial passes* every "
              f"pass planned and replayed. Target: within tol and inside the limits: **{met} of {len(rows)} met**.\n",
              "| robot | goal | limits | plan s | moves | trial passes | error | largest \\|q\\| | met |",
              "|---|---|---|---:|---:|---:|---:|---:|---|"]

@@ -252,7 +252,9 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
     def new_moves(step, segment, iteration):
         return [PlannedMove(segment, iteration, s, u, a) for s, u, a in step]
 
-    free = free_coordinates(robot, strata, x_low) if not problem.path_exprs and tube_check is None else ()
+    # detours leave the straight way to a goal: not a --path, nor a way kept on uneven ground
+    straight = isinstance(path, StraightPath) and not problem.path_exprs and tube_check is None
+    free = free_coordinates(robot, strata, x_low) if straight else ()
     options = Options(problem.tol, problem.iterations, problem.fixed, tube_check, problem.limits,
                       problem.max_moves, problem.time_limit, free)
     walk = Refinement(robot, path, options, make_step, new_moves, seconds)
