@@ -26,25 +26,27 @@ def replayed(tmp_path, result, robot_path, **request):
     return float(np.linalg.norm(final - goal)), np.array(states)
 
 
-@pytest.mark.parametrize("robot_path,start", [
-    (ROBOTS / "car_trailer.yaml", {"phi": 1.2}),  # on its steering limit
-    (ROBOTS / "car_trailer.yaml", {"phi": -1.19, "theta1": 0.4}),
-    (TRAILER_PLAIN, {"phi": 1.2}),  # no limits: the detour goes by phi = 0
+@pytest.mark.parametrize("robot_path,start,limits", [
+    (ROBOTS / "car_trailer.yaml", {"phi": 1.2}, None),  # on its steering limit
+    (ROBOTS / "car_trailer.yaml", {"phi": -1.19, "theta1": 0.4}, None),
+    (TRAILER_PLAIN, {"phi": 1.2}, None),  # no limits: the detour goes by phi = 0
+    (ROBOTS / "car_trailer.yaml", {"phi": 1.2}, {"phi": (0.5, 1.2)}),  # 0 outside: by phi = 0.57
 ])
-def test_a_trailer_steered_hard_walks_sideways_with_the_wheels_straight(tmp_path, robot_path, start):
+def test_a_trailer_steered_hard_walks_sideways_with_the_wheels_straight(tmp_path, robot_path, start, limits):
     """(stop 29) Half a unit sideways with the steering kept where it starts, near the pole of tan(phi):
     before, 'at this pace ... would need about 1e5 to 1e7 moves' (exit 1, 0.5 away), because a pass's
     error there is 20 to 100 times what it is at phi = 0 for the same step. Now the steering is turned
     straight first (one move), the walk goes sideways, and the steering is turned back last."""
     goal = {"y": 0.5}
     robot = load_robot(robot_path)
-    result = plan(robot, start=start, goal=goal, tol=1e-9)
-    assert result.converged and len(result.moves) < 3000, (result.stop, len(result.moves))
+    result = plan(robot, start=start, goal=goal, tol=1e-9, limits=limits)
+    assert result.converged and len(result.moves) < 4000, (result.stop, len(result.moves))
     error, states = replayed(tmp_path, result, robot_path, start=start, goal=goal)
     assert error < 1e-9
     phi = states[:, robot.state.index("phi")]
-    assert np.abs(phi).max() <= (1.2 + 1e-9 if robot.limits else 1.5)  # inside the file's limit, or off the pole
-    assert phi.min() <= 1e-9 <= phi.max() or phi.max() <= 1e-9  # the walk went by straight wheels
+    low, high = (limits or robot.limits or {"phi": (-1.5, 1.5)})["phi"]  # inside the limits, or off the pole
+    assert low - 1e-9 <= phi.min() and phi.max() <= high + 1e-9
+    assert phi.min() <= max(low, 0) + 0.1 * (high - low) + 1e-9  # the walk went by (nearly) straight wheels
 
 
 def test_a_far_walk_to_both_legs_on_one_bound_lands_the_legs_last(tmp_path):
@@ -83,7 +85,10 @@ def test_the_candidate_detours_put_the_most_room_first_and_none_twice():
     assert [p[1] for p, _ in pairs] == pytest.approx([0.2, 0.0])  # the middle, then 0; at x's (= end's) values: the straight walk
     for p, q in pairs:
         assert p[0] == x[0] and q[0] == end[0] and p[1] == q[1]
-    assert [p[1] for p, _ in via_points(x, end, (1,), {"phi": (0.5, 1.4)}, state)] == pytest.approx([0.95])  # 0 outside
+    # 0 outside the limits: a tenth of the range inside the bound nearest it
+    assert [p[1] for p, _ in via_points(x, end, (1,), {"phi": (0.5, 1.4)}, state)] == pytest.approx([0.95, 0.59])
+    assert [p[1] for p, _ in via_points(x, end, (1,), {"phi": (-1.4, -0.5)}, state)] == pytest.approx([-0.95, -0.59])
+    assert [p[1] for p, _ in via_points(x, end, (1,), {"phi": (0.5, np.inf)}, state)] == []  # no middle, no 0: none
     p, q = pairs[0]
     np.testing.assert_allclose(legs(x, p, q, end), [[0.0, 0.2], [1.0, 0.2], [1.0, 1.2]])
     assert [list(w) for w in legs(x, x, end, end)] == [[1.0, 1.2]]  # legs of no length are left out

@@ -29,6 +29,9 @@ BETTER = 0.5
 SPAN_TOL = 1e-9
 #: the spread of the points about x where the span is tested too
 NEAR = 0.1
+#: where 0 is outside a free coordinate's limits, its candidate is this fraction of the range inside
+#: the bound nearest 0
+INSET = 0.1
 
 
 def free_coordinates(robot, strata, x) -> tuple:
@@ -61,8 +64,9 @@ def via_points(x, end, free, limits, state) -> list:
     coordinates set to where they stand during the walk, one pair for each of, in this order (the
     most room first): the middle of their limits (those with both bounds; the others at x's values),
     0 where it is inside the limits (robot files put a joint's neutral position there: straight
-    steering, a leg square to the body), their values at ``end``, their values at x. Pairs equal to
-    one before, or to (x, end) (the straight walk), are left out."""
+    steering, a leg square to the body), else the point :data:`INSET` of their range inside the
+    bound nearest 0, their values at ``end``, their values at x. Pairs equal to one before, or to
+    (x, end) (the straight walk), are left out."""
     x, end = np.asarray(x, float), np.asarray(end, float)
     free = list(free)
     middle, zero = x[free].copy(), x[free].copy()
@@ -72,6 +76,8 @@ def via_points(x, end, free, limits, state) -> list:
             middle[j] = 0.5 * (low + high)
         if low <= 0.0 <= high:
             zero[j] = 0.0
+        elif np.isfinite(low) and np.isfinite(high):  # 0 outside: the nearest point a tenth of the range inside
+            zero[j] = low + INSET * (high - low) if low > 0.0 else high - INSET * (high - low)
     out = [(x, end)]
     for values in (middle, zero, end[free], x[free]):  # the most room first: the first of equals is taken
         p, q = x.copy(), end.copy()
