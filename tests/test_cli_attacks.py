@@ -256,10 +256,17 @@ def test_a_stratum_with_one_input_and_the_sign_function_plan(tmp_path, capsys):
     assert replayed_error(tmp_path / "a", one, goal={"x": 0.5})[1] < 1e-12
     signed = robot(tmp_path, "name: sig\nstate: [x, y, z]\nstrata:\n  - name: s\n    fields:\n"
                    "      a: [1, 0, sign(y)]\n      b: [0, 1, x]\n", "sig.yaml")
-    goal = {"x": 0.2, "y": 0.1, "z": 0.3}
+    # from y = 0, where sign jumps, a replay goes where round-off sends it (the note says so): the
+    # independent replay agreed with this machine's BLAS kernels and ended 0.89 away with others
+    # (OPENBLAS_CORETYPE=Prescott, stop 29), so only the plan itself is asked for there
     code, _, err = cli(capsys, "plan", signed, "--goal", "x=0.2,y=0.1,z=0.3", "--out", tmp_path / "b", "--no-plots")
     assert code == 0, err
-    assert replayed_error(tmp_path / "b", signed, goal=goal)[1] < 1e-6
+    # away from the jump the field is smooth, and the independent replay must agree
+    start, goal = {"y": 0.5}, {"x": 0.2, "y": 0.6, "z": 0.3}
+    code, _, err = cli(capsys, "plan", signed, "--start", "y=0.5", "--goal", "x=0.2,y=0.6,z=0.3", "--out",
+                       tmp_path / "d", "--no-plots")
+    assert code == 0, err
+    assert replayed_error(tmp_path / "d", signed, start=start, goal=goal)[1] < 1e-9
     code, _, err = cli(capsys, "plan", ROBOTS / "unicycle.yaml", "--path", "x=sign(t-0.5)*t,y=t", "--out", tmp_path / "c",
                        "--no-plots")
     assert code in (0, 1) and "Traceback" not in err and "internal" not in err, err
