@@ -41,6 +41,8 @@ def test_a_trailer_steered_hard_walks_sideways_with_the_wheels_straight(tmp_path
     robot = load_robot(robot_path)
     result = plan(robot, start=start, goal=goal, tol=1e-9, limits=limits)
     assert result.converged and len(result.moves) < 4000, (result.stop, len(result.moves))
+    told = [n for n in result.notes if "a detour" in n]  # the plan says what it did, and why
+    assert len(told) == 1 and f"phi {start['phi']:.4g} -> " in told[0] and "times on the straight way" in told[0]
     error, states = replayed(tmp_path, result, robot_path, start=start, goal=goal)
     assert error < 1e-9
     phi = states[:, robot.state.index("phi")]
@@ -60,6 +62,7 @@ def test_a_far_walk_to_both_legs_on_one_bound_lands_the_legs_last(tmp_path):
     robot = load_robot(path)
     result = plan(robot, goal=goal, tol=1e-9, limits=limits)
     assert result.converged and len(result.moves) < 2000, (result.stop, len(result.moves))
+    assert any("then phi1 to 0.5, phi2 to 0.5" in n for n in result.notes), result.notes
     error, states = replayed(tmp_path, result, path, goal=goal)
     assert error < 1e-9
     legs_ = [robot.state.index(k) for k in limits]

@@ -115,17 +115,26 @@ def probe_ratio(walk, x, goal, length, seg, it) -> float:
 
 
 def best_detour(walk, x, end, seg, it):
-    """The way points (:func:`legs`) of the candidate detour (:func:`via_points`) whose probe from p
-    toward q contracts best, when that is at most :data:`BETTER` times the straight walk's probe
-    from x toward ``end``; else None. Each probe covers :data:`PROBE` of the path's length."""
-    free = walk.opt.free
+    """The candidate detour (:func:`via_points`) whose probe from p toward q contracts best, when that
+    is at most :data:`BETTER` times the straight walk's probe from x toward ``end``, as (way points
+    (:func:`legs`), what it does in words); else None. Each probe covers :data:`PROBE` of the path's
+    length."""
+    free = list(walk.opt.free)
     if not free:
         return None
     length = PROBE * walk.length
-    best = BETTER * probe_ratio(walk, x, end, length, seg, it)
-    found = None
+    straight = probe_ratio(walk, x, end, length, seg, it)
+    best, found = BETTER * straight, None
     for p, q in via_points(x, end, free, walk.opt.limits, walk.robot.state):
         ratio = probe_ratio(walk, p, q, length, seg, it)
         if ratio < best:
-            best, found = ratio, legs(x, p, q, end)
-    return found
+            best, found = ratio, (p, q)
+    if found is None:
+        return None
+    p, q = found
+    moved = ", ".join(f"{walk.robot.state[k]} {x[k]:.4g} -> {p[k]:.4g}" for k in free if p[k] != x[k])
+    back = ", ".join(f"{walk.robot.state[k]} to {end[k]:.4g}" for k in free if q[k] != end[k])
+    words = (f"segment {seg}: a detour ({moved or 'the free coordinates kept'} for the walk"
+             f"{', then ' + back if back else ''}): a probe pass there ended {best:.2g} times its step from its "
+             f"target, {straight:.2g} times on the straight way (docs/method.md, refinement rule 4)")
+    return legs(x, p, q, end), words

@@ -263,6 +263,7 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
         walk.moves.extend(new_moves(down, 1, 0))
         x = x_low
     x, converged = walk.run(x, problem.segments, progress)
+    notes.update(walk.detours)
     if walk.violation is not None:
         converged = False
         notes.add(f"the plan leaves a limit or the tube ({walk.violation}); with fixed segments nothing is "

@@ -91,6 +91,7 @@ class Refinement:
         self.rejected_step = np.inf  # the length of the last step thrown away
         self.retreated = np.inf  # the distance to the target when the walk last retreated from a bound
         self.detoured = None  # (segment, whether a detour was taken, the step of the last probe) (:meth:`_detour`)
+        self.detours = []  # what each detour taken did, in words (the plan's notes)
         self.stop = None
         self.weak = None  # (step, error / distance) of the last pass thrown away for not contracting
         self.shortfall = None  # the first segment whose passes ran out above tol: reason and hint
@@ -382,8 +383,11 @@ class Refinement:
         returned, to walk on)."""
         _, done, shortest = self.detoured if self.detoured is not None and self.detoured[0] == seg else (seg, False, np.inf)
         if piece is None and self.opt.free and not done and (stop is not None or step <= shortest / REPROBE):
-            points = best_detour(self, x, self.path.point(seg / self.segments), seg, 0)
+            found = best_detour(self, x, self.path.point(seg / self.segments), seg, 0)
+            points = found[0] if found else None
             self.detoured = (seg, bool(points), min(step, shortest / REPROBE))
+            if found:
+                self.detours.append(found[1])
             for w in points or ():  # afresh: a leg's aim and step do not carry over to another direction
                 self.radius, self.jacobian, self.correction = np.inf, None, None
                 x, ok = self._adaptive_segment(x, seg, (StraightPath(x, w), 0.0, 1.0))
