@@ -79,7 +79,7 @@ MUTANTS = [
     ("detours: the candidates with the least room first", "stratplan/planning/detours.py",
      "for values in (middle, zero, end[free], x[free]):", "for values in (x[free], end[free], zero, middle):"),
     ("detours: a detour taken that probes no better", "stratplan/planning/detours.py",
-     "best = BETTER * probe_ratio(walk, x, end, length, seg, it)", "best = np.inf"),
+     "best, found = BETTER * straight, None", "best, found = np.inf, None"),
     ("refinement: a detour's legs carry the last aim", "stratplan/planning/refinement.py",
      "self.radius, self.jacobian, self.correction = np.inf, None, None", "self.radius = np.inf"),
     ("refinement: no probe again at shorter steps", "stratplan/planning/refinement.py",

@@ -134,7 +134,9 @@ def best_detour(walk, x, end, seg, it):
     p, q = found
     moved = ", ".join(f"{walk.robot.state[k]} {x[k]:.4g} -> {p[k]:.4g}" for k in free if p[k] != x[k])
     back = ", ".join(f"{walk.robot.state[k]} to {end[k]:.4g}" for k in free if q[k] != end[k])
+    versus = (f"{straight:.2g} times on the straight way" if np.isfinite(straight) else
+              "where on the straight way it failed (it left a limit, or its replay did)")
     words = (f"segment {seg}: a detour ({moved or 'the free coordinates kept'} for the walk"
              f"{', then ' + back if back else ''}): a probe pass there ended {best:.2g} times its step from its "
-             f"target, {straight:.2g} times on the straight way (docs/method.md, refinement rule 4)")
+             f"target, {versus} (docs/method.md, refinement rule 4)")
     return legs(x, p, q, end), words

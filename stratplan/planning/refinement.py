@@ -333,9 +333,9 @@ class Refinement:
             self.keep(kept, target, seg, it, aimed, step)
             x = kept.final
             if not final:
-                over, slow = self._check_pace(seg, step, len(kept.moves), arc_length(PathPiece(base, t_f, t_b, x)),
+                over, short = self._check_pace(seg, step, len(kept.moves), arc_length(PathPiece(base, t_f, t_b, x)),
                                               reasons)
-                way = self._detour(x, seg, piece, over, step) if over is not None or slow else None
+                way = self._detour(x, seg, piece, over, step) if over is not None or short else None
                 if way is not None:
                     return way
             if not final and not aimed:
@@ -376,8 +376,8 @@ class Refinement:
         return passes[-1].final
 
     def _detour(self, x, seg, piece, stop, step=np.inf):
-        """Where the walk along segment ``seg`` stalled at x (``stop`` says why, or None when it is only
-        slow, at steps of ``step``): the rest of it by the detour whose probe contracts best
+        """Where the walk along segment ``seg`` stalled at x (``stop`` says why, or None when its steps
+        are only short, ``step`` long): the rest of it by the detour whose probe contracts best
         (:mod:`.detours`), each leg walked afresh. Probed again only at steps :data:`REPROBE` times
         shorter, and never after a detour was taken in the segment; else ``stop`` is raised (or None
         returned, to walk on)."""
@@ -398,25 +398,22 @@ class Refinement:
         return None
 
     def _check_pace(self, seg, step, moves, left_on_leg, reasons):
-        """(over, slow) after a step: ``over`` a Stop when the steps have become so short that the rest
+        """(over, short) after a step: ``over`` a Stop when the steps have become so short that the rest
         of the path would take more moves than the budget allows (a limit that blocks, a near-singular
-        point), else None; ``slow`` when the step is shorter than WEAK_STEP of the path, or the rest
-        would take more than the time left at the time this step took (where a detour may help)."""
+        point), else None; ``short`` when the step is shorter than WEAK_STEP of the path (where a detour
+        may help). Neither depends on the clock, so a plan does not change with the machine's load."""
         self.steps = getattr(self, "steps", 0) + 1
-        now, last = time.perf_counter(), getattr(self, "paced", self.started)
-        self.paced = now
         short = 0 < step <= WEAK_STEP * self.length
-        if self.steps < 20 or step <= 0:  # the first steps' times include compiling the fields
+        if self.steps < 20 or step <= 0:
             return None, short
         left = left_on_leg + self.length * (self.segments - seg) / self.segments
-        slow = short or (now - last) * left / step > self.opt.time_limit - (now - self.started)
         projected = len(self.moves) + left / step * max(moves, 1)
         if projected <= self.opt.max_moves:
-            return None, slow
+            return None, short
         why = f"; the steps are cut short by: {reasons[-1]}" if reasons else ""
         return Stop(f"at this pace (steps of {step:.2g} along the path, {moves} moves each) the plan would "
                     f"need about {projected:.3g} moves, more than the budget of {self.opt.max_moves}{why}",
-                    self._hint(reasons) if reasons else "raise --max-moves, or give a nearer goal"), slow
+                    self._hint(reasons) if reasons else "raise --max-moves, or give a nearer goal"), short
 
     def _warm_aim(self, target, e0):
         """The aim of the last corrected pass, carried over (scaled by the step): consecutive steps
