@@ -28,6 +28,7 @@ that grows faster than the step for the others). Around it:
 from __future__ import annotations
 
 import time
+
 import numpy as np
 
 from ..errors import PlanningError
@@ -381,7 +382,8 @@ class Refinement:
         (:mod:`.detours`), each leg walked afresh. Probed again only at steps :data:`REPROBE` times
         shorter, and never after a detour was taken in the segment; else ``stop`` is raised (or None
         returned, to walk on)."""
-        _, done, shortest = self.detoured if self.detoured is not None and self.detoured[0] == seg else (seg, False, np.inf)
+        here = self.detoured is not None and self.detoured[0] == seg
+        _, done, shortest = self.detoured if here else (seg, False, np.inf)
         if piece is None and self.opt.free and not done and (stop is not None or step <= shortest / REPROBE):
             found = best_detour(self, x, self.path.point(seg / self.segments), seg, 0)
             points = found[0] if found else None
