@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from conftest import requested
 from independent_replay import replay_controls
@@ -111,3 +112,35 @@ def test_a_path_of_the_users_own_is_never_left_for_a_detour(monkeypatch):
     plan(robot, path={"y": "0.05*t"}, segments=2, tol=1e-6)
     plan(robot, goal={"y": 0.05}, tol=1e-6)
     assert seen == [(), (robot.state.index("phi"),)]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 5), st.data())
+def test_every_candidate_moves_only_the_free_coordinates_and_stays_inside(n, data):
+    """Property: each candidate (p, q) is x and the end with the free coordinates set alike, inside the
+    limits whenever x and the end are, never twice, never the straight walk itself."""
+    free = tuple(sorted(data.draw(st.sets(st.integers(0, n - 1), min_size=1))))
+    state = tuple(f"q{k}" for k in range(n))
+    limits = {}
+    for k in range(n):
+        if data.draw(st.booleans()):
+            low = data.draw(st.floats(-3, 2))
+            limits[state[k]] = (low, low + data.draw(st.floats(0.01, 4)))
+    def inside(k):
+        low, high = limits.get(state[k], (-5.0, 5.0))
+        return st.floats(max(low, -5.0), min(high, 5.0))
+    x = np.array([data.draw(inside(k)) for k in range(n)])
+    end = np.array([data.draw(inside(k)) for k in range(n)])
+    pairs = via_points(x, end, free, limits, state)
+    others = [k for k in range(n) if k not in free]
+    seen = [(x, end)]
+    for p, q in pairs:
+        assert np.array_equal(p[others], x[others]) and np.array_equal(q[others], end[others])
+        assert np.array_equal(p[list(free)], q[list(free)])
+        for k in free:
+            low, high = limits.get(state[k], (-np.inf, np.inf))
+            assert low <= p[k] <= high
+        assert not any(np.array_equal(p, a) and np.array_equal(q, b) for a, b in seen)
+        seen.append((p, q))
+        way = legs(x, p, q, end)
+        assert np.array_equal(way[-1], end) and all(not np.array_equal(a, b) for a, b in zip([x] + way, way))
