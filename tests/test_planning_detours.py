@@ -105,13 +105,13 @@ def test_a_path_of_the_users_own_is_never_left_for_a_detour(monkeypatch):
     robot, seen, real = load_robot(ROBOTS / "car_trailer.yaml"), [], refinement.Refinement.__init__
 
     def spy(self, robot, path, options, *rest):
-        seen.append(options.free)
+        seen.append(None if options.free is None else options.free())
         real(self, robot, path, options, *rest)
 
     monkeypatch.setattr(refinement.Refinement, "__init__", spy)
     plan(robot, path={"y": "0.05*t"}, segments=2, tol=1e-6)
     plan(robot, goal={"y": 0.05}, tol=1e-6)
-    assert seen == [(), (robot.state.index("phi"),)]
+    assert seen == [None, (robot.state.index("phi"),)]
 
 
 @settings(max_examples=60, deadline=None)

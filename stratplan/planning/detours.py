@@ -114,12 +114,12 @@ def probe_ratio(walk, x, goal, length, seg, it) -> float:
     return att.error / step if att.error > walk.opt.tol else 0.0
 
 
-def best_detour(walk, x, end, seg, it):
+def best_detour(walk, x, end, seg, it, free):
     """The candidate detour (:func:`via_points`) whose probe from p toward q contracts best, when that
     is at most :data:`BETTER` times the straight walk's probe from x toward ``end``, as (way points
-    (:func:`legs`), what it does in words); else None. Each probe covers :data:`PROBE` of the path's
-    length."""
-    free = list(walk.opt.free)
+    (:func:`legs`), what it does in words); else None. ``free``: the coordinates it may set
+    (:func:`free_coordinates`). Each probe covers :data:`PROBE` of the path's length."""
+    free = list(free)
     if not free:
         return None
     length = PROBE * walk.length

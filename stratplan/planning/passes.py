@@ -38,7 +38,9 @@ class Options:
     limits: dict = field(default_factory=dict)
     max_moves: int = DEFAULT_MAX_MOVES
     time_limit: float = DEFAULT_TIME_LIMIT
-    free: tuple = ()  # the coordinates a detour may move alone (:mod:`.detours`); () for no detours
+    #: () -> the coordinates a detour may move alone (:mod:`.detours`), called once, when a walk first
+    #: slows (it costs 12 ms on the octopod, a plan's worth); None for no detours
+    free: object = None
 
 
 @dataclass

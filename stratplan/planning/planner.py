@@ -254,7 +254,7 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
 
     # detours leave the straight way to a goal: not a --path, nor a way kept on uneven ground
     straight = isinstance(path, StraightPath) and not problem.path_exprs and tube_check is None
-    free = free_coordinates(robot, strata, x_low) if straight else ()
+    free = (lambda: free_coordinates(robot, strata, x_low)) if straight else None
     options = Options(problem.tol, problem.iterations, problem.fixed, tube_check, problem.limits,
                       problem.max_moves, problem.time_limit, free)
     walk = Refinement(robot, path, options, make_step, new_moves, seconds)

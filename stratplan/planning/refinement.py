@@ -93,6 +93,7 @@ class Refinement:
         self.retreated = np.inf  # the distance to the target when the walk last retreated from a bound
         self.detoured = None  # (segment, whether a detour was taken, the step of the last probe) (:meth:`_detour`)
         self.detours = []  # what each detour taken did, in words (the plan's notes)
+        self.free = None  # the coordinates a detour may move alone, once asked (Options.free)
         self.stop = None
         self.weak = None  # (step, error / distance) of the last pass thrown away for not contracting
         self.shortfall = None  # the first segment whose passes ran out above tol: reason and hint
@@ -384,8 +385,11 @@ class Refinement:
         returned, to walk on)."""
         here = self.detoured is not None and self.detoured[0] == seg
         _, done, shortest = self.detoured if here else (seg, False, np.inf)
-        if piece is None and self.opt.free and not done and (stop is not None or step <= shortest / REPROBE):
-            found = best_detour(self, x, self.path.point(seg / self.segments), seg, 0)
+        wanted = stop is not None or step <= shortest / REPROBE
+        if piece is None and self.opt.free is not None and not done and wanted:
+            if self.free is None:
+                self.free = tuple(self.opt.free())
+            found = best_detour(self, x, self.path.point(seg / self.segments), seg, 0, self.free)
             points = found[0] if found else None
             self.detoured = (seg, bool(points), min(step, shortest / REPROBE))
             if found:
