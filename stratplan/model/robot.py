@@ -280,6 +280,10 @@ class Robot:
         return [f"{s.name}.{name}" for s in strata for name, g in zip(s.inputs, s.fields)
                 if any(e.has(sympy.sign) for e in g)]
 
+    def contact_symbols(self) -> frozenset:
+        """The state symbols some contact expression uses (moving one of them lifts or sinks a foot)."""
+        return frozenset(s for e in self.contacts.values() for s in e.free_symbols)
+
     def contact_values(self, x) -> dict:
         if self._contact_fn is None:
             return {}

@@ -39,7 +39,7 @@ def free_coordinates(robot, strata, x) -> tuple:
     span of its fields at x and at three points about x (a fixed random draw: at one point a field
     may point along an axis by chance, as the trailer's drive along x where all headings are 0). A
     contact's coordinates are left out (moving them would lift or sink a foot)."""
-    grounded = {s for e in robot.contacts.values() for s in e.free_symbols}
+    grounded = robot.contact_symbols()
     x = np.asarray(x, float)
     points = [x] + list(x + NEAR * np.random.default_rng(0).standard_normal((3, robot.n)))
     spans = []

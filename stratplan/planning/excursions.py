@@ -119,7 +119,7 @@ def inside(robot, x, target, limits, margin):
     ``margin`` moved to at least that far inside; a range narrower than 4 margins and the coordinates
     of a contact (lifting a foot would leave the stratum) are left alone."""
     x, target = np.array(x, float), np.array(target, float)
-    grounded = {s for e in robot.contacts.values() for s in e.free_symbols}
+    grounded = robot.contact_symbols()
     for name, (low, high) in limits.items():
         k = robot.state.index(name)
         if robot.x[k] in grounded or high - low <= 4 * margin:

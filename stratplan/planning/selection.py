@@ -136,7 +136,7 @@ def _nowhere_controllable(robot: Robot, x, rank: int, deadline: float | None = N
     robot, not the state, lacks the directions (the hexapod with l = 0 never turns)."""
     from ..analysis import check_controllability
 
-    used = set().union(*(e.free_symbols for e in robot.contacts.values())) if robot.contacts else set()
+    used = robot.contact_symbols()
     free = [i for i, s in enumerate(robot.x) if s not in used]
     rng = np.random.default_rng(7)
     for _ in range(tries):
