@@ -1,6 +1,7 @@
 """Goals at or next to a limit (issue 12, limits): the car and the car with a trailer with |phi| <= 1.2,
-and the hexapod, the biped and the coupled walker with their legs' angles limited, goals on a bound
-or just inside it, nothing else given but ``tol`` 1e-9.
+the hexapod, the biped and the coupled walker with their legs' angles limited, and the quadruped and
+the octopod with the body's heading limited, goals on a bound or just inside it, nothing else given
+but ``tol`` 1e-9.
 
     python benchmarks/limits.py            # about three minutes on 2 cores; rewrites its section of REPORT.md
     python benchmarks/limits.py --print    # only print the table
@@ -35,6 +36,9 @@ def legs(bound):
     return {"phi1": (-bound, bound), "phi2": (-bound, bound)}
 
 
+#: the body's heading of a legged robot
+HEADING = {"theta": (-0.2, 0.2)}
+
 CASES = [("car", {"phi": 1.19, "y": 0.3}, STEERING), ("car", {"phi": 1.2, "y": 0.3}, STEERING),
          ("car", {"phi": -1.2, "y": 0.3}, STEERING), ("car", {"phi": 1.2, "y": 1.0}, STEERING),
          ("car_trailer", {"phi": 1.0, "y": 0.3}, STEERING), ("car_trailer", {"phi": 1.1, "y": 0.3}, STEERING),
@@ -54,7 +58,11 @@ CASES = [("car", {"phi": 1.19, "y": 0.3}, STEERING), ("car", {"phi": 1.2, "y": 0
          # started steered hard, the steering kept: a pass near the pole of tan(phi) contracts poorly,
          # a detour walks with the wheels straight (start, as the fourth item)
          ("car_trailer", {"y": 0.5}, STEERING, {"phi": 1.2}),
-         ("car_trailer", {"y": 0.5}, STEERING, {"phi": -1.19, "theta1": 0.4})]
+         ("car_trailer", {"y": 0.5}, STEERING, {"phi": -1.19, "theta1": 0.4}),
+         # the body's heading on its bound: a left and a right leg's stance swings turn it opposite
+         # ways, so their commutator is turned cyclically to go to the inside only (moves.word_for)
+         ("quadruped", {"x": 1, "theta": 0.2}, HEADING), ("octopod", {"x": 1, "theta": 0.2}, HEADING),
+         ("quadruped", {"x": 1, "y": 0.3, "theta": -0.2}, HEADING)]
 
 
 def measure():
@@ -91,10 +99,11 @@ def section(rows) -> str:
     lines = [f"{SECTION}\n",
              f"Written by `python benchmarks/limits.py` ({time.strftime('%Y-%m-%d')}). The library's car and car "
              "with a trailer with the steering limited to |phi| <= 1.2, and the hexapod, the biped and the coupled "
-             "walker with their legs' angles limited; goals on a bound or next to it (two from a start steered to "
-             "the limit), `tol` "
+             "walker with their legs' angles limited, the quadruped and the octopod with the body's heading limited "
+             "to |theta| <= 0.2; goals on a bound or next to it (two from a start steered to the limit), `tol` "
              f"{TOL:g} and nothing else; each plan replayed independently at 16 instants inside every move. A pass "
-             "that leaves a limit is planned again with its commutators turned away from the bound and its strata's "
+             "that leaves a limit is planned again with its commutators turned away from the bound (mirrored, or for "
+             "two legs that turn the body opposite ways turned cyclically) and its strata's "
              "blocks in the order that keeps the limited coordinates inside, and a last approach that lands on a "
              "bound with an error left retreats from it "
              "(docs/method.md, \"Goals at a limit\"); a walk whose steps become short takes a detour with the "

@@ -109,6 +109,63 @@ def test_a_bracket_turned_from_a_bound_keeps_its_excursion_on_the_inside():
         assert word_for(L, 2, c, weights=[0.0, 1.0], room=(np.inf, 0.6)) == word_for(L, 2, c)  # it does not cross
 
 
+def test_a_commutator_of_two_fields_that_both_move_the_quantity_is_turned_to_one_side():
+    """(stop 30) X lowers a guarded quantity and Y raises it (a right and a left leg turning the
+    body). X, Y, -X, -Y visits -a and +a, and so do its mirror image and both inverses, so at a
+    bound no orientation keeps inside. A cyclic turn by whole parts is a conjugate, the same bracket
+    to leading order: -Y, X, Y, -X goes down only, and Y, -X, -Y, X up only."""
+    from stratplan.planning.moves import excursion
+
+    L = free_nilpotent_algebra(2, 2)
+    weights = [-1.0, 1.0]
+    for c in (0.25, -0.25):
+        plain = word_for(L, 2, c)
+        for room, side in (((np.inf, 0.1), -1), ((0.1, np.inf), 1)):
+            assert excursion(plain, weights, room) == pytest.approx(0.5 / 0.1)
+            turned = word_for(L, 2, c, weights=weights, room=room)
+            assert excursion(turned, weights, room) == 0.0
+            sums = np.cumsum([weights[g] * a for g, a in turned])
+            assert np.all(side * sums >= -1e-15) and np.abs(sums).max() == pytest.approx(1.0)
+            assert L.first_kind(L.moves_to_group(turned))[2] == pytest.approx(c, abs=1e-12)
+            assert any(turned == plain[k:] + plain[:k] for k in range(4))  # a cyclic turn of the word
+
+
+def test_flows_along_single_generators_are_ordered_to_stay_inside():
+    """(stop 30) moves.order_flows: the degree-1 flows of a pass run in the planned order unless it
+    crosses the room; then each step takes the flow that leaves the quantity furthest inside."""
+    from stratplan.planning.moves import excursion, order_flows
+
+    flows = [(0, 0.5), (1, 0.5), (2, 0.3)]
+    weights = [1.0, -1.0, 0.0]
+    assert order_flows(flows, weights, (np.inf, 1.0)) == flows  # +0.5 fits under 1
+    turned = order_flows(flows, weights, (np.inf, 0.1))
+    assert turned == [(1, 0.5), (0, 0.5), (2, 0.3)] and excursion(turned, weights, (np.inf, 0.1)) == 0.0
+    assert order_flows(flows, weights, (0.1, np.inf)) == flows  # at the lower bound the planned order is best
+    # the room below counts too: -0.8, then +0.3 before -0.9 (down to -1.4 at the end, no lower on the way)
+    assert order_flows([(0, 0.8), (1, -0.9), (2, -0.3)], [-1.0, 1.0, -1.0], (0.8, 0.3)) == [(0, 0.8), (2, -0.3), (1, -0.9)]
+    # in a pass: the flows of a degree-1 target ordered, the bracket their order adds undone
+    L = free_nilpotent_algebra(2, 2)
+    h = np.array([0.5, 0.5, 0.0])
+    for room in ((np.inf, 0.1), (0.1, np.inf)):
+        word = [(m.generator, m.amplitude) for m in synthesize_moves(L, h, weights=[1.0, -1.0], room=room)]
+        assert excursion(word, [1.0, -1.0], room) <= 1.0
+        assert np.abs(L.moves_to_group(word) - L.from_backward(h)).max() < 1e-12
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 3), st.floats(-2, 2)), max_size=6),
+       st.lists(st.sampled_from([0.0, 1.0, -1.0, 0.5, -3.0]), min_size=4, max_size=4),
+       st.tuples(st.floats(1e-3, 3), st.floats(1e-3, 3)))
+def test_ordered_flows_are_a_permutation_that_goes_no_nearer_to_a_bound(flows, weights, room):
+    from stratplan.planning.moves import CLOSE, excursion, order_flows
+
+    out = order_flows(flows, weights, room)
+    assert sorted(out) == sorted(flows)
+    assert excursion(out, weights, room) <= excursion(flows, weights, room)
+    if excursion(flows, weights, room) <= CLOSE:
+        assert out == flows
+
+
 def test_blocks_are_ordered_to_keep_every_guarded_quantity_inside():
     """(stop 28) excursions.order_blocks: the hexapod's leg 1 at 0.15 below a bound of 0.2; its
     stance (S1) raises it by 0.1 and its swing in the air (S2) lowers it by 0.1. Air first keeps it

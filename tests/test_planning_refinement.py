@@ -657,3 +657,25 @@ strata:
         result = plan(robot, goal={"y": 0.5})
     assert not result.converged and "no contraction" in result.stop["reason"]
     assert assert_replays(result, tmp_path / "big.yaml", goal={"y": 0.5}) == pytest.approx(result.error)
+
+
+@pytest.mark.parametrize("robot,goal,most", [("quadruped", {"x": 1, "theta": 0.2}, 150), ("octopod", {"x": 1, "theta": 0.2}, 250),
+                                             ("hexapod_wave", {"x": 1, "theta": 0.2}, 200),
+                                             # with the flows in the planned order 300 moves (octopod: 720)
+                                             ("quadruped", {"x": 1, "y": 0.3, "theta": -0.2}, 220)])
+def test_a_walk_to_a_heading_on_its_bound_turns_the_body_to_the_inside_only(tmp_path, robot, goal, most):
+    """(stop 30) A bound on the body's heading, |theta| <= 0.2, and a goal on it. The legs' stance
+    swings both move theta, a left leg one way and a right leg the other, so the commutator of two
+    of them went past the bound in either orientation (X, Y, -X, -Y and its mirror both visit +a and
+    -a): every pass crossed it, 'no step helps' 1.1e-2 away (or 1e-2, 3e-3). Its cyclic turn
+    -Y, X, Y, -X realises the same bracket with the body turned to the inside only (moves.word_for),
+    and the flows along single generators run in an order that keeps theta inside
+    (moves.order_flows): 60, 108, 84 and 111 moves."""
+    path = ROBOTS / f"{robot}.yaml"
+    limits = {"theta": (-0.2, 0.2)}
+    result = plan(load_robot(path), goal=goal, tol=1e-9, limits=limits)
+    assert result.converged and len(result.moves) < most, (result.stop, len(result.moves))
+    write_outputs(result, tmp_path, plots=False)
+    final, states = dense_replay(tmp_path, path, goal=goal)
+    assert np.linalg.norm(final - requested(path, goal=goal)[1]) < 1e-9
+    assert np.abs(states[:, load_robot(path).state.index("theta")]).max() <= 0.2 + 1e-9  # 16 instants a move

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..lie.algebra import FreeNilpotentLieAlgebra, leaf_product
 
-__all__ = ["Move", "bracket_word", "leaf_size", "word_for", "excursion", "synthesize_moves", "merge_moves", "invert_word"]
+__all__ = ["Move", "bracket_word", "leaf_size", "word_for", "excursion", "synthesize_moves", "order_flows", "merge_moves", "invert_word"]
 
 #: residual components shorter than this (in the state) are left alone (they are round-off)
 RESIDUAL_TOL = 1e-13
@@ -84,7 +84,12 @@ def word_for(algebra: FreeNilpotentLieAlgebra, index: int, c: float, sizes=None,
     quantity, and ``room`` how far it may go (down, up) (:mod:`.excursions`). A commutator whose
     excursion would use more than the room (cross a bound) then takes, of itself and its mirror
     image (the flows along the weighted generators run the other way, the word inverted where that
-    turned the bracket's sign), the one whose excursion uses the smaller part of it.
+    turned the bracket's sign), the one whose excursion uses the smaller part of it. A commutator of
+    degree 2 that still crosses (both its generators move the quantity, so both orientations go to
+    both sides: a left and a right leg turning the body) takes, of it and its cyclic turns
+    (conjugates: -Q, P, Q, -P realises [P, Q] too), the first whose excursion uses the smallest
+    part. Deeper words are not turned: on the trailer at order 4 that doubled the moves of the turn
+    round (2,627 to 5,475).
     """
     d = algebra.basis[index].degree
     r = (abs(c) * leaf_size(algebra, index, sizes)) ** (1.0 / d)
@@ -93,7 +98,11 @@ def word_for(algebra: FreeNilpotentLieAlgebra, index: int, c: float, sizes=None,
     if d == 1 or weights is None or not any(weights[g] for g, _ in word) or excursion(word, weights, room) <= CLOSE:
         return word
     mirrored = _signed_word(algebra, index, a, c, sizes, [rate != 0 for rate in weights])
-    return mirrored if excursion(mirrored, weights, room) < excursion(word, weights, room) else word
+    best = mirrored if excursion(mirrored, weights, room) < excursion(word, weights, room) else word
+    if d > 2 or excursion(best, weights, room) <= CLOSE:
+        return best
+    # a commutator of two flows, P, Q, -P, -Q: every cyclic turn is a conjugate, the same bracket
+    return min([best[k:] + best[:k] for k in range(len(best))], key=lambda w: excursion(w, weights, room))
 
 
 def _signed_word(algebra, index: int, a: float, c: float, sizes, mirror=None):
@@ -112,6 +121,23 @@ def excursion(word, weights, room=(np.inf, 1.0)) -> float:
     ``weights[g] * amplitude`` along the word, the highest over ``up`` and the lowest over ``down``."""
     sums = np.cumsum([weights[g] * a for g, a in word])
     return float(max(np.max(sums, initial=0.0) / room[1], -np.min(sums, initial=0.0) / room[0]))
+
+
+def order_flows(flows, weights, room=(np.inf, 1.0)):
+    """The flows along single generators (degree 1, each one move) in an order whose first-order
+    path of a guarded quantity stays inside its room: the planned order unless it crosses a bound
+    (uses more than :data:`CLOSE` of the room) and, at each step, taking the flow that leaves the
+    quantity furthest inside does better. Any order has the same degree-1 part; the graded correction
+    realises what the reordering changed at degree 2 and above, so the pass stays exact."""
+    if excursion(flows, weights, room) <= CLOSE:
+        return flows
+    left, value, chosen = list(flows), 0.0, []
+    while left:
+        uses = [max((value + weights[g] * a) / room[1], -(value + weights[g] * a) / room[0]) for g, a in left]
+        g, a = left.pop(int(np.argmin(uses)))  # the first of equals: the planned order among them
+        chosen.append((g, a))
+        value += weights[g] * a
+    return chosen if excursion(chosen, weights, room) < excursion(flows, weights, room) else flows
 
 
 def merge_moves(word, tol: float = 0.0):
@@ -169,13 +195,16 @@ def synthesize_moves(algebra: FreeNilpotentLieAlgebra, h, reduction=None, correc
     size = [leaf_size(algebra, i, sizes) for i in range(algebra.dim)]  # a coefficient's length in the state
     sizes = unbalanced(sizes)  # the thresholds above are in the state even where the amplitudes need no balance
     first = _reduced(algebra, h, reduction)  # only the first guess; the target keeps h itself
-    word = []
+    word, flows = [], []  # the commutators of degree 2, then the flows along single generators
     for i in reversed(range(algebra.dim)):
         # leading words for degrees 1 and 2 (the paper's recipe); higher degrees are left to the
         # graded correction, which realises them once instead of twice (fewer moves)
         if algebra.basis[i].degree <= 2 and abs(first[i]) * size[i] > RESIDUAL_TOL:
-            word += word_for(algebra, i, first[i], sizes, weights, _room_after(weights, room, word))
-    word = merge_moves(word)
+            leading = word_for(algebra, i, first[i], sizes, weights, _room_after(weights, room, word, flows))
+            (flows if algebra.basis[i].degree == 1 else word).extend(leading)
+    if weights is not None:
+        flows = order_flows(flows, weights, _room_after(weights, room, word))
+    word = merge_moves(word + flows)
     if correct:
         target = algebra.from_backward(h)
         undo = algebra.moves_to_group(invert_word(word))  # the inverse of what the moves produce
