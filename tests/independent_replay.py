@@ -51,6 +51,11 @@ def _compile(node):
     raise ValueError(node)
 
 
+def _parse(text: str):
+    """A robot file's expression as a tree; ``^`` is a power, as the format allows."""
+    return ast.parse(text.replace("^", "**"), mode="eval")
+
+
 def _evaluate(node, env):
     if isinstance(node, ast.Expression):
         return _evaluate(node.body, env)
@@ -107,7 +112,7 @@ class _TemplateFields(dict):
                     out = np.zeros(len(self.state))
                     for target, e in form.items():
                         name = f"{target}_{leg}" if target in self.coords else target
-                        out[self.state.index(name)] = _evaluate(ast.parse(str(e), mode="eval"), env)
+                        out[self.state.index(name)] = _evaluate(_parse(str(e)), env)
                     return out
 
                 fields[f"{kind}_{leg}"] = f
@@ -115,7 +120,7 @@ class _TemplateFields(dict):
         return fields
 
     def contacts(self, x):
-        return {leg: _evaluate(ast.parse(str(self.contact), mode="eval"), self.leg_env(leg, x)) for leg in self.names}
+        return {leg: _evaluate(_parse(str(self.contact)), self.leg_env(leg, x)) for leg in self.names}
 
 
 def contact_values(robot_text: str, x, params=None) -> dict:
@@ -126,7 +131,7 @@ def contact_values(robot_text: str, x, params=None) -> dict:
         return _TemplateFields(doc, values).contacts(x)
     env = dict(values)
     env.update(zip(doc["state"], x))
-    return {c: _evaluate(ast.parse(str(e), mode="eval"), env) for c, e in (doc.get("contacts") or {}).items()}
+    return {c: _evaluate(_parse(str(e)), env) for c, e in (doc.get("contacts") or {}).items()}
 
 
 def stratum_contacts(robot_text: str) -> dict:
@@ -157,7 +162,7 @@ def true_fields(robot_text: str, params: dict | None = None):
         for name, comps in st["fields"].items():
             if isinstance(comps, dict):
                 comps = [comps.get(s, 0) for s in state]
-            rates = [_compile(ast.parse(str(c), mode="eval")) for c in comps]
+            rates = [_compile(_parse(str(c))) for c in comps]
 
             def f(x, rates=rates):
                 env = dict(values)
@@ -215,7 +220,7 @@ def _parameters(doc, params) -> dict:
 
 
 def _number(value, env) -> float:
-    return float(value) if isinstance(value, (int, float)) else _evaluate(ast.parse(str(value), mode="eval"), env)
+    return float(value) if isinstance(value, (int, float)) else _evaluate(_parse(str(value)), env)
 
 
 def requested_problem(robot_text: str, params=None, task=None, start=None, goal=None, path=None):

@@ -1,7 +1,10 @@
-"""The stratified extended system (planning.extended): which fields are merged, and which are not."""
+"""The stratified extended system (planning.extended): which fields are merged, and which are not; the
+graded fictitious inputs."""
 from pathlib import Path
 
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 from stratplan import load_robot, plan
 from stratplan.model import build_robot
 from stratplan.planning.selection import extended_system
@@ -72,3 +75,89 @@ def test_a_rank_lost_to_the_states_units_is_called_so():
     strata = sane.strata_around(sane.stratum("S12"))
     ext = extended_system(sane, strata, {s.name: 2 for s in strata})
     assert ext.scale_loss(ext.matrix([0.0] * 7)) is None
+
+
+def _graded_problem(data):
+    """A random extended matrix (n rows; columns of degrees 1, 2, 3, the deeper ones with parts along
+    the shallower ones' span) of full row rank, and a target (in the span of the degree-1 and 2
+    fields for some draws)."""
+    import numpy as np
+
+    n = data.draw(st.integers(3, 6))
+    counts = [data.draw(st.integers(1, n - 1)), data.draw(st.integers(1, 3)), data.draw(st.integers(1, 4))]
+    rng = np.random.default_rng(data.draw(st.integers(0, 2 ** 31)))
+    E = rng.normal(size=(n, sum(counts)))
+    degrees = np.repeat([1, 2, 3], counts)
+    assume(np.linalg.matrix_rank(E) == n)
+    xdot = rng.normal(size=n)
+    if data.draw(st.booleans()):
+        xdot = E[:, degrees <= 2] @ rng.normal(size=int((degrees <= 2).sum()))
+    return E, xdot, degrees
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.data())
+def test_graded_inputs_solve_eq4_and_keep_the_deepest_degree_smallest(data):
+    """(stop 30) extended.graded_inputs: E v = xdot to round-off, no input on a degree deeper than
+    the lowest whose fields hold xdot, and otherwise the minimum norm itself."""
+    import numpy as np
+    from stratplan.planning.extended import graded_inputs
+
+    E, xdot, degrees = _graded_problem(data)
+    minimum = np.linalg.pinv(E) @ xdot
+    S = np.linalg.svd(E, compute_uv=False)
+    v = graded_inputs(E[None], xdot[None], degrees, minimum[None], S[:1])[0]
+    assert np.abs(E @ v - xdot).max() <= 1e-9 * (1 + np.abs(xdot).max())
+    def held(d):  # xdot in the span of the fields of degree <= d
+        A = E[:, degrees <= d]
+        return np.abs(A @ np.linalg.lstsq(A, xdot, rcond=None)[0] - xdot).max() <= 1e-9 * (1 + np.abs(xdot).max())
+
+    holds = [d for d in (1, 2) if held(d)]
+    tiny = 1e-11 * (1 + np.abs(v).max())  # the minimum norm's bits where the two agree to round-off
+    if holds:
+        assert np.abs(v[degrees > holds[0]]).max(initial=0.0) <= tiny
+        assert np.allclose(v[degrees <= holds[0]], np.linalg.pinv(E[:, degrees <= holds[0]]) @ xdot)
+    else:
+        assert np.array_equal(v, minimum)
+    # a target along the degree-1 fields alone is driven by them alone
+    along = E[:, degrees == 1] @ np.ones(int((degrees == 1).sum()))
+    w = graded_inputs(E[None], along[None], degrees, (np.linalg.pinv(E) @ along)[None], S[:1])[0]
+    assert np.abs(w[degrees > 1]).max(initial=0.0) <= 1e-11 * (1 + np.abs(w).max())
+    assert np.abs(E @ w - along).max() <= 1e-9 * (1 + np.abs(along).max())
+
+
+def test_graded_inputs_give_a_direction_to_the_lowest_degree_that_has_it():
+    """A degree-3 field along a degree-2 one: the minimum norm splits z between them (0.1 and 0.2),
+    the graded inputs give it all to degree 2. Where only the deepest degree holds xdot: the minimum
+    norm, its bits kept."""
+    import numpy as np
+    from stratplan.planning.extended import graded_inputs
+
+    xdot = np.array([0.3, -0.2, 0.5])
+    E = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, 2.0]])
+    minimum = np.linalg.pinv(E) @ xdot
+    assert np.allclose(minimum, [0.3, -0.2, 0.1, 0.2])
+    v = graded_inputs(E[None], xdot[None], np.array([1, 1, 2, 3]), minimum[None], np.array([2.3]))[0]
+    assert np.allclose(v, [0.3, -0.2, 0.5, 0.0], atol=1e-15)
+    v = graded_inputs(E[None], xdot[None], np.array([1, 2, 3, 3]), minimum[None], np.array([2.3]))[0]
+    assert np.array_equal(v, minimum)
+
+
+@pytest.mark.parametrize("task,before", [("forward", None), ("reverse", 43395)])
+def test_the_two_trailer_car_drives_straight_by_one_move(tmp_path, task, before):
+    """(stop 30) The car with two trailers at order 5 (tests/robots/car_two_trailers.yaml): at the start
+    every degree-5 bracket has an x component, and the minimum-norm fictitious inputs drove it a
+    third of the way by the drive and the rest by two degree-5 brackets, a pass's error shrinking
+    like its step to the power 1.2: `forward` ended 'at this pace' (exit 1), `reverse` took 43,395
+    moves. Graded inputs give the bracket directions only what the drive cannot do: one move."""
+    import numpy as np
+    from stratplan import write_outputs
+    from test_planning_refinement import dense_replay, requested
+
+    path = Path(__file__).resolve().parent / "robots" / "car_two_trailers.yaml"
+    result = plan(load_robot(path), task=task, tol=1e-9)
+    assert result.converged and len(result.moves) == 1
+    write_outputs(result, tmp_path, plots=False)
+    final, _ = dense_replay(tmp_path, path, task=task)
+    assert np.linalg.norm(final - requested(path, task=task)[1]) < 1e-12
+

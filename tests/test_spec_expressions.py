@@ -57,3 +57,40 @@ def test_two_argument_functions_keep_their_order():
     e = parse_expression("atan2(y, x)", {"y": y, "x": x})
     assert float(e.subs({y: 1, x: -1})) == math.atan2(1, -1)
     assert float(parse_expression("atan2(1, 2)", {})) == math.atan2(1, 2)
+
+
+def test_a_caret_is_a_power_that_binds_as_one():
+    """(stop 30) A researcher writes ``(l + d)^2``, as in sympy, MATLAB and papers. It was refused
+    ('operator not allowed ... at character 1', the start of the expression, not the ``^``); it is a
+    power now, binding tighter than ``*`` and ``/`` (Python's ``^`` would bind looser, and
+    ``-m*(l + d)^2/I`` would be read as ``(-m*(l + d)) ^ (2/I)``), right-associative like ``**``."""
+    m, l, d, big_i = sympy.symbols("m l d I")
+    names = {"m": m, "l": l, "d": d, "I": big_i}
+    assert parse_expression("-m*(l + d)^2/(I + m*(l + d)^2)", names) == -m * (l + d) ** 2 / (big_i + m * (l + d) ** 2)
+    assert parse_expression("2^3^2", {}) == 512
+    assert parse_expression("2^-1", {}) == sympy.Rational(1, 2)
+    with pytest.raises(SpecError):
+        parse_expression("9^9^9^9", {})
+
+
+@pytest.mark.parametrize("text,where", [("x % 2", 3), ("(x + 1) // 2", 9), ("x^2 % 2", 5), ("x^^2", 3), ("x^ *2", 4)])
+def test_an_error_names_the_character_the_user_wrote(text, where):
+    """(stop 30) The position in an error is the user's character: the operator itself (not the start
+    of its left operand), and counted in the text as written (``^``, not the ``**`` parsed)."""
+    with pytest.raises(SpecError, match=rf"at character {where}\b"):
+        parse_expression(text, {"x": sympy.Symbol("x")})
+
+
+def test_a_robot_written_with_carets_plans_and_replays(tmp_path):
+    """The hopper in flight (tests/robots/hopper.yaml) as the book writes it, with ^: planned, and
+    replayed by the independent replay, which reads the file on its own."""
+    from pathlib import Path
+
+    from conftest import replayed_error
+    from stratplan import load_robot, plan, write_outputs
+
+    path = Path(__file__).resolve().parent / "robots" / "hopper.yaml"
+    result = plan(load_robot(path, cache=False), task="reorient", tol=1e-10)
+    assert result.converged
+    write_outputs(result, tmp_path, plots=False)
+    assert replayed_error(tmp_path, path, task="reorient")[1] < 1e-10

@@ -254,6 +254,8 @@ class ExtendedSystem:
                 U, S, Wt = np.linalg.svd(Es, full_matrices=False)
                 coef = np.einsum("kij,ki->kj", U[:, :, :n], Xdot) / S[:, :n]
                 vs = np.einsum("kjl,kj->kl", Wt[:, :n, :], coef)
+                degrees = self.column_degree if use is None else self.column_degree[use]
+                vs = graded_inputs(Es, Xdot, degrees, vs, S[:, 0])
         if use is None:
             V = vs
         else:
@@ -401,3 +403,36 @@ class ExtendedSystem:
     def split(self, v):
         """Fictitious inputs per stratum, as vectors over each stratum's Hall basis."""
         return [rows[0] for rows in self.split_many(np.asarray(v, float)[None, :])]
+
+
+
+
+
+def graded_inputs(E, Xdot, degrees, minimum_norm, largest):
+    """The fictitious inputs on the fields of the lowest degree whose span holds xdot at every row
+    (E per row, in the units of unit-length generators; ``largest``: E's largest singular value per
+    row), the minimum norm on those and 0 on the deeper ones; ``minimum_norm`` (over every field)
+    where only the deepest degree holds it. A degree-d input costs moves of about |v|^(1/d), and
+    the minimum norm spreads xdot over every field with a component along it: it drove the
+    two-trailer car straight forward a third of the way by the drive and the rest by two brackets of
+    degree 5 (Lafferriere and Sussmann leave the choice of v open). One degree for all the rows (a
+    path's nodes), so that v stays smooth along the path; where the two agree to round-off, the
+    minimum norm's bits. The spans are nested, so the degrees are tried from the deepest but one
+    down, and most calls (xdot needs every degree) cost one solve."""
+    levels = sorted(set(int(d) for d in degrees))
+    size = 1e-10 * (1.0 + np.abs(Xdot).max(axis=1))
+    floor = RANK_RTOL * np.maximum(1.0, largest)[:, None]
+    found = minimum_norm
+    for level in reversed(levels[:-1]):
+        use = degrees <= level
+        U, S, Wt = np.linalg.svd(E[:, :, use], full_matrices=False)
+        inverse = np.divide(1.0, S, out=np.zeros_like(S), where=S > floor)
+        V = np.zeros_like(minimum_norm)
+        V[:, use] = np.einsum("kji,kj,klj,kl->ki", Wt, inverse, U, Xdot)
+        residual = np.abs(np.einsum("kij,kj->ki", E, V) - Xdot).max(axis=1)
+        if not np.all(residual <= size):  # NaN fails too
+            break
+        found = V
+    if np.all(np.abs(found - minimum_norm) <= 1e-12 * (1.0 + np.abs(minimum_norm).max(axis=1))[:, None]):
+        return minimum_norm  # the same inputs (deeper fields orthogonal to xdot): the same bits
+    return found

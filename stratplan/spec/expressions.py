@@ -133,16 +133,43 @@ def to_number(value, what: str = "value") -> sympy.Rational | sympy.Float:
     return sympy.Rational(f.numerator, f.denominator)
 
 
+def _powers(text: str):
+    """``text`` with each ``^`` written ``**`` (a power, as in sympy, MATLAB and papers; Python's
+    ``^`` would bind looser than ``*``), and per character of the result the index of the character
+    of ``text`` it comes from, for error positions."""
+    source, origin = [], []
+    for i, ch in enumerate(text):
+        source.append("**" if ch == "^" else ch)
+        origin.extend([i] * len(source[-1]))
+    return "".join(source), origin + [len(text)]
+
+
 class _Builder:
-    def __init__(self, symbols: dict, text: str):
+    def __init__(self, symbols: dict, text: str, source: str | None = None, origin=None):
         self.symbols = symbols
-        self.text = text
+        self.text = text  # as the user wrote it
+        self.source = text if source is None else source  # as parsed (``^`` written ``**``)
+        self.origin = origin
         self.nodes = 0
 
-    def fail(self, node, message):
-        col = getattr(node, "col_offset", None)
-        at = f" at character {col + 1}" if col is not None else ""
+    def position(self, offset: int) -> int:
+        """The character (from 1) of the user's text at an offset into the parsed source."""
+        return (offset if self.origin is None else self.origin[min(offset, len(self.origin) - 1)]) + 1
+
+    def fail(self, node, message, offset=None):
+        col = getattr(node, "col_offset", None) if offset is None else offset
+        at = f" at character {self.position(col)}" if col is not None else ""
         raise SpecError(f"{message}{at} of expression {excerpt(self.text)!r}")
+
+    def operator_offset(self, node) -> int | None:
+        """Where a binary operator's symbol stands: the first character after its left operand (and
+        any closing parentheses) in the parsed source."""
+        end = getattr(node.left, "end_col_offset", None)
+        if end is None:
+            return None
+        while end < len(self.source) and self.source[end] in " )":
+            end += 1
+        return end
 
     def checked(self, node, value):
         """A number computed from numbers must be real, finite and at most 1e300 in size."""
@@ -182,7 +209,7 @@ class _Builder:
             ops = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}
             op = ops.get(type(node.op))
             if op is None:
-                self.fail(node, "operator not allowed (use + - * / **)")
+                self.fail(node, "operator not allowed (use + - * / ** or ^)", self.operator_offset(node))
             nest = pow_nesting + (op == "**")
             if nest > MAX_POWER_NESTING:
                 self.fail(node, f"powers nested more than {MAX_POWER_NESTING} deep")
@@ -228,14 +255,15 @@ def parse_expression(value, symbols: dict) -> sympy.Expr:
         raise SpecError("empty expression")
     if len(text) > MAX_EXPRESSION_LENGTH:
         raise SpecError(f"expression is {len(text)} characters long (at most {MAX_EXPRESSION_LENGTH})")
+    source, origin = _powers(text)
     try:
-        tree = ast.parse(text, mode="eval")
+        tree = ast.parse(source, mode="eval")
     except SyntaxError as exc:
-        col = f" at character {exc.offset}" if exc.offset else ""
+        col = f" at character {origin[min(exc.offset, len(origin)) - 1] + 1}" if exc.offset else ""
         raise SpecError(f"syntax error{col} in expression {excerpt(text)!r}") from None
     except (ValueError, MemoryError, RecursionError):
         raise SpecError(f"cannot parse expression {excerpt(text)!r}") from None
-    result = _Builder(symbols, text).build(tree)
+    result = _Builder(symbols, text, source, origin).build(tree)
     if result.has(sympy.zoo, sympy.nan, sympy.oo, -sympy.oo):
         raise SpecError(f"expression {excerpt(text)!r} is undefined (division by zero or infinity)")
     if result.has(sympy.I):
