@@ -24,7 +24,22 @@ from stratplan.files import json_text
 # then never imports sympy, numpy or matplotlib.
 
 ROBOT = click.argument("robot", type=click.Path(dir_okay=False))
-PARAM = click.option("--param", "param", metavar="K=V,...", help="Override parameters of the robot file.")
+
+
+def _joined(ctx, param, values):
+    """A K=V,... option may be repeated: ``--limit a=0:1 --limit b=0:1`` is ``--limit a=0:1,b=0:1``
+    (before, the last one alone counted and the others were dropped without a word); a name given
+    twice is refused by parse_assignments."""
+    return ",".join(values) if values else None
+
+
+def assignments(*names, **kw):
+    """A click option of K=V,... pairs that may be given more than once."""
+    kw["help"] = kw["help"] + " Repeatable."
+    return click.option(*names, multiple=True, callback=_joined, **kw)
+
+
+PARAM = assignments("--param", "param", metavar="K=V,...", help="Override parameters of the robot file.")
 JSON = click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
 
 
@@ -137,7 +152,7 @@ def cli():
 
 @cli.command("check-controllability", short_help="Is the robot controllable at a point (Eq. 9)?")
 @ROBOT
-@click.option("--at", "at", metavar="K=V,...", help="The point (default: all coordinates 0).")
+@assignments("--at", "at", metavar="K=V,...", help="The point (default: all coordinates 0).")
 @PARAM
 @click.option("--depth", type=click.IntRange(1, 12), help="Largest bracket degree (default: the state dimension).")
 @JSON
@@ -192,9 +207,9 @@ def check_decoupling_cmd(robot, param, as_json):
 @cli.command("plan", short_help="Plan controls, replay them, write the outputs.")
 @ROBOT
 @click.option("--task", help="A task of the robot file.")
-@click.option("--start", metavar="K=V,...", help="Start state (default all 0).")
-@click.option("--goal", metavar="K=V,...", help="Goal state (coordinates not named keep their start value).")
-@click.option("--path", "path", metavar="K=EXPR(t),...", help="A path, t from 0 to 1 (fixes start and goal).")
+@assignments("--start", metavar="K=V,...", help="Start state (default all 0).")
+@assignments("--goal", metavar="K=V,...", help="Goal state (coordinates not named keep their start value).")
+@assignments("--path", "path", metavar="K=EXPR(t),...", help="A path, t from 0 to 1 (fixes start and goal).")
 @click.option("--segments", type=int, help="Cut the path into at least N equal pieces (the planner subdivides "
               "where needed).")
 @click.option("--fixed-segments/--no-fixed-segments", default=None,
@@ -208,7 +223,7 @@ def check_decoupling_cmd(robot, param, as_json):
               help="How strata alternate: blocks (the paper, exact when decoupled), rapid:K (K rounds of "
                    "blocks per pass) or exact (one algebra over all strata). Default: from the decoupling verdict.")
 @click.option("--clearance", type=float, help="Lift free contacts this high during a swing (default 0.05; 0 disables).")
-@click.option("--limit", "limit", metavar="K=LOW:HIGH,...", help="State limits on top of the robot file's "
+@assignments("--limit", "limit", metavar="K=LOW:HIGH,...", help="State limits on top of the robot file's "
               "(an empty side is open: phi=-1.2:1.2, h1=0:).")
 @click.option("--tube", type=float, help="The largest distance from a --path (default for a path without "
               "--segments: a quarter of its extent).")
@@ -216,7 +231,7 @@ def check_decoupling_cmd(robot, param, as_json):
 @click.option("--time-limit", type=float, help="Stop with the best plan after this many seconds (default 30).")
 @click.option("--profile", type=click.Choice(["constant", "smooth"]),
               help="Each move's input: constant (default), or smooth: a (1 - cos(2 pi s / T)), 0 at both ends.")
-@click.option("--max-input", "max_input", metavar="U=LIMIT,...", help="Input limits on top of the robot file's "
+@assignments("--max-input", "max_input", metavar="U=LIMIT,...", help="Input limits on top of the robot file's "
               "input_limits: moves are stretched in time so that |u| stays below them.")
 @click.option("--move-duration", type=float, help="The shortest duration of a move, in seconds (default 1).")
 @click.option("--rate", type=float, help="Also write inputs.csv, the inputs sampled at this rate (Hz).")

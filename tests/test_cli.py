@@ -101,6 +101,8 @@ BAD_ARGS = [
     (["plan", "robots/hexapod.yaml", "--task", "straight", "--plots", "path,gaits"], "no plot named 'gaits'"),
     (["plan", "robots/hexapod.yaml", "--task", "straight", "--plots", "path", "--no-plots"], "not both"),
     (["batch", "jobs.csv", "--plots", "all"], "no plot named 'all'"),
+    (["plan", "robots/hexapod.yaml", "--goal", "y=0.2", "--goal", "y=0.3"], "'y' is given twice"),
+    (["plan", "robots/car.yaml", "--limit", "phi=-1:1", "--limit", "phi=-2:2"], "'phi' is given twice"),
 ]
 
 
@@ -110,6 +112,20 @@ def test_bad_arguments_give_one_line_and_exit_2(args, message):
     assert p.returncode == 2, (p.stdout, p.stderr)
     assert message in p.stderr and "Traceback" not in p.stderr
     assert len(p.stderr.strip().splitlines()) == 1
+
+
+def test_an_option_of_pairs_given_twice_keeps_both(tmp_path):
+    """(stop 31) ``--limit phi1=... --limit phi2=...`` kept the last limit alone, without a word: the
+    hexapod then swung leg 1 past its bound freely (60 moves, summary.json without phi1's limit).
+    Every k=v,... option now adds up over its repeats."""
+    p = run("plan", "robots/hexapod.yaml", "--goal", "x=0.1", "--goal", "phi1=0.2", "--limit", "phi1=-0.2:0.2",
+            "--limit", "phi2=-0.2:0.2", "--tol", "1e-9", "--no-plots", "--quiet", "--out", tmp_path)
+    assert p.returncode == 0, p.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["limits"] == {"phi1": [-0.2, 0.2], "phi2": [-0.2, 0.2]}
+    goal = {"x": 0.1, "phi1": 0.2}
+    assert all(abs(summary["goal"][k] - v) < 1e-12 for k, v in goal.items())
+    assert replayed_error(tmp_path, ROOT / "robots/hexapod.yaml", goal=goal)[1] < 1e-9
 
 
 def test_plan_writes_only_the_plots_named(tmp_path):

@@ -125,11 +125,19 @@ def test_a_field_that_lowers_the_guarded_quantity_is_turned_the_other_way(tmp_pa
     assert np.abs(states[:, 3]).max() <= 1.2 + 1e-9
 
 
-@pytest.mark.parametrize("goal,limits", [
-    ({"x": 1, "phi1": 0.2}, {"phi1": (-0.2, 0.2)}),
-    ({"x": 1, "phi1": 0.2, "phi2": -0.2}, {"phi1": (-0.2, 0.2), "phi2": (-0.2, 0.2)}),
+LEGS_INSIDE = {"phi1": (-0.2, 0.2), "phi2": (-0.2, 0.2)}
+
+
+@pytest.mark.parametrize("goal,limits,most", [
+    ({"x": 1, "phi1": 0.2}, {"phi1": (-0.2, 0.2)}, 100),
+    ({"x": 1, "phi1": 0.2, "phi2": -0.2}, LEGS_INSIDE, 100),
+    # stop 27's report, the leg alone to its bound (3 moves); sideways (60 to 105 moves, by the BLAS's
+    # last bits) and turning (24) walks that end on it
+    ({"phi1": 0.2}, LEGS_INSIDE, 10),
+    ({"y": 0.2, "phi1": 0.2}, LEGS_INSIDE, 200),
+    ({"theta": 0.1, "phi1": -0.2}, LEGS_INSIDE, 100),
 ])
-def test_a_leg_swung_to_its_bound_swings_back_in_the_air_first(tmp_path, goal, limits):
+def test_a_leg_swung_to_its_bound_swings_back_in_the_air_first(tmp_path, goal, limits, most):
     """(stop 28) The hexapod walking to x = 1 with a leg at the end of its range: the stance pushes
     the leg forward and the swing in the air brings it back, so the stratum in the air must come
     first in every pass near the bound. Before, the blocks ran in the planned order and every pass
@@ -137,7 +145,7 @@ def test_a_leg_swung_to_its_bound_swings_back_in_the_air_first(tmp_path, goal, l
     (excursions.order_blocks) converges in under 100 moves."""
     path = ROBOTS / "hexapod.yaml"
     result = plan(load_robot(path), goal=goal, tol=1e-9, limits=limits)
-    assert result.converged and len(result.moves) < 100, (result.stop, len(result.moves))
+    assert result.converged and len(result.moves) < most, (result.stop, len(result.moves))
     write_outputs(result, tmp_path, plots=False)
     final, states = dense_replay(tmp_path, path, goal=goal)
     assert np.linalg.norm(final - requested(path, goal=goal)[1]) < 1e-9
