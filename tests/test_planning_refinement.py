@@ -4,6 +4,7 @@ tests/independent_replay.py from the start the test asked for and judged against
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -249,10 +250,11 @@ def cli_on_a_steady_clock(monkeypatch, capsys, *args, readings_per_second=400):
     """The command in-process, the planner's clock advancing 1/readings_per_second at each reading: a
     time limit then ends a plan after the same passes on any machine (with the real clock a slow
     runner reached a 0.3 s limit before its first pass, and the test of "the best plan is kept" failed)."""
+    import time
     import types
 
     from stratplan.cli.main import main
-    from stratplan.planning import refinement
+    from stratplan.planning import planner, refinement
 
     now = [0.0]
 
@@ -260,7 +262,9 @@ def cli_on_a_steady_clock(monkeypatch, capsys, *args, readings_per_second=400):
         now[0] += 1.0 / readings_per_second
         return now[0]
 
+    now[0] = time.perf_counter()  # the deadlines of the preparation and of integrations read the real one
     monkeypatch.setattr(refinement, "time", types.SimpleNamespace(perf_counter=perf_counter))
+    monkeypatch.setattr(planner, "time", types.SimpleNamespace(perf_counter=perf_counter))  # the plan's start
     with pytest.raises(SystemExit) as stop:
         main([str(a) for a in args])
     out = capsys.readouterr()
@@ -642,6 +646,51 @@ strata:
     assert time.perf_counter() - t < 4.0
     assert not result.converged and "time limit of 0.5 s ran out" in result.stop["reason"]
     assert assert_replays(result, tmp_path / "stiff.yaml", goal={"y": 1.0}) == pytest.approx(result.error)
+
+
+TURN_ROUND = {"theta": np.pi, "theta1": np.pi}
+
+
+def test_the_time_limit_counts_the_symbolic_preparation(monkeypatch):
+    """(stop 31) The walk started its own clock after the preparation, which had a deadline of its
+    own: the car with two trailers at --order 7 (preparation 5.7 s cold) asked for 30 s ran 37 s, and
+    a plan could take up to twice its limit. The limit now counts from the plan's start, and a stop at
+    it says what the preparation took when that was a large share. On a steady clock (each reading
+    1/400 s later) and a preparation that takes `prep` seconds of it: the walk has what is left."""
+    import types
+
+    import stratplan.planning.planner as planner
+    from stratplan.planning import refinement
+
+    now = [0.0]
+
+    def perf_counter():
+        now[0] += 1.0 / 400
+        return now[0]
+
+    real = planner.choose_extended_system
+    prep = [0.0]
+
+    def timed_preparation(*args, **kw):
+        out = real(*args, **kw)
+        now[0] += prep[0]  # as if it had taken that long
+        return out
+
+    monkeypatch.setattr(planner, "choose_extended_system", timed_preparation)
+    clock = types.SimpleNamespace(perf_counter=perf_counter)
+    monkeypatch.setattr(refinement, "time", clock)
+    monkeypatch.setattr(planner, "time", clock)
+    path = TRAILER
+    robot = load_robot(path)
+    trials = {}
+    for prep[0] in (0.0, 0.3, 1.0):
+        now[0] = time.perf_counter()  # the preparation's own deadline reads the real clock
+        result = plan(robot, goal=TURN_ROUND, time_limit=0.6)
+        assert not result.converged and "time limit of 0.6 s ran out" in result.stop["reason"]
+        assert ("the symbolic preparation took" in result.stop["hint"]) == (prep[0] > 0.25 * 0.6)
+        trials[prep[0]] = result.trials
+    assert trials[1.0] == 1 < trials[0.3] < trials[0.0]  # out of time before the first pass; half
+    assert assert_replays(result, path, goal=TURN_ROUND) == pytest.approx(result.error)
 
 
 def test_a_field_that_overflows_nearby_ends_without_a_numpy_warning(tmp_path):

@@ -37,6 +37,8 @@ __all__ = ["PlannedMove", "PassRecord", "PlanResult", "plan", "plan_pass", "back
 
 #: each move holds its input for this long
 MOVE_DURATION = 1.0
+#: a stop at the time limit says what the symbolic preparation cost of it when above this share
+PREPARATION_SHARE = 0.25
 
 
 @dataclass(frozen=True)
@@ -257,7 +259,7 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
     free = (lambda: free_coordinates(robot, strata, x_low)) if straight else None
     options = Options(problem.tol, problem.iterations, problem.fixed, tube_check, problem.limits,
                       problem.max_moves, problem.time_limit, free)
-    walk = Refinement(robot, path, options, make_step, new_moves, seconds)
+    walk = Refinement(robot, path, options, make_step, new_moves, seconds, started=t)
     x = problem.start.copy()
     if down:
         walk.moves.extend(new_moves(down, 1, 0))
@@ -295,6 +297,10 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
             walk.stop["hint"] += (f"; or a lower --order: {lower} spans here, and on a system that is not nilpotent "
                                   f"the bracket moves of order {used} are larger (|c|^(1/{used})) and converge worse")
     result.tube = tube_check.radius if tube_check is not None else None
+    if walk.stop is not None and walk.stop["reason"].startswith("the time limit") and \
+            seconds["analysis"] > PREPARATION_SHARE * problem.time_limit:
+        walk.stop["hint"] += (f"; the symbolic preparation took {seconds['analysis']:.3g} s of it, and a second run "
+                              "finds it in the cache")
     if walk.stop is not None:
         notes.add(f"stopped: {walk.stop['reason']}; {walk.stop['hint']}")
     elif not converged:  # every plan that misses says why: the passes ran out, a limit, or the lift at the goal

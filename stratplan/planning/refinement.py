@@ -78,11 +78,12 @@ class Refinement:
     (a list of (stratum, input, amplitude)), ``new_moves(step, segment, iteration)`` turns it into
     PlannedMoves."""
 
-    def __init__(self, robot, path, options: Options, make_step, new_moves, seconds: dict):
+    def __init__(self, robot, path, options: Options, make_step, new_moves, seconds: dict, started=None):
         self.robot, self.path, self.opt = robot, path, options
         self.make_step, self.new_moves, self.seconds = make_step, new_moves, seconds
         self.moves, self.passes, self.trials = [], [], 0
-        self.started = time.perf_counter()
+        #: the time limit counts from here: the plan's start, its symbolic preparation included
+        self.started = time.perf_counter() if started is None else started
         self.samples = 8 if (options.limits or robot.contacts or options.tube is not None) else 0
         self._sampling = {}
         self.jacobian = None
