@@ -242,8 +242,21 @@ def _compiled_degree(robot: Robot, stratum, d: int, hf, new):
     memo = robot.__dict__.setdefault("_closure_functions", {})
     key = (stratum.name, tuple(stratum.inputs), d, tuple(new))
     if key not in memo:
-        memo[key] = compile_vector(sympy.Matrix.hstack(*[hf.fields[i] for i in new]), robot.x, cse=False)
+        memo[key] = _compiled_entries(sympy.Matrix.hstack(*[hf.fields[i] for i in new]), robot.x)
     return memo[key]
+
+
+def _compiled_entries(matrix, x):
+    """x -> the matrix's values: its distinct entries compiled once each and put in their places.
+    The brackets of legged robots repeat a few entries (the octopod's 2,000 brackets of degree 4
+    hold 26 distinct ones), and printing the whole matrix was most of a first check; each entry is
+    printed as it would be in the matrix, so the values are the same."""
+    entries = matrix.flat()  # (iterating a sympy Matrix reads it an entry at a time, 5 times slower)
+    distinct = list(dict.fromkeys(entries))
+    where = {e: k for k, e in enumerate(distinct)}
+    index = np.array([where[e] for e in entries]).reshape(matrix.shape)
+    values = compile_vector(distinct, x, cse=False)
+    return lambda at: np.asarray(values(at), float).ravel()[index]
 
 
 def closure_at(robot: Robot, stratum, x0, depth: int, deadline: float | None = None) -> StratumClosure:

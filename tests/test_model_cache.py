@@ -9,8 +9,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import sympy
+from hypothesis import given, settings, strategies as st
 from stratplan import load_robot, plan
-from stratplan.model.cache import SymbolicCache, cache_directory
+from stratplan.model.cache import NotStorable, SymbolicCache, cache_directory, decode, encode
 
 from conftest import assert_replays, replayed_error
 
@@ -316,3 +318,65 @@ def test_a_cache_that_cannot_be_written_is_said_once(tmp_path, monkeypatch, caps
         assert stop.value.code == 0 and err.count("\n") == 1, err
         assert err == (f"stratplan: warning: the cache folder {tmp_path / 'cache'} cannot be written (No space left "
                        "on device); the symbolic work is done again on every run\n")
+
+
+# ---- the data-only encoding: what is stored decodes to the value itself ----------------------------
+_X = sympy.symbols("x y theta")
+_SYMBOLS = {s.name: s for s in _X}
+_UNARY = [sympy.sin, sympy.cos, sympy.tan, sympy.exp, sympy.atan, sympy.tanh, sympy.Abs, sympy.sign, sympy.sqrt,
+          lambda e: sympy.log(e ** 2 + 1), lambda e: -e, lambda e: e ** 2, lambda e: 1 / (e ** 2 + 2)]
+_LEAVES = st.sampled_from(list(_X) + [sympy.Integer(0), sympy.Integer(1), sympy.Integer(-3), sympy.Rational(2, 7),
+                                      sympy.pi, sympy.E, sympy.sqrt(2)])
+
+
+def _expressions():
+    """Expressions as the spec reader and the brackets make them: built by evaluating operations."""
+    return st.recursive(_LEAVES, lambda inner: st.one_of(
+        st.tuples(st.sampled_from(_UNARY), inner).map(lambda t: t[0](t[1])),
+        st.tuples(st.sampled_from([sympy.Add, sympy.Mul, lambda a, b: a - b, lambda a, b: a / (b ** 2 + 1),
+                                   lambda a, b: sympy.atan2(a, b ** 2 + 1), lambda a, b: sympy.expand(a * b)]),
+                  inner, inner).map(lambda t: t[0](t[1], t[2]))), max_leaves=12)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(_expressions(), min_size=1, max_size=4), st.booleans())
+def test_an_encoded_value_decodes_to_itself(exprs, as_matrix):
+    """(stop 31) Saving decoded and compared every entry to what was stored (3.9 of the octopod's
+    18 s first check); the encoding now relies on sympy's invariant e == e.func(*e.args) for
+    evaluated expressions and refuses the nodes that break it. Property: whatever it stores comes
+    back equal, node for node (srepr), with the same types."""
+    value = (sympy.Matrix(exprs) if as_matrix else exprs[0], True)
+    try:
+        data = encode(value, _SYMBOLS, {})
+    except NotStorable:
+        return  # a node the format does not hold (a float, an unevaluated one): computed again next time
+    back = decode(json.loads(json.dumps(data)), _SYMBOLS)
+    assert type(back) is tuple and back[1] is True
+    if as_matrix:
+        assert back[0].shape == value[0].shape
+        assert [sympy.srepr(e) for e in back[0].flat()] == [sympy.srepr(e) for e in value[0].flat()]
+    else:
+        assert sympy.srepr(back[0]) == sympy.srepr(value[0])
+
+
+@pytest.mark.parametrize("value", [
+    sympy.factor(2 * _X[0] + 2 * _X[1]),  # 2*(x + y), which Mul(2, x + y) would distribute
+    sympy.Mul(3, _X[0] + 1, evaluate=False), sympy.Add(_X[0], sympy.Add(_X[1], _X[2], evaluate=False), evaluate=False),
+    sympy.Pow(2, 3, evaluate=False), sympy.Pow(_X[0], 1, evaluate=False), sympy.Mul(1, _X[0], evaluate=False),
+    sympy.Symbol("x", positive=True),  # a symbol of that name, but not the robot's
+    sympy.Float(0.5) * _X[0], np.float64(1.5), np.int64(2), (_X[0], np.bool_(True)),
+])
+def test_a_value_that_would_not_decode_to_itself_is_not_stored(value):
+    with pytest.raises(NotStorable):
+        encode(value, _SYMBOLS, {})
+
+
+def test_keys_hold_no_symbols_and_repeated_parts_are_encoded_once():
+    memo = {}
+    prefix = tuple(("stance", f"u{i}") for i in range(16))
+    a, b = encode((prefix, 1), None, memo), encode((prefix, 2), None, memo)
+    assert a["T"][0] is b["T"][0] and decode(a, {}) == (prefix, 1)
+    with pytest.raises(NotStorable):
+        encode(("s", _X[0]), None, {})  # a key is decoded without the robot's symbols
+    field = sympy.Matrix([sympy.cos(_X[2]), sympy.sin(_X[2]), 0])
+    assert encode((field, False), _SYMBOLS, memo)["T"][0] is encode((field, True), _SYMBOLS, memo)["T"][0]

@@ -104,9 +104,9 @@ def test_a_path_of_the_users_own_is_never_left_for_a_detour(monkeypatch):
 
     robot, seen, real = load_robot(ROBOTS / "car_trailer.yaml"), [], refinement.Refinement.__init__
 
-    def spy(self, robot, path, options, *rest):
+    def spy(self, robot, path, options, *rest, **kw):
         seen.append(None if options.free is None else options.free())
-        real(self, robot, path, options, *rest)
+        real(self, robot, path, options, *rest, **kw)
 
     monkeypatch.setattr(refinement.Refinement, "__init__", spy)
     plan(robot, path={"y": "0.05*t"}, segments=2, tol=1e-6)

@@ -39,7 +39,7 @@ def lie_bracket(f, g, x):
     """The Lie bracket [f, g] = (dg/dx) f - (df/dx) g of two column fields over symbols x.
 
     Computed on the non-zero components only (fields of legged robots are sparse)."""
-    f, g = list(sympy.Matrix(f)), list(sympy.Matrix(g))
+    f, g = entries(f), entries(g)
     fs = [(x[j], f[j]) for j in range(len(x)) if f[j] != 0]
     gs = [(x[j], g[j]) for j in range(len(x)) if g[j] != 0]
     out = []
@@ -48,6 +48,12 @@ def lie_bracket(f, g, x):
         b = sum((derivative(fi, xj) * gj for xj, gj in gs if fi.has(xj)), sympy.Integer(0)) if fi != 0 else 0
         out.append(sympy.expand(a - b))
     return sympy.Matrix(out)
+
+
+def entries(v) -> list:
+    """The components of a field (a Matrix or a list), as a list: ``Matrix.flat()``, since iterating
+    a sympy Matrix reads it an entry at a time (5 times slower; a third of the octopod's first check)."""
+    return (v if isinstance(v, sympy.MatrixBase) else sympy.Matrix(v)).flat()
 
 
 def simplify_field(v):
@@ -92,7 +98,7 @@ def _value(e, x, p, digits: int) -> float:
 def is_zero_field(v, x) -> bool:
     """Whether the field vanishes identically: symbolic zero, else zero at random points
     (an analytic function that vanishes at random points is zero with probability one)."""
-    comps = [e for e in sympy.Matrix(v) if e != 0]
+    comps = [e for e in entries(v) if e != 0]
     if not comps:
         return True
     x = list(x)
@@ -189,11 +195,11 @@ class HallFields:
             # stratum where it stands): brackets of equal fields are computed once per robot
             scratch = self.memo.scratch if self.memo is not None else None
             if scratch is not None:
-                key = (sympy.ImmutableMatrix(self.fields[b.left]), sympy.ImmutableMatrix(self.fields[b.right]))
+                key = (tuple(entries(self.fields[b.left])), tuple(entries(self.fields[b.right])))
                 if key in scratch:
                     return scratch[key]
             v = lie_bracket(self.fields[b.left], self.fields[b.right], self.x)
-            terms = max(len(e.args) if e.is_Add else 1 for e in v)
+            terms = max(len(e.args) if e.is_Add else 1 for e in v.flat())
             if terms > MAX_BRACKET_TERMS or time.perf_counter() - started > BRACKET_BUDGET_SECONDS:
                 raise PlanningError(
                     f"the Lie brackets of degree {b.degree} of {', '.join(self.input_names)} grow too "

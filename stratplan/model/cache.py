@@ -10,8 +10,10 @@ only adds entries). A second run on the same file then skips the symbolic work.
 The file holds data only, so reading it cannot run code however it was written: numbers, strings,
 lists, and expressions as trees of a fixed set of node kinds (integers, rationals, the robot's state
 symbols, pi, E, sums, products, powers and the whitelisted functions), rebuilt with sympy's
-constructors; entries that do not fit (floats, other functions) are simply not stored. Every stored
-expression is read back and compared before it is written. A file is opened once, without following
+constructors; entries that do not fit (floats, other functions) are simply not stored. A stored
+expression is rebuilt equal, node for node: each node by its own class from its arguments, which
+sympy's invariant e == e.func(*e.args) makes exact for evaluated expressions, and the nodes that
+break it are not stored (:func:`_expr`). A file is opened once, without following
 links and without blocking, and used only when it is a regular file of this user's that others cannot
 write, in a folder others cannot write; anything else is ignored (and recomputed), never an error.
 
@@ -47,26 +49,37 @@ class NotStorable(Exception):
     """A value the data-only format does not hold (it is then computed again next time)."""
 
 
-def _expr(e):
+def _expr(e, symbols):
+    """The tree of e, which decodes to e itself: every node is rebuilt by its own class from its
+    arguments, and an evaluated expression satisfies sympy's invariant e == e.func(*e.args). A node
+    that evaluation would have rewritten (an unevaluated 2*(x + y), which factor() makes, or a sum
+    inside a sum) is refused, as is a symbol that is not the robot's own (it would decode to another)."""
     if e.is_Integer:
         return ["I", str(int(e))]
     if e.is_Rational:
         return ["Q", str(int(e.p)), str(int(e.q))]
     if e.is_Symbol:
+        if symbols.get(e.name) is not e:
+            raise NotStorable("a symbol that is not the robot's")
         return ["S", e.name]
     if e is sympy.pi:
         return ["pi"]
     if e is sympy.E:
         return ["E"]
-    if e.is_Add:
-        return ["+"] + [_expr(a) for a in e.args]
-    if e.is_Mul:
-        return ["*"] + [_expr(a) for a in e.args]
+    if e.is_Add or e.is_Mul:
+        unit = sympy.S.Zero if e.is_Add else sympy.S.One
+        if len(e.args) < 2 or any(type(a) is type(e) or a is unit for a in e.args) or \
+                (e.is_Mul and len(e.args) == 2 and any(a.is_Add for a in e.args)
+                 and any(a.is_Rational for a in e.args)):  # Mul(2, x + y) distributes
+            raise NotStorable("an unevaluated " + type(e).__name__)
+        return ["+" if e.is_Add else "*"] + [_expr(a, symbols) for a in e.args]
     if e.is_Pow:
-        return ["^", _expr(e.base), _expr(e.exp)]
+        if (e.base.is_Number and e.exp.is_Integer) or e.exp is sympy.S.Zero or e.exp is sympy.S.One:
+            raise NotStorable("an unevaluated power")
+        return ["^", _expr(e.base, symbols), _expr(e.exp, symbols)]
     name = type(e).__name__
     if name in _FUNCTIONS and getattr(e, "func", None) is _FUNCTIONS[name]:
-        return [name] + [_expr(a) for a in e.args]
+        return [name] + [_expr(a, symbols) for a in e.args]
     raise NotStorable(name)
 
 
@@ -92,11 +105,30 @@ def _unexpr(t, symbols):
     return _FUNCTIONS[head](*parts)  # a KeyError for any other name: the file is then ignored
 
 
-def encode(value):
-    """JSON-ready data for a cache value or key: None, bools, ints, finite floats, strings, lists,
-    tuples, dicts, numpy arrays, sympy matrices and expressions; NotStorable for anything else."""
+def encode(value, symbols=None, memo=None):
+    """JSON-ready data for a cache value (``symbols``: name -> the robot's Symbol) or, with
+    ``symbols`` None, a key (no symbols; numpy scalars become Python numbers): None, bools, ints,
+    finite floats, strings, lists, tuples, dicts, numpy arrays, sympy matrices and expressions.
+    :func:`decode` gives back an equal value of the same types; NotStorable for anything it would not
+    (a numpy scalar in a value, whose arithmetic differs from Python's). ``memo``, a dict kept over
+    the entries of one save, holds what the tuples of keys and the matrices of values were made
+    into: the octopod's 16,452 entries repeat one key prefix of 16 inputs and 283 distinct matrices,
+    and encoding each afresh was most of a first check's save."""
+    if memo is not None:
+        k = value if symbols is None and isinstance(value, tuple) else \
+            id(value) if isinstance(value, sympy.MatrixBase) else None
+        if k is not None:
+            if k not in memo:
+                memo[k] = (value, _encode(value, symbols, memo))  # the value kept, so its id is not reused
+            return memo[k][1]
+    return _encode(value, symbols, memo)
+
+
+def _encode(value, symbols, memo):
     if value is None or isinstance(value, (bool, str)):
         return value
+    if isinstance(value, (np.bool_, np.integer, np.floating)) and symbols is not None:
+        raise NotStorable("a numpy scalar")
     if isinstance(value, np.bool_):
         return bool(value)
     if isinstance(value, (int, np.integer)):
@@ -106,19 +138,19 @@ def encode(value):
             raise NotStorable("non-finite number")
         return float(value)
     if isinstance(value, tuple):
-        return {"T": [encode(v) for v in value]}
+        return {"T": [encode(v, symbols, memo) for v in value]}
     if isinstance(value, list):
-        return [encode(v) for v in value]
+        return [encode(v, symbols, memo) for v in value]
     if isinstance(value, dict):
-        return {"D": [[encode(k), encode(v)] for k, v in value.items()]}
+        return {"D": [[encode(k, symbols, memo), encode(v, symbols, memo)] for k, v in value.items()]}
     if isinstance(value, np.ndarray):
         if value.dtype.kind not in "fib" or not np.all(np.isfinite(value)):
             raise NotStorable("array")
         return {"A": [list(value.shape), str(value.dtype), value.ravel().tolist()]}
     if isinstance(value, sympy.MatrixBase):
-        return {"M": [value.rows, value.cols, [_expr(e) for e in value]]}
+        return {"M": [value.rows, value.cols, [_expr(e, symbols or {}) for e in value.flat()]]}
     if isinstance(value, sympy.Basic):
-        return {"X": _expr(value)}
+        return {"X": _expr(value, symbols or {})}
     raise NotStorable(type(value).__name__)
 
 
@@ -144,22 +176,6 @@ def decode(data, symbols):
     if tag == "X":
         return _unexpr(body, symbols)
     raise ValueError(tag)
-
-
-def _same(a, b) -> bool:
-    """Whether a value read back equals the one stored (types included)."""
-    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        return isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.shape == b.shape and \
-            a.dtype == b.dtype and np.array_equal(a, b)
-    if isinstance(a, (tuple, list)):
-        return type(a) is type(b) and len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
-    if isinstance(a, dict):
-        return isinstance(b, dict) and a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
-    if isinstance(a, sympy.MatrixBase):
-        return isinstance(b, sympy.MatrixBase) and a.shape == b.shape and all(x == y for x, y in zip(a, b))
-    if isinstance(a, sympy.Basic):
-        return a == b
-    return type(a) is type(b) and a == b
 
 
 class SymbolicCache:
@@ -224,16 +240,16 @@ class SymbolicCache:
         self.loaded = True
 
     def _encoded(self):
-        """[kind, key, value] for every entry the data-only format holds exactly."""
-        out = []
-        for (kind, key), value in self.entries.items():
+        """[kind, key, value] for every entry the data-only format holds exactly (:func:`encode`
+        refuses what would not decode equal; a decode and comparison of every entry cost the octopod's
+        first check 3.9 of its 18 s). The entries read from the file are encoded again rather than
+        kept as read: the octopod's 6 MB file is 87 MB of parsed lists."""
+        out, keys, fields = [], {}, {}
+        for k, value in self.entries.items():
             try:
-                k, v = encode(key), encode(value)
-                if not _same(decode(v, self.symbols), value):
-                    continue
-            except (NotStorable, KeyError, ValueError, TypeError, RecursionError):
+                out.append([k[0], encode(k[1], None, keys), encode(value, self.symbols, fields)])
+            except (NotStorable, RecursionError):
                 continue
-            out.append([kind, k, v])
         return out
 
     def save(self) -> bool:
