@@ -98,7 +98,7 @@ MUTANTS = [
     ("cache: an unevaluated product stored", "stratplan/model/cache.py",
      "(e.is_Mul and len(e.args) == 2 and any(a.is_Add for a in e.args)", "False and (e.is_Mul and len(e.args) == 2 and any(a.is_Add for a in e.args)"),
     ("cache: a symbol of the robot's name stored", "stratplan/model/cache.py",
-     "if symbols.get(e.name) is not e:", "if e.name not in symbols:"),
+     "if symbols.get(e.name) != e:", "if e.name not in symbols:"),
     ("cache: a key's memo by its first part", "stratplan/model/cache.py",
      "k = value if symbols is None and isinstance(value, tuple) else", "k = value[:1] if symbols is None and isinstance(value, tuple) else"),
     ("analysis: the distinct entries put back transposed", "stratplan/analysis.py",

@@ -380,3 +380,18 @@ def test_keys_hold_no_symbols_and_repeated_parts_are_encoded_once():
         encode(("s", _X[0]), None, {})  # a key is decoded without the robot's symbols
     field = sympy.Matrix([sympy.cos(_X[2]), sympy.sin(_X[2]), 0])
     assert encode((field, False), _SYMBOLS, memo)["T"][0] is encode((field, True), _SYMBOLS, memo)["T"][0]
+
+
+def test_a_symbol_equal_to_the_robots_but_another_object_is_stored():
+    """sympy's cache is bounded, so a Symbol made again after many other calls is a new object equal
+    to the robot's: the encoder's test of identity (not equality) refused such entries, and a second
+    load recomputed 28 of the quadruped's brackets when the tests ran in another order."""
+    from sympy.core.cache import clear_cache
+
+    robots = sympy.Symbol("x")
+    clear_cache()  # what the bounded cache does in time
+    again = sympy.Symbol("x")
+    assert again == robots and again is not robots
+    field = sympy.Matrix([sympy.cos(again), 2 * again])
+    back = decode(json.loads(json.dumps(encode(field, {"x": robots}, {}))), {"x": robots})
+    assert back == field

@@ -59,7 +59,7 @@ def _expr(e, symbols):
     if e.is_Rational:
         return ["Q", str(int(e.p)), str(int(e.q))]
     if e.is_Symbol:
-        if symbols.get(e.name) is not e:
+        if symbols.get(e.name) != e:  # equal, not the same object: a cleared sympy cache makes new ones
             raise NotStorable("a symbol that is not the robot's")
         return ["S", e.name]
     if e is sympy.pi:
