@@ -315,6 +315,9 @@ def main(words):
             dest = copy / rel
             dest.parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(ROOT / rel, dest)
+        # stratplan.cli is cli/ (pyproject's package-dir): without this link the editable install's
+        # finder gave the tests the working tree's cli/, and a mutant of the command line always survived
+        (copy / "stratplan" / "cli").symlink_to(Path("..") / "cli")
         started = time.perf_counter()
         code, how = run_tests(copy, 3600)
         if code != 0:
