@@ -8,7 +8,7 @@ import numpy as np
 import sympy
 
 from .lie.algebra import leaf_product
-from .lie.brackets import HallFields, bracket_is_zero, display_field, lie_bracket
+from .lie.brackets import HallFields, bracket_is_zero, display_field, entries, lie_bracket
 from .errors import PlanningError, UsageError
 from .model.compile import compile_vector
 from .model.robot import Robot
@@ -251,11 +251,9 @@ def _compiled_entries(matrix, x):
     The brackets of legged robots repeat a few entries (the octopod's 2,000 brackets of degree 4
     hold 26 distinct ones), and printing the whole matrix was most of a first check; each entry is
     printed as it would be in the matrix, so the values are the same."""
-    entries = matrix.flat()  # (iterating a sympy Matrix reads it an entry at a time, 5 times slower)
-    distinct = list(dict.fromkeys(entries))
-    where = {e: k for k, e in enumerate(distinct)}
-    index = np.array([where[e] for e in entries]).reshape(matrix.shape)
-    values = compile_vector(distinct, x, cse=False)
+    where = {}  # each distinct entry -> its place among them, in the order met
+    index = np.array([where.setdefault(e, len(where)) for e in entries(matrix)]).reshape(matrix.shape)
+    values = compile_vector(list(where), x, cse=False)
     return lambda at: np.asarray(values(at), float).ravel()[index]
 
 

@@ -11,7 +11,8 @@ import sympy
 
 from .algebra import format_element, free_nilpotent_algebra, hall_basis
 
-__all__ = ["lie_bracket", "derivative", "jacobian", "simplify_field", "display_field", "is_zero_field", "bracket_is_zero", "HallFields"]
+__all__ = ["lie_bracket", "derivative", "jacobian", "entries", "simplify_field", "display_field", "is_zero_field", "bracket_is_zero",
+           "HallFields"]
 
 _SIMPLIFY_OPS = 60
 #: a bracket component with more terms than this is refused (symbolic blow-up)
