@@ -20,7 +20,7 @@ if "STRATPLAN_CACHE" not in os.environ:
     os.environ["STRATPLAN_CACHE"] = tempfile.mkdtemp(prefix="stratplan-test-cache-")
     atexit.register(shutil.rmtree, os.environ["STRATPLAN_CACHE"], ignore_errors=True)
 
-from independent_replay import contact_values, replay_controls, requested_problem, stratum_contacts
+from independent_replay import contact_function, replay_controls, requested_problem, stratum_contacts
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ROOT / "robots"
@@ -46,13 +46,27 @@ def requested(robot_path, params=None, **request):
     return x0, x1
 
 
+_LAST_REPLAY = {}
+
+
+def replayed(controls_text: str, robot_text: str, x0, params=None):
+    """replay_controls, remembered for the last plan: a test that checks the error and then the move
+    starts of the same written plan replays it once (the trailer's turn_round: 9 s a replay)."""
+    key = (controls_text, robot_text, tuple(np.asarray(x0, dtype=float)), tuple(sorted((params or {}).items())))
+    if key not in _LAST_REPLAY:
+        _LAST_REPLAY.clear()
+        _LAST_REPLAY[key] = replay_controls(controls_text, robot_text, x0, params)
+    final, starts = _LAST_REPLAY[key]
+    return final.copy(), starts
+
+
 def replayed_error(out_dir: Path, robot_path: Path, params=None, **request):
     """Replay controls.csv of a written plan independently from the start the test asked for; return
     (final, error to the goal the test asked for, summary). ``request``: task, start, goal, path."""
     x0, goal = requested(robot_path, params, **request)
     summary = json.loads((out_dir / "summary.json").read_text())
     np.testing.assert_allclose([summary["start"][k] for k in summary["start"]], x0, atol=1e-12)
-    final, _ = replay_controls((out_dir / "controls.csv").read_text(), Path(robot_path).read_text(), x0, params)
+    final, _ = replayed((out_dir / "controls.csv").read_text(), Path(robot_path).read_text(), x0, params)
     return final, float(np.linalg.norm(final - goal)), summary
 
 
@@ -75,10 +89,13 @@ def assert_moves_start_touching(out_dir: Path, robot_path: Path, params=None, **
     """Every move of controls.csv begins with its stratum's contacts touching (within 1e-9)."""
     x0, _ = requested(robot_path, params, **request)
     text = Path(robot_path).read_text()
-    _, starts = replay_controls((out_dir / "controls.csv").read_text(), text, x0, params)
+    _, starts = replayed((out_dir / "controls.csv").read_text(), text, x0, params)
     owned = stratum_contacts(text)
+    contacts = contact_function(text, params)
     for k, (stratum, x) in enumerate(starts, start=1):
-        values = contact_values(text, x, params)
+        if not owned[stratum]:
+            continue
+        values = contacts(x)
         for c in owned[stratum]:
             assert abs(values[c]) <= 1e-9, f"move {k} on {stratum} starts with {c} = {values[c]}"
     return len(starts)

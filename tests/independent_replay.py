@@ -120,18 +120,25 @@ class _TemplateFields(dict):
         return fields
 
     def contacts(self, x):
-        return {leg: _evaluate(_parse(str(self.contact)), self.leg_env(leg, x)) for leg in self.names}
+        rate = self.__dict__.setdefault("_contact", _compile(_parse(str(self.contact))))
+        return {leg: rate(self.leg_env(leg, x)) for leg in self.names}
 
 
-def contact_values(robot_text: str, x, params=None) -> dict:
-    """Contact expressions at x, evaluated independently of the planner."""
+def contact_function(robot_text: str, params=None):
+    """x -> {contact: value}, the contact expressions evaluated independently of the planner (the
+    file read once: reading it for each of a plan's thousands of move starts took 16 s a plan)."""
     doc = yaml.safe_load(robot_text)
     values = _parameters(doc, params)
     if "legs" in doc:
-        return _TemplateFields(doc, values).contacts(x)
-    env = dict(values)
-    env.update(zip(doc["state"], x))
-    return {c: _evaluate(_parse(str(e)), env) for c, e in (doc.get("contacts") or {}).items()}
+        return _TemplateFields(doc, values).contacts
+    state = doc["state"]
+    rates = {c: _compile(_parse(str(e))) for c, e in (doc.get("contacts") or {}).items()}
+
+    def contacts(x):
+        env = dict(values)
+        env.update(zip(state, x))
+        return {c: g(env) for c, g in rates.items()}
+    return contacts
 
 
 def stratum_contacts(robot_text: str) -> dict:
@@ -252,11 +259,12 @@ def replay_pieces(robot_text: str, x0, pieces, params=None):
     piece's stratum when it begins)."""
     _, fields = true_fields(robot_text, params)
     owned = stratum_contacts(robot_text)
+    contacts = contact_function(robot_text, params)
     x = np.array(x0, dtype=float)
     worst = 0.0
     for stratum, duration, u0, u1 in pieces:
         if owned[stratum]:
-            values = contact_values(robot_text, x, params)
+            values = contacts(x)
             worst = max(worst, max(abs(values[c]) for c in owned[stratum]))
         if duration <= 0:
             continue
