@@ -108,8 +108,20 @@ def test_batch_on_a_local_dask_cluster(tmp_path):
 ])
 def test_malformed_dask_scheduler_addresses_are_refused(address, needle):
     pytest.importorskip("dask.distributed")
+    import gc
+
+    from dask.distributed import Client
+
+    def clients():
+        return {id(c): c for c in gc.get_objects() if isinstance(c, Client)}  # the objects, kept alive
+
+    before = clients()
     with pytest.raises(UsageError, match=needle):
         DaskExecutor(address)
+    # refused before a Client was made: a half-built one, left to the garbage collector, was collected
+    # in the next local batch's forked workers, where it waited 20 s to close on an event loop that
+    # has no thread there (the suite's next two batches took 40 s and 20 s instead of 1 s)
+    assert clients().keys() == before.keys()
 
 
 def test_folders_where_the_batch_writes_files(tmp_path):

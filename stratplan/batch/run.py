@@ -210,13 +210,13 @@ class DaskExecutor:
         else:
             if not isinstance(address, str) or not address.strip():
                 raise UsageError("--dask-scheduler needs the scheduler's address, e.g. tcp://host:8786")
+            _check_address(address)
             try:
                 self.client = Client(address, timeout="10s")
             except (OSError, TimeoutError) as exc:
                 raise UsageError(f"cannot reach the Dask scheduler {address}: {exc}") from None
-            except (ValueError, TypeError) as exc:  # a malformed address or an unknown scheme
-                raise UsageError(f"--dask-scheduler {address!r} is not a scheduler address ({exc}); give one "
-                                 "like tcp://host:8786") from None
+            except (ValueError, TypeError) as exc:  # what the check above did not see
+                raise _not_an_address(address, exc) from None
 
     def run(self, fn, items):
         from dask.distributed import as_completed as dask_completed
@@ -233,6 +233,25 @@ class DaskExecutor:
         self.client.close()
         if self._cluster is not None:
             self._cluster.close()
+
+
+def _check_address(address: str):
+    """Refuse a malformed scheduler address before a Client is made: a Client whose constructor fails on
+    one is left half-built, and when the garbage collector finds it, it waits 20 s to close (a notebook's
+    next local batch took 20 s longer, with a traceback printed)."""
+    from distributed.comm.addressing import get_address_host_port, parse_address
+
+    try:
+        scheme, _ = parse_address(address)
+        if scheme != "inproc":
+            get_address_host_port(address)
+    except (ValueError, TypeError) as exc:
+        raise _not_an_address(address, exc) from None
+
+
+def _not_an_address(address: str, exc: Exception) -> UsageError:
+    return UsageError(f"--dask-scheduler {address!r} is not a scheduler address ({exc}); give one like "
+                      "tcp://host:8786")
 
 
 def run_batch(jobs, out_dir, executor=None, plots=True, progress=None) -> dict:
