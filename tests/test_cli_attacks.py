@@ -342,7 +342,8 @@ def test_sizes_are_capped_before_parsing(tmp_path, capsys):
     code, _, err = cli(capsys, "check-controllability", flat)
     one_line_error(code, err, "more than 200000 values")
     # linear in the file: 10 s of CPU at stop 21, 20 s on a machine twice as slow (stop 24, where a cap
-    # of 20 s failed); anything quadratic in 2.3 million values would take hours
+    # of 20 s failed), 3 s since the loader composes libyaml's events (stop 32); anything quadratic in
+    # 2.3 million values would take hours
     assert time.process_time() - started < 60
     big = tmp_path / "big.yaml"
     big.write_text("x" * 6_000_000)

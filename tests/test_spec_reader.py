@@ -128,3 +128,43 @@ def test_a_parameter_may_use_the_parameters_before_it():
                         ("{L: 0, k: 1/L}", "parameter 'k' = 1/L is undefined")]:
         message = err(GOOD.replace("{k: 2}", bad).replace("k*x", "x"))
         assert needle in message and message.startswith("robot.yaml:2:"), message
+
+
+def located_tree(value):
+    """A loaded document with every position, for comparing two parsers."""
+    from stratplan.spec.yaml_nodes import LocatedList, LocatedMap
+
+    if isinstance(value, LocatedMap):
+        return ("map", value.mark, [(k, value.key_marks[k], value.value_marks[k], located_tree(v)) for k, v in value.items()])
+    if isinstance(value, LocatedList):
+        return ("list", value.mark, list(value.marks), [located_tree(v) for v in value])
+    return (type(value).__name__, repr(value))
+
+
+def test_libyamls_events_give_the_pure_python_parsers_values_and_positions(monkeypatch):
+    """The loader composes libyaml's events (5 to 20 times faster than PyYAML's own scanner): every YAML
+    file of the repository, and positions after non-ASCII text, must load to the same values at the
+    same lines and columns as with PyYAML's pure-Python SafeLoader."""
+    from pathlib import Path
+
+    import yaml
+    from stratplan.spec import yaml_nodes
+
+    class PurePython(yaml.SafeLoader):
+        def __init__(self, stream):
+            super().__init__(stream)
+            self.nodes = 0
+
+    root = Path(__file__).resolve().parents[1]
+    texts = [p.read_text() for p in sorted(root.glob("**/*.yaml")) if ".venv" not in p.parts]
+    texts += ["é: [x, 1.5e-3]\nñ: {a: 'ü', b: ~}\n", "a: é\nb: [1, 2\n", "x: 'é' \n  y: 1\n", "a: &x [1]\nb: *x\n"]
+    assert len(texts) > 20
+
+    def load(text):
+        try:
+            return located_tree(yaml_nodes.load_located(text, "f"))
+        except SpecError as exc:
+            return exc.line, exc.column
+    faster = [load(t) for t in texts]
+    monkeypatch.setattr(yaml_nodes, "_CountingLoader", PurePython)
+    assert faster == [load(t) for t in texts]
