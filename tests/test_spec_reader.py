@@ -168,3 +168,8 @@ def test_libyamls_events_give_the_pure_python_parsers_values_and_positions(monke
     faster = [load(t) for t in texts]
     monkeypatch.setattr(yaml_nodes, "_CountingLoader", PurePython)
     assert faster == [load(t) for t in texts]
+
+
+def test_a_text_with_a_lone_surrogate_is_an_input_error():
+    """libyaml takes UTF-8: a text given to the API with a lone surrogate was a UnicodeEncodeError."""
+    assert err(GOOD.replace("u1: [1, 0, -y]", "u1: [1, 0, -y\udcff]")).startswith("robot.yaml:7:20: unacceptable character #xdcff")

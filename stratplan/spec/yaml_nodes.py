@@ -198,6 +198,10 @@ def load_located(text: str, source: str):
                         line, col) from None
     except RecursionError:
         raise SpecError("the YAML document is nested too deeply", source) from None
+    except UnicodeEncodeError as exc:  # a lone surrogate in a text given to the API (files are decoded strictly)
+        line = text.count("\n", 0, exc.start) + 1
+        raise SpecError(f"unacceptable character #x{ord(text[exc.start]):04x}: not a Unicode character; remove it",
+                        source, line, exc.start - text.rfind("\n", 0, exc.start)) from None
     nodes = [n for n in nodes if n is not None]
     if not nodes:
         raise SpecError("the file is empty; a robot file is a mapping with name, state and strata", source, 1, 1)
