@@ -107,12 +107,14 @@ class _TemplateFields(dict):
                 if form is None:
                     continue
 
-                def f(x, leg=leg, form=form):
+                rates = [(self.state.index(f"{target}_{leg}" if target in self.coords else target),
+                          _compile(_parse(str(e)))) for target, e in form.items()]
+
+                def f(x, leg=leg, rates=rates):
                     env = self.leg_env(leg, x)
                     out = np.zeros(len(self.state))
-                    for target, e in form.items():
-                        name = f"{target}_{leg}" if target in self.coords else target
-                        out[self.state.index(name)] = _evaluate(_parse(str(e)), env)
+                    for k, rate in rates:
+                        out[k] = rate(env)
                     return out
 
                 fields[f"{kind}_{leg}"] = f
