@@ -144,29 +144,28 @@ def located_tree(value):
 def test_libyamls_events_give_the_pure_python_parsers_values_and_positions(monkeypatch):
     """The loader composes libyaml's events (5 to 20 times faster than PyYAML's own scanner): every YAML
     file of the repository, and positions after non-ASCII text, must load to the same values at the
-    same lines and columns as with PyYAML's pure-Python SafeLoader."""
+    same lines and columns as with PyYAML's pure-Python SafeLoader alone. A text libyaml refuses is
+    read by the pure-Python parser, so what it accepted before is still accepted (goal:{x: 1}), and
+    what both refuse keeps its message."""
     from pathlib import Path
 
-    import yaml
     from stratplan.spec import yaml_nodes
-
-    class PurePython(yaml.SafeLoader):
-        def __init__(self, stream):
-            super().__init__(stream)
-            self.nodes = 0
 
     root = Path(__file__).resolve().parents[1]
     texts = [p.read_text() for p in sorted(root.glob("**/*.yaml")) if ".venv" not in p.parts]
-    texts += ["é: [x, 1.5e-3]\nñ: {a: 'ü', b: ~}\n", "a: é\nb: [1, 2\n", "x: 'é' \n  y: 1\n", "a: &x [1]\nb: *x\n"]
-    assert len(texts) > 20
+    texts += ["é: [x, 1.5e-3]\nñ: {a: 'ü', b: ~}\n", "a: é\nb: [1, 2\n", "x: 'é' \n  y: 1\n", "a: &x [1]\nb: *x\n",
+              "tasks:\n  park: {goal:{x3: 0.5}}\n", "parameters: {side:[1, -1]}\n", "a: b: c\n"]
+    assert len(texts) > 20 and len(yaml_nodes.LOADERS) == 2  # PyYAML's wheels bundle libyaml
 
     def load(text):
         try:
             return located_tree(yaml_nodes.load_located(text, "f"))
         except SpecError as exc:
-            return exc.line, exc.column
+            return str(exc)
     faster = [load(t) for t in texts]
-    monkeypatch.setattr(yaml_nodes, "_CountingLoader", PurePython)
+    assert yaml_nodes.load_located(texts[-3], "f") == {"tasks": {"park": {"goal": {"x3": 0.5}}}}  # libyaml refuses it
+    assert "mapping values are not allowed here" in faster[-1]  # the pure-Python parser's words
+    monkeypatch.setattr(yaml_nodes, "LOADERS", yaml_nodes.LOADERS[1:])
     assert faster == [load(t) for t in texts]
 
 

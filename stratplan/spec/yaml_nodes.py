@@ -51,41 +51,51 @@ class _TooLarge(Exception):
         self.mark = node_mark
 
 
-try:  # libyaml's parser, when PyYAML was built with it (its wheels are): 5 to 20 times faster
-    from yaml._yaml import CParser as _Parser
+class _Counting:
+    """Counts nodes as they are composed: a huge document is refused after :data:`MAX_NODES` of them,
+    not after the whole parse."""
 
-    class _Reader:
-        def __init__(self, stream):
-            _Parser.__init__(self, stream)
-except ImportError:  # pragma: no cover - a PyYAML without libyaml
-    from yaml.parser import Parser as _Parser
-    from yaml.reader import Reader
-    from yaml.scanner import Scanner
-
-    class _Reader(Reader, Scanner):
-        def __init__(self, stream):
-            Reader.__init__(self, stream)
-            Scanner.__init__(self)
-            _Parser.__init__(self)
-
-
-class _CountingLoader(yaml.composer.Composer, _Reader, _Parser, yaml.resolver.Resolver):
-    """Events from the parser, composed into nodes here (PyYAML's composer and safe resolver, no
-    constructor), counting nodes as they are composed: a huge document is refused after
-    :data:`MAX_NODES` of them, not after the whole parse (a 4.6 MB file of 2.3 million values: 3 s
-    with libyaml's events, 15 s with the pure-Python scanner)."""
-
-    def __init__(self, stream):
-        _Reader.__init__(self, stream)
-        yaml.composer.Composer.__init__(self)
-        yaml.resolver.Resolver.__init__(self)
-        self.nodes = 0
+    nodes = 0
 
     def compose_node(self, parent, index):
         self.nodes += 1
         if self.nodes > MAX_NODES:
             raise _TooLarge(self.peek_event().start_mark)
         return super().compose_node(parent, index)
+
+
+class _PythonLoader(_Counting, yaml.SafeLoader):
+    """PyYAML's pure-Python safe loader (its constructor unused: nodes are converted here)."""
+
+
+try:  # libyaml's parser, bundled in PyYAML's wheels: 5 to 20 times faster than the pure-Python scanner
+    from yaml._yaml import CParser
+
+    class _LibyamlLoader(_Counting, yaml.composer.Composer, CParser, yaml.resolver.Resolver):
+        """libyaml's events composed into nodes by PyYAML's own composer and safe resolver (a 4.6 MB
+        file of 2.3 million values is refused in 3 s instead of 15 s)."""
+
+        def __init__(self, stream):
+            CParser.__init__(self, stream)
+            yaml.composer.Composer.__init__(self)
+            yaml.resolver.Resolver.__init__(self)
+
+    #: tried in turn: a text libyaml refuses is read by the pure-Python parser, whose verdict and message
+    #: stand (it accepts some text libyaml does not, such as a flow mapping's ``goal:{x: 1}``)
+    LOADERS = (_LibyamlLoader, _PythonLoader)
+except ImportError:  # pragma: no cover - a PyYAML built without libyaml
+    LOADERS = (_PythonLoader,)
+
+
+def _compose(text: str, loader_class) -> list:
+    loader = loader_class(text)
+    try:
+        nodes = []
+        while loader.check_node():
+            nodes.append(loader.get_node())
+        return nodes
+    finally:
+        loader.dispose()
 
 
 class _Converter:
@@ -180,13 +190,13 @@ def load_located(text: str, source: str):
     if len(text.encode("utf-8", "replace")) > MAX_FILE_BYTES:
         raise SpecError(f"file is larger than {MAX_FILE_BYTES // 1_000_000} MB", source)
     try:
-        loader = _CountingLoader(text)
-        try:
-            nodes = []
-            while loader.check_node():
-                nodes.append(loader.get_node())
-        finally:
-            loader.dispose()
+        for loader_class in LOADERS:
+            try:
+                nodes = _compose(text, loader_class)
+                break
+            except yaml.YAMLError:
+                if loader_class is LOADERS[-1]:  # the last loader's error is the one reported
+                    raise
     except _TooLarge as exc:
         raise SpecError(f"the document has more than {MAX_NODES} values; a robot file is far smaller", source,
                         exc.mark.line + 1, exc.mark.column + 1) from None
