@@ -94,3 +94,11 @@ def test_a_robot_written_with_carets_plans_and_replays(tmp_path):
     assert result.converged
     write_outputs(result, tmp_path, plots=False)
     assert replayed_error(tmp_path, path, task="reorient")[1] < 1e-10
+
+
+@pytest.mark.parametrize("text", ["1if x else 2", "2or x", "0x1for x"])
+def test_a_number_run_into_a_keyword_is_a_syntax_error_in_one_line(text, capfd):
+    """Python's SyntaxWarning ("invalid decimal literal") was printed a line before the error."""
+    with pytest.raises(SpecError, match="syntax error"):
+        parse_expression(text, {"x": sympy.Symbol("x")})
+    assert capfd.readouterr().err == ""

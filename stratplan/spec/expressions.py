@@ -13,6 +13,7 @@ import keyword
 import math
 import numbers
 import re
+import warnings
 from fractions import Fraction
 
 import sympy
@@ -257,7 +258,9 @@ def parse_expression(value, symbols: dict) -> sympy.Expr:
         raise SpecError(f"expression is {len(text)} characters long (at most {MAX_EXPRESSION_LENGTH})")
     source, origin = _powers(text)
     try:
-        tree = ast.parse(source, mode="eval")
+        with warnings.catch_warnings():  # Python's SyntaxWarning ("invalid decimal literal" of 1if x) printed
+            warnings.simplefilter("error", SyntaxWarning)  # a line before the error: a syntax error here
+            tree = ast.parse(source, mode="eval")
     except SyntaxError as exc:
         col = f" at character {origin[min(exc.offset, len(origin)) - 1] + 1}" if exc.offset else ""
         raise SpecError(f"syntax error{col} in expression {excerpt(text)!r}") from None
