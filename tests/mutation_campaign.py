@@ -269,6 +269,10 @@ MUTANTS = [
      "self.column_units()[use]), compute_uv=False), n)", "None), compute_uv=False), n)"),
     ("deadline: never checked inside a flow", "stratplan/replay.py",
      "if not calls[0] % 64 and time.perf_counter() > _DEADLINE.get():", "if False:"),
+    ("spec: no pure-Python reading of what libyaml refuses", "stratplan/spec/yaml_nodes.py",
+     "if loader_class is LOADERS[-1]:  # the last loader's error is the one reported", "if True:"),
+    ("spec: Python's SyntaxWarning let through", "stratplan/spec/expressions.py",
+     'warnings.simplefilter("error", SyntaxWarning)', 'warnings.simplefilter("ignore", SyntaxWarning)'),
 ]
 
 

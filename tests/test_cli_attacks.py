@@ -340,7 +340,7 @@ def test_sizes_are_capped_before_parsing(tmp_path, capsys):
     flat.write_text("name: flat\nstate: [" + ",".join(["1"] * 2_300_000) + "]\n")  # 4.6 MB, under the byte cap
     started = time.process_time()
     code, _, err = cli(capsys, "check-controllability", flat)
-    one_line_error(code, err, "more than 200000 values")
+    one_line_error(code, err, "the document has more than 200000 values")  # while composing, not after
     # linear in the file: 10 s of CPU at stop 21, 20 s on a machine twice as slow (stop 24, where a cap
     # of 20 s failed), 3 s since the loader composes libyaml's events (stop 32); anything quadratic in
     # 2.3 million values would take hours
