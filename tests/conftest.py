@@ -57,7 +57,7 @@ def replayed(controls_text: str, robot_text: str, x0, params=None):
         _LAST_REPLAY.clear()
         _LAST_REPLAY[key] = replay_controls(controls_text, robot_text, x0, params)
     final, starts = _LAST_REPLAY[key]
-    return final.copy(), starts
+    return final.copy(), [(stratum, x.copy()) for stratum, x in starts]  # a caller may change its copy
 
 
 def replayed_error(out_dir: Path, robot_path: Path, params=None, **request):

@@ -89,6 +89,7 @@ class _TemplateFields(dict):
         self.state = self.body + [f"{c}_{g}" for c in self.coords for g in self.names]
         self.values = values
         self.contact = legs["contact"]
+        self._contact = _compile(_parse(str(self.contact)))
 
     def leg_env(self, leg, x):
         env = dict(self.values)
@@ -122,8 +123,7 @@ class _TemplateFields(dict):
         return fields
 
     def contacts(self, x):
-        rate = self.__dict__.setdefault("_contact", _compile(_parse(str(self.contact))))
-        return {leg: rate(self.leg_env(leg, x)) for leg in self.names}
+        return {leg: self._contact(self.leg_env(leg, x)) for leg in self.names}
 
 
 def contact_function(robot_text: str, params=None):
