@@ -105,6 +105,7 @@ def test_batch_on_a_local_dask_cluster(tmp_path):
     ("", "needs the scheduler's address"), ("   ", "needs the scheduler's address"),
     ("http://[::1", "is not a scheduler address"),  # was an internal error (ValueError: unknown scheme)
     ("tcp://localhost:notaport", "is not a scheduler address"), ("tcp://", "is not a scheduler address"),
+    ("inproc://x", "is not a scheduler address"), ("tls://localhost:8786", "is not a scheduler address"),  # by dask
 ])
 def test_malformed_dask_scheduler_addresses_are_refused(address, needle):
     pytest.importorskip("dask.distributed")

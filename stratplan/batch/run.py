@@ -3,6 +3,7 @@ results.csv kept as jobs finish, and jobs already done skipped on a re-run."""
 from __future__ import annotations
 
 import csv
+import gc
 import io
 import json
 import logging
@@ -211,12 +212,16 @@ class DaskExecutor:
             if not isinstance(address, str) or not address.strip():
                 raise UsageError("--dask-scheduler needs the scheduler's address, e.g. tcp://host:8786")
             _check_address(address)
+            failure = None
             try:
                 self.client = Client(address, timeout="10s")
             except (OSError, TimeoutError) as exc:
-                raise UsageError(f"cannot reach the Dask scheduler {address}: {exc}") from None
-            except (ValueError, TypeError) as exc:  # what the check above did not see
-                raise _not_an_address(address, exc) from None
+                failure = UsageError(f"cannot reach the Dask scheduler {address}: {exc}")
+            except (ValueError, TypeError) as exc:  # what the check above did not see (tls:// without TLS)
+                failure = _not_an_address(address, exc)
+            if failure is not None:
+                gc.collect()  # the half-built Client closes now, where its event loop runs (see _check_address)
+                raise failure
 
     def run(self, fn, items):
         from dask.distributed import as_completed as dask_completed
