@@ -119,8 +119,8 @@ def test_malformed_dask_scheduler_addresses_are_refused(address, needle):
     before = clients()
     with pytest.raises(UsageError, match=needle):
         DaskExecutor(address)
-    # refused before a Client was made: a half-built one, left to the garbage collector, was collected
-    # in the next local batch's forked workers, where it waited 20 s to close on an event loop that
+    # no Client left behind: a half-built one, left to the garbage collector, was collected in the next
+    # local batch's forked workers, where it waited 20 s to close on an event loop that
     # has no thread there (the suite's next two batches took 40 s and 20 s instead of 1 s)
     assert clients().keys() == before.keys()
 

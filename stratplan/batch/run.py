@@ -211,16 +211,19 @@ class DaskExecutor:
         else:
             if not isinstance(address, str) or not address.strip():
                 raise UsageError("--dask-scheduler needs the scheduler's address, e.g. tcp://host:8786")
-            _check_address(address)
             failure = None
             try:
                 self.client = Client(address, timeout="10s")
             except (OSError, TimeoutError) as exc:
                 failure = UsageError(f"cannot reach the Dask scheduler {address}: {exc}")
-            except (ValueError, TypeError) as exc:  # what the check above did not see (tls:// without TLS)
-                failure = _not_an_address(address, exc)
+            except (ValueError, TypeError) as exc:  # a malformed address, an unknown scheme, tls:// without TLS
+                failure = UsageError(f"--dask-scheduler {address!r} is not a scheduler address ({exc}); give one "
+                                     "like tcp://host:8786")
             if failure is not None:
-                gc.collect()  # the half-built Client closes now, where its event loop runs (see _check_address)
+                # the Client its constructor left half-built is collected now, where its event loop runs:
+                # left to the garbage collector, it was found in the next local batch's forked workers and
+                # waited 20 s there to close (a notebook's next batch 20 s longer, a traceback printed)
+                gc.collect()
                 raise failure
 
     def run(self, fn, items):
@@ -238,25 +241,6 @@ class DaskExecutor:
         self.client.close()
         if self._cluster is not None:
             self._cluster.close()
-
-
-def _check_address(address: str):
-    """Refuse a malformed scheduler address before a Client is made: a Client whose constructor fails on
-    one is left half-built, and when the garbage collector finds it, it waits 20 s to close (a notebook's
-    next local batch took 20 s longer, with a traceback printed)."""
-    from distributed.comm.addressing import get_address_host_port, parse_address
-
-    try:
-        scheme, _ = parse_address(address)
-        if scheme != "inproc":
-            get_address_host_port(address)
-    except (ValueError, TypeError) as exc:
-        raise _not_an_address(address, exc) from None
-
-
-def _not_an_address(address: str, exc: Exception) -> UsageError:
-    return UsageError(f"--dask-scheduler {address!r} is not a scheduler address ({exc}); give one like "
-                      "tcp://host:8786")
 
 
 def run_batch(jobs, out_dir, executor=None, plots=True, progress=None) -> dict:
