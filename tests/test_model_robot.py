@@ -42,6 +42,30 @@ def test_compiled_functions_match_lambdify_bit_for_bit():
         assert np.array_equal(full(rows[j]), full(ref_rows[j]), equal_nan=True), e
 
 
+def test_compiled_code_is_shared_only_between_equal_bodies():
+    """Compiled code is remembered per body (the strata of a walker share their fields): the same
+    expressions in other symbols get the same code, and expressions that sympy tells apart (an
+    integer and a float, floats of other precisions, other functions) never share it."""
+    from stratplan.model.compile import _lambdified
+
+    a, b, c, d = sympy.symbols("a b c d")
+    assert compile_rows([sympy.sin(a) * b], [a, b]) is compile_rows([sympy.sin(c) * d], [c, d])
+    f, g = compile_vector([a ** 2, 3 * b], [a, b]), compile_vector([c ** 2, 3 * d], [c, d])
+    f(np.array([1.0, 2.0]))
+    hits = _lambdified.cache_info().hits
+    g(np.array([1.0, 2.0]))
+    assert _lambdified.cache_info().hits == hits + 1
+    renamed = {a: sympy.Symbol("_a0"), b: sympy.Symbol("_a1")}
+    variants = [2 * a, sympy.Float(2.0) * a, sympy.Float(2.0, 30) * a, a ** 2, a ** sympy.Float(2.0),
+                sympy.sin(a), sympy.cos(a), sympy.sin(a) * b, sympy.sin(b) * a]
+    codes = [compile_rows([e], [a, b]) for e in variants]
+    assert len({id(code) for code in codes}) == len(variants)
+    for e, code in zip(variants, codes):
+        assert code is _lambdified(tuple(renamed.values()), False, (e.xreplace(renamed),), True, True)
+        X = np.array([0.5, 3.0])
+        assert code(*X)[0] == _reference([e], [a, b], "_a", False)(*X)[0], e
+
+
 def test_compiled_code_leaves_numpy_alone():
     """The namespace handed to lambdify is copied: compiling adds nothing to the numpy module."""
     before = set(vars(np))

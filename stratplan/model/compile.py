@@ -2,6 +2,8 @@
 the symbols renamed so that generated code never meets a user's name."""
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 import sympy
 
@@ -30,6 +32,17 @@ def _in_double_range(body):
     return body.xreplace(huge) if huge else body
 
 
+@lru_cache(maxsize=4096)
+def _lambdified(arguments: tuple, packed: bool, body, flat: bool, cse: bool):
+    """``lambdify`` of ``body`` (an ImmutableMatrix, or a tuple of expressions) in the renamed
+    ``arguments``, remembered for the process: the strata of a walker share most of their fields
+    (the octopod's 37 strata asked 186 compilations of 119 distinct bodies), and the code printed
+    for equal bodies is the same code. ``packed``: the function takes the ``arguments`` as one list
+    (``f(x)``), else one each (``f(*rows)``); ``flat``: it returns a list, not the matrix."""
+    args = [list(arguments)] if packed else list(arguments)
+    return sympy.lambdify(args, list(body) if flat else body, modules=_NUMPY, cse=cse, dummify=False)
+
+
 def compile_vector(exprs, symbols, cse: bool = True):
     """Numeric function x -> np.ndarray for a list (or Matrix) of sympy expressions.
 
@@ -46,9 +59,8 @@ def compile_vector(exprs, symbols, cse: bool = True):
     def code(kind):
         if kind not in compiled:
             dummies = [sympy.Symbol(f"_x{i}") for i in range(len(symbols))]
-            body = _in_double_range(matrix.xreplace(dict(zip(symbols, dummies))))
-            body = body if kind == "matrix" else list(body)
-            compiled[kind] = sympy.lambdify([dummies], body, modules=_NUMPY, cse=cse, dummify=False)
+            body = sympy.ImmutableMatrix(_in_double_range(matrix.xreplace(dict(zip(symbols, dummies)))))
+            compiled[kind] = _lambdified(tuple(dummies), True, body, kind != "matrix", cse)
         return compiled[kind]
 
     def evaluate(x):
@@ -78,5 +90,5 @@ def compile_rows(exprs, symbols):
     ``_a0, _a1, ...`` first, as in :func:`compile_vector`."""
     dummies = [sympy.Symbol(f"_a{i}") for i in range(len(symbols))]
     # strict: sympy objects and numbers only, never a string (a string would be parsed as code)
-    body = [_in_double_range(sympy.sympify(e, strict=True).xreplace(dict(zip(symbols, dummies)))) for e in exprs]
-    return sympy.lambdify(dummies, body, modules=_NUMPY, cse=True, dummify=False)
+    body = tuple(_in_double_range(sympy.sympify(e, strict=True).xreplace(dict(zip(symbols, dummies)))) for e in exprs)
+    return _lambdified(tuple(dummies), False, body, True, True)
