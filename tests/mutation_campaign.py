@@ -236,6 +236,15 @@ MUTANTS = [
      "        if self.aims_to_skip > 0:\n", "        if False:\n"),
     ("aiming: a stale Jacobian differenced again after any step", "stratplan/planning/aiming.py",
      "STALE_GAIN = 2.0", "STALE_GAIN = 0.0"),
+    ("aiming: differences across a jump taken for a Jacobian", "stratplan/planning/aiming.py",
+     "if not np.linalg.norm(change) <= miss + ROUGH * h:", "if False:"),
+    ("compile: code shared between bodies of one length", "stratplan/model/compile.py",
+     "@lru_cache(maxsize=4096)\ndef _lambdified(arguments: tuple, packed: bool, body, flat: bool, cse: bool):",
+     "@lru_cache(maxsize=4096)\ndef _lambdified_memo(arguments, packed, size, flat, cse, body=None):\n"
+     "    return _lambdified_uncached(arguments, packed, body, flat, cse)\n\n\n"
+     "_shared = {}\n\n\ndef _lambdified(arguments, packed, body, flat, cse):\n"
+     "    return _shared.setdefault((arguments, packed, len(body), flat, cse), _lambdified_uncached(arguments, packed, body, flat, cse))\n\n\n"
+     "def _lambdified_uncached(arguments: tuple, packed: bool, body, flat: bool, cse: bool):"),
     ("analysis: a closure stops at a point of lower rank", "stratplan/analysis.py",
      "now == ranks and now[0] >= max(now[1], default=0)", "now == ranks"),
     ("analysis: rounding counted as a direction", "stratplan/analysis.py",

@@ -736,3 +736,41 @@ def test_a_walk_to_a_heading_on_its_bound_turns_the_body_to_the_inside_only(tmp_
     final, states = dense_replay(tmp_path, path, goal=goal)
     assert np.linalg.norm(final - requested(path, goal=goal)[1]) < 1e-9
     assert np.abs(states[:, load_robot(path).state.index("theta")]).max() <= 0.2 + 1e-9  # 16 instants a move
+
+
+def test_an_aim_on_a_map_that_jumps_gives_up_at_the_first_rough_probe():
+    """(stop 33) At a singular point of the fields the point a pass reaches can jump when its aim
+    moves by 1e-6 (the inputs change branch). Differences there are no Jacobian: the correction gives
+    up at the first probe that moved the reached point farther than the miss plus ROUGH h, instead
+    of taking a Newton step on it."""
+    import types
+
+    from stratplan.planning import aiming
+
+    target, calls = np.zeros(3), []
+
+    def run(aim):
+        calls.append(aim)
+        x = 1.1 * aim + 0.1 + np.where(aim[1] > 0, 0.5, 0.0)  # a jump across aim[1] = 0
+        return types.SimpleNamespace(final=x, error=float(np.linalg.norm(x - target)), failure=None)
+
+    first = run(target.copy())
+    assert aiming.correct_aim(run, target, 1.0, first, 1e-9) is None
+    assert len(calls) == 1 + 2  # the first pass, the smooth probe of aim[0], the rough one of aim[1]
+    calls.clear()
+    off = np.array([0.0, 1.0, 0.0])  # the same map moved off its jump: Newton converges
+    smooth = aiming.correct_aim(lambda a: run(a - off), target, 1.0, run(target - off), 1e-9)
+    assert smooth is not None and smooth[0].error <= 1e-9
+
+
+def test_a_goal_from_a_singular_start_converges():
+    """(stop 33) tests/robots/singular_start.yaml: its brackets lose rank at the origin at degree 3
+    and span at degree 5 there. From the origin its goal ended exit 1 after the 30 s, no pass kept:
+    the aim correction took differences across a jump of the reached point (0.5 for an aim moved by
+    5e-7), and its Newton step sent a pass near a pole of the fields, whose P. Hall coordinates the
+    ODE fallback integrated until the time ran out. Now the aim gives up at the rough probe and the
+    first pass (0.5 -> 0.14) is kept; the plan converges in a few passes and replays independently."""
+    path = ROOT / "tests" / "robots" / "singular_start.yaml"
+    result = plan(load_robot(path, cache=False), "shift", tol=1e-9, time_limit=15)
+    assert result.converged and result.trials <= 20, (result.error, result.stop, result.trials)
+    assert assert_replays(result, path, goal={"x": 0.5}) <= 1e-9

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["correct_aim", "AIM_ITERATIONS", "AIM_PATIENCE", "LINE_SEARCH"]
+__all__ = ["correct_aim", "AIM_ITERATIONS", "AIM_PATIENCE", "LINE_SEARCH", "ROUGH"]
 
 #: Newton iterations of one aim correction
 AIM_ITERATIONS = 10
@@ -23,6 +23,9 @@ AIM_PATIENCE = 2
 LINE_SEARCH = (1.0, 0.5, 0.25)
 #: a stale Jacobian is differenced again only after a step that shrank the miss this many times
 STALE_GAIN = 2.0
+#: a probe of the aim by h that moves the reached point by more than the miss plus this many h
+#: shows a map that is not smooth there: the correction gives up
+ROUGH = 1e3
 
 
 def correct_aim(run, target, step: float, first, want: float, a0=None, jacobian=None):
@@ -38,12 +41,19 @@ def correct_aim(run, target, step: float, first, want: float, a0=None, jacobian=
     gain = np.inf  # how much the last step shrank the miss
 
     def finite_differences(at, F_at):
+        """d reached / d aim by forward differences; None where a probe shows the map is not smooth
+        at the probe's scale: an aim moved by h moved the reached point farther than the miss
+        itself plus :data:`ROUGH` h (at a singular point of the fields, where the inputs jump
+        between branches: a Newton step on such columns goes anywhere)."""
         h = 1e-6 * scale
-        cols = []
+        cols, miss = [], float(np.linalg.norm(F_at))
         for i in range(len(at)):
             probe = at.copy()
             probe[i] += h
-            cols.append((run(probe).final - target - F_at) / h)
+            change = run(probe).final - target - F_at
+            if not np.linalg.norm(change) <= miss + ROUGH * h:
+                return None
+            cols.append(change / h)
         return np.array(cols).T
 
     def result():
@@ -54,7 +64,7 @@ def correct_aim(run, target, step: float, first, want: float, a0=None, jacobian=
             return None  # not converging: a shorter step is cheaper
         if J is None:
             J, fresh = finite_differences(a, F), True
-            if not np.all(np.isfinite(J)):
+            if J is None or not np.all(np.isfinite(J)):
                 return None
         if not (np.all(np.isfinite(J)) and np.all(np.isfinite(F))):
             return None
