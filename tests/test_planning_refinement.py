@@ -774,3 +774,21 @@ def test_a_goal_from_a_singular_start_converges():
     result = plan(load_robot(path, cache=False), "shift", tol=1e-9, time_limit=15)
     assert result.converged and result.trials <= 20, (result.error, result.stop, result.trials)
     assert assert_replays(result, path, goal={"x": 0.5}) <= 1e-9
+
+
+def test_a_plan_stopped_near_a_singular_start_says_so(tmp_path):
+    """(stop 33) From the singular start of tests/robots/singular_start.yaml most goals off the
+    singular set stall: x = 2, y = 1, psi = 1 ends "at this pace" at 2.41 of 2.45 (measured: at
+    order 5, at order 3 on the passes off the start, and going to a nearby regular point first),
+    while the same goal from a start off it (u = 0.3, psi = 0.2) converges. The hint said only to try
+    a higher order; a plan that stops less than half the way from such a start now names it. The
+    best plan found is written and replays to no worse than the start."""
+    path = ROOT / "tests" / "robots" / "singular_start.yaml"
+    goal = {"y": 0.5, "psi": 0.3}
+    result = plan(load_robot(path, cache=False), goal=goal, max_moves=1000)
+    assert not result.converged
+    assert result.stop["hint"].startswith("the start is a singular point of the fields (at order 3 they lose rank "
+                                          "there"), result.stop
+    write_outputs(result, tmp_path, plots=False)
+    _, err, _ = replayed_error(tmp_path, path, goal=goal)
+    assert err == pytest.approx(result.error, abs=1e-9) and err <= np.hypot(0.5, 0.3)

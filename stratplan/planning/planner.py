@@ -26,8 +26,8 @@ from .paths import ContactPath, PathPiece, ShiftedPath, StraightPath, Tube
 from .problem import PlanningProblem, check_path_inside, resolve_problem
 from .endings import UNFIX
 from .refinement import DEFAULT_TUBE_FRACTION, Options, PassRecord, Refinement
-from .selection import choose_extended_system, choose_strata, extended_system, resolve_switching, \
-    smallest_spanning_order
+from .selection import choose_extended_system, choose_strata, extended_system, order_lost_at_the_start, \
+    resolve_switching, smallest_spanning_order
 from .timing import effort, time_moves
 from .excursions import Guard, excursion_weights, order_blocks
 from .transitions import DEFAULT_CLEARANCE, add_clearance, clearance_within_limits, lift_to, lower_contacts
@@ -292,10 +292,18 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
     result.stop = walk.stop
     if walk.stop is not None:
         used = max(ext.orders.values())
-        lower = smallest_spanning_order(robot, strata, bottom_problem, used, "exact" if scheme == "exact" else "blocks")
+        switching_of = "exact" if scheme == "exact" else "blocks"
+        lower = smallest_spanning_order(robot, strata, bottom_problem, used, switching_of)
         if lower is not None:
             walk.stop["hint"] += (f"; or a lower --order: {lower} spans here, and on a system that is not nilpotent "
                                   f"the bracket moves of order {used} are larger (|c|^(1/{used})) and converge worse")
+        stalled = final_error > 0.5 * float(np.linalg.norm(problem.goal - problem.start))  # not half the way
+        singular = (order_lost_at_the_start(robot, strata, bottom_problem, used, switching_of)
+                    if lower is None and stalled else None)
+        if singular is not None:
+            walk.stop["hint"] = (f"the start is a singular point of the fields (at order {singular} they lose rank "
+                                 f"there and span along the rest of the way), and passes near such a point converge "
+                                 f"poorly: plan from a start off it; else {walk.stop['hint']}")
     result.tube = tube_check.radius if tube_check is not None else None
     if walk.stop is not None and walk.stop["reason"].startswith("the time limit") and \
             seconds["analysis"] > PREPARATION_SHARE * problem.time_limit:

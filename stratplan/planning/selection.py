@@ -12,9 +12,11 @@ from ..errors import PlanningError, StratplanError, UsageError
 from ..lie.algebra import nilpotent_dimension
 from ..model.robot import Robot
 from .extended import ExtendedSystem, merged_block, stratum_block
+from .paths import PathPiece
 from .problem import MAX_ORDER, PlanningProblem
 
-__all__ = ["extended_system", "choose_extended_system", "choose_strata", "smallest_spanning_order", "resolve_switching", "MAX_AUTO_ORDER",
+__all__ = ["extended_system", "choose_extended_system", "choose_strata", "smallest_spanning_order",
+           "order_lost_at_the_start", "resolve_switching", "MAX_AUTO_ORDER",
            "MAX_ALGEBRA_DIM", "MAX_EXACT_DIM", "FALLBACK_RAPID"]
 
 #: the largest order ``--order auto`` tries, and that a failing order's message searches up to
@@ -159,6 +161,23 @@ def smallest_spanning_order(robot: Robot, strata, problem: PlanningProblem, belo
                 return k
         except PlanningError:
             return None
+    return None
+
+
+def order_lost_at_the_start(robot: Robot, strata, problem: PlanningProblem, below: int, switching: str = "blocks"):
+    """The smallest uniform order under ``below`` whose extended system loses rank at the start of
+    the problem's path and nowhere on the rest of it (from 1 % of the way), or None: the start is a
+    singular point of the fields at that order (the hint of a plan that stopped)."""
+    path = problem.path
+    rest = PathPiece(path, 0.01, 1.0, path.point(0.01))
+    for k in range(1, below):
+        try:
+            ext = extended_system(robot, strata, {s.name: k for s in strata}, switching)
+        except PlanningError:
+            return None
+        failure = ext.rank_failure(path)
+        if failure is not None and failure[0] == 0.0 and ext.rank_failure(rest) is None:
+            return k
     return None
 
 
