@@ -238,6 +238,10 @@ MUTANTS = [
      "STALE_GAIN = 2.0", "STALE_GAIN = 0.0"),
     ("aiming: differences across a jump taken for a Jacobian", "stratplan/planning/aiming.py",
      "if not np.linalg.norm(change) <= miss + ROUGH * h:", "if False:"),
+    ("selection: a rank lost anywhere taken for a singular start", "stratplan/planning/selection.py",
+     "if failure is not None and failure[0] == 0.0 and ext.rank_failure(rest) is None:", "if failure is not None:"),
+    ("planner: the singular start blamed however far the plan got", "stratplan/planning/planner.py",
+     "if lower is None and stalled else None)", "if lower is None else None)"),
     ("compile: code shared between bodies of one length", "stratplan/model/compile.py",
      "@lru_cache(maxsize=4096)\ndef _lambdified(arguments: tuple, packed: bool, body, flat: bool, cse: bool):",
      "@lru_cache(maxsize=4096)\ndef _lambdified_memo(arguments, packed, size, flat, cse, body=None):\n"

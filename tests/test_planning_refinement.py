@@ -450,6 +450,7 @@ strata:
     assert not result.converged
     hint = result.stop["hint"]
     assert "times as far from their targets as they began" in hint and "do not help" in hint, hint
+    assert "singular" not in hint  # lower orders lose rank everywhere here, not only at the start
     write_outputs(result, tmp_path / "out", plots=False)
     _, err, _ = replayed_error(tmp_path / "out", robot_file, goal={"y": 0.5})
     assert err == pytest.approx(result.error, abs=1e-9) and err <= 0.5  # the best plan, never worse than none
