@@ -793,3 +793,6 @@ def test_a_plan_stopped_near_a_singular_start_says_so(tmp_path):
     write_outputs(result, tmp_path, plots=False)
     _, err, _ = replayed_error(tmp_path, path, goal=goal)
     assert err == pytest.approx(result.error, abs=1e-9) and err <= np.hypot(0.5, 0.3)
+    further = plan(load_robot(path, cache=False), goal={"x": 0.5, "psi": 0.5}, max_moves=900)
+    assert not further.converged and further.error < 0.05  # stopped by the budget well past half the way
+    assert "singular" not in further.stop["hint"], further.stop
