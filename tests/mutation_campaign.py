@@ -243,8 +243,8 @@ MUTANTS = [
     ("planner: the singular start blamed however far the plan got", "stratplan/planning/planner.py",
      "if lower is None and stalled else None)", "if lower is None else None)"),
     ("compile: code shared between bodies of one length", "stratplan/model/compile.py",
-     "@lru_cache(maxsize=4096)\ndef _lambdified(arguments: tuple, packed: bool, body, flat: bool, cse: bool):",
-     "@lru_cache(maxsize=4096)\ndef _lambdified_memo(arguments, packed, size, flat, cse, body=None):\n"
+     "@lru_cache(maxsize=1024)\ndef _lambdified(arguments: tuple, packed: bool, body, flat: bool, cse: bool):",
+     "@lru_cache(maxsize=1024)\ndef _lambdified_memo(arguments, packed, size, flat, cse, body=None):\n"
      "    return _lambdified_uncached(arguments, packed, body, flat, cse)\n\n\n"
      "_shared = {}\n\n\ndef _lambdified(arguments, packed, body, flat, cse):\n"
      "    return _shared.setdefault((arguments, packed, len(body), flat, cse), _lambdified_uncached(arguments, packed, body, flat, cse))\n\n\n"

@@ -32,12 +32,14 @@ def _in_double_range(body):
     return body.xreplace(huge) if huge else body
 
 
-@lru_cache(maxsize=4096)
+@lru_cache(maxsize=1024)
 def _lambdified(arguments: tuple, packed: bool, body, flat: bool, cse: bool):
     """``lambdify`` of ``body`` (an ImmutableMatrix, or a tuple of expressions) in the renamed
     ``arguments``, remembered for the process: the strata of a walker share most of their fields
     (the octopod's 37 strata asked 186 compilations of 119 distinct bodies), and the code printed
-    for equal bodies is the same code. ``packed``: the function takes the ``arguments`` as one list
+    for equal bodies is the same code (a sweep of a parameter shares the bodies it leaves alone: 60
+    hexapods of other leg lengths planned in 14 s instead of 18). At most 1024 kept, about 20 kB
+    each. ``packed``: the function takes the ``arguments`` as one list
     (``f(x)``), else one each (``f(*rows)``); ``flat``: it returns a list, not the matrix."""
     args = [list(arguments)] if packed else list(arguments)
     return sympy.lambdify(args, list(body) if flat else body, modules=_NUMPY, cse=cse, dummify=False)
