@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 from stratplan import PlanningError, load_robot, plan, write_outputs
@@ -14,7 +14,7 @@ from stratplan.model import build_robot
 from stratplan.planning.moves import merge_moves, synthesize_moves, word_for
 from stratplan.spec import parse_spec
 
-from conftest import replayed_error, request_of
+from conftest import replayed, replayed_error, request_of, requested
 
 
 def flow(f, x, a):
@@ -296,18 +296,24 @@ SHAPES = [((1, 1, 2, 3), 2), ((1, 1, 2, 3, 3), 2), ((1, 1, 2, 3, 4), 2), ((1, 1,
 @settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(st.sampled_from(SHAPES), st.lists(st.integers(-2, 2), min_size=60, max_size=60), st.booleans(),
        st.lists(st.floats(-0.8, 0.8), min_size=8, max_size=8))
+@example(shape=SHAPES[2], stratified=True,  # (stop 33) its moves pass through x5 = 265: round-off 1.5e-12
+         coeffs=[-1, 1, -1, 1, -1, 0, 2, 0, 0, 0, -1, 1, -1, -2, 1, 2, -1, -2, -1, 0, -2, -2, 0, 0, 1, 2] + [0] * 34,
+         goal=[0.0, -0.4745461440588883, 0.8, 0.0, 0.0, 0.0, 0.3288860081883116, -0.3886544853098367])
 def test_random_nilpotent_systems_one_pass_exact(tmp_path_factory, shape, coeffs, stratified, goal):
     weights, m = shape
     text, state = random_system_text(weights, m, coeffs, stratified)
     target = dict(zip(state[: len(weights)], goal))
     if stratified:
         target["s"] = goal[-1]
-    assert one_pass_error(tmp_path_factory, text, target) < 1e-12, text
+    error, size = one_pass_error(tmp_path_factory, text, target, with_size=True)
+    assert error < 1e-12 * size, text
 
 
-def one_pass_error(tmp_path_factory, text, target) -> float:
+def one_pass_error(tmp_path_factory, text, target, with_size: bool = False):
     """The independently replayed error of one pass on one segment to ``target`` (a draw that is not
-    controllable along the path is skipped)."""
+    controllable along the path is skipped). ``with_size``: also the largest coordinate (at least 1)
+    where the replayed moves begin, the scale of the round-off. (A draw whose moves pass through
+    x5 = 265 ended 1.5e-12 from its goal in the replay at rtol 1e-13, and 1.5e-13 in the planner's.)"""
     folder = tmp_path_factory.mktemp("nil")
     (folder / "robot.yaml").write_text(text)
     robot = build_robot(parse_spec(text, str(folder / "robot.yaml")))
@@ -316,7 +322,12 @@ def one_pass_error(tmp_path_factory, text, target) -> float:
     except PlanningError:
         assume(False)  # this draw is not controllable along the path
     write_outputs(result, folder / "out", plots=False)
-    return replayed_error(folder / "out", folder / "robot.yaml", goal=target)[1]
+    error = replayed_error(folder / "out", folder / "robot.yaml", goal=target)[1]
+    if not with_size:
+        return error
+    x0, _ = requested(folder / "robot.yaml", goal=target)
+    _, starts = replayed((folder / "out" / "controls.csv").read_text(), text, x0)
+    return error, max([1.0] + [float(np.abs(x).max()) for _, x in starts])
 
 
 @settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
