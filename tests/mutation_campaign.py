@@ -238,6 +238,8 @@ MUTANTS = [
      "STALE_GAIN = 2.0", "STALE_GAIN = 0.0"),
     ("aiming: differences across a jump taken for a Jacobian", "stratplan/planning/aiming.py",
      "if not np.linalg.norm(change) <= miss + ROUGH * h:", "if False:"),
+    ("extended: a stratum whose fields are all zero", "stratplan/planning/extended.py",
+     "self.max_degree = int(self.column_degree.max(initial=0))", "self.max_degree = int(self.column_degree.max())"),
     ("selection: a rank lost anywhere taken for a singular start", "stratplan/planning/selection.py",
      "if failure is not None and failure[0] == 0.0 and ext.rank_failure(rest) is None:", "if failure is not None:"),
     ("planner: the singular start blamed however far the plan got", "stratplan/planning/planner.py",

@@ -698,3 +698,56 @@ def test_a_tube_without_a_path_is_an_input_error(tmp_path, capsys):
     path = robot(tmp_path, UNICYCLE + "  tubed:\n    goal: {y: 1}\n    tube: 0.1\n")
     code, _, err = cli(capsys, "plan", path, "--task", "tubed", "--no-plots", "--out", tmp_path / "o")
     one_line_error(code, err, "the tube of task 'tubed' bounds the distance from a path")
+
+
+SHUFFLER = """\
+# (stop 33) a walker written by hand: with both feet planted nothing moves, a zero field says so
+name: shuffler
+state: [x, a1, a2, h1, h2]
+contacts: {L: h1, R: h2}
+strata:
+  - name: both
+    contacts: [L, R]
+    fields:
+      none: [0, 0, 0, 0, 0]
+  - name: left_down
+    contacts: [L]
+    fields:
+      pushL: [1, 1, 0, 0, 0]
+      swingR: [0, 0, 1, 0, 0]
+  - name: right_down
+    contacts: [R]
+    fields:
+      pushR: [1, 0, 1, 0, 0]
+      swingL: [0, 1, 0, 0, 0]
+  - name: air
+    contacts: []
+    fields:
+      liftL: [0, 0, 0, 1, 0]
+      liftR: [0, 0, 0, 0, 1]
+"""
+
+
+def test_strata_whose_fields_are_all_zero(tmp_path, capsys):
+    """(stop 33) A stratum whose only field is zero (both feet planted) has no column in the extended
+    system: every plan of such a walker ended in "internal error: ValueError: zero-size array to
+    reduction operation maximum", and so did a robot whose fields are all zero. The walker now plans
+    on the strata around the planted one (replayed independently, exact); the robot that cannot move
+    is a one-line input error naming its rank, as check-controllability says."""
+    from stratplan import load_robot, plan
+
+    robot = tmp_path / "shuffler.yaml"
+    robot.write_text(SHUFFLER)
+    code, out, err = cli(capsys, "plan", robot, "--goal", "x=1", "--no-plots", "--out", tmp_path / "out")
+    assert code == 0, err
+    _, error, _ = replayed_error(tmp_path / "out", robot, goal={"x": 1})
+    assert error < 1e-12
+    assert assert_replays(plan(load_robot(robot, cache=False), goal={"x": -0.5, "a1": 0.3}, tol=1e-12), robot,
+                          goal={"x": -0.5, "a1": 0.3}) < 1e-12
+    still = tmp_path / "still.yaml"
+    still.write_text("name: still\nstate: [x, y]\nstrata:\n  - name: s\n    fields:\n      a: [0, 0]\n")
+    for order in ("2", "auto"):
+        code, out, err = cli(capsys, "plan", still, "--goal", "x=1", "--order", order, "--no-plots", "--out",
+                             tmp_path / "still")
+        one_line_error(code, err, "rank 0 of 2")
+        assert "rank 0 of 2" in err and "missing directions: x; y" in err, err

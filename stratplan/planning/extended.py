@@ -124,8 +124,10 @@ class ExtendedSystem:
                                     for g in range(len(blk.generators))]
                                    for b, (blk, hf) in enumerate(zip(self.blocks, self.hall))]
         self.column_degree = np.array([self.hall[c.block].basis[c.element].degree for c in columns])
-        self.max_degree = int(self.column_degree.max())
-        self._matrix = compile_vector(sympy.Matrix.hstack(*[candidates[j][2] for j in kept]), robot.x)
+        # strata whose fields are all zero (feet planted, nothing moves) have no column: rank 0
+        self.max_degree = int(self.column_degree.max(initial=0))
+        self._matrix = compile_vector(sympy.Matrix.hstack(sympy.zeros(robot.n, 0), *[candidates[j][2] for j in kept]),
+                                      robot.x)
         self.block_dims = [len(hf.basis) for hf in self.hall]
         self.reductions = []
         for b, hf in zip(self.blocks, self.hall):
@@ -382,6 +384,8 @@ class ExtendedSystem:
         some coordinates move too slowly beside another (l = 1e30 in the hexapod) for float64."""
         from ..analysis import rank
 
+        if not E.size:  # no field at all: no scale to lose
+            return False
         rows = np.abs(E).max(axis=1)
         return rank(E.T, self.robot.n) < rank((E / np.where(rows > 0, rows, 1.0)[:, None]).T, self.robot.n)
 
@@ -390,7 +394,7 @@ class ExtendedSystem:
         though they are not zero beside the columns of their own degree and the fields: a rank lost to
         scale, not to direction (a car steered near pi/2: a unit field beside brackets of 1e25)."""
         norms = np.linalg.norm(E, axis=0)
-        drowned = ~zero_within_degree(norms, self.column_degree) & (norms <= ZERO_FRACTION * norms.max())
+        drowned = ~zero_within_degree(norms, self.column_degree) & (norms <= ZERO_FRACTION * norms.max(initial=0.0))
         return [int(j) for j in np.flatnonzero(drowned)]
 
     def split_many(self, V):
