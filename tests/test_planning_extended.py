@@ -43,6 +43,19 @@ def test_fields_that_differ_slightly_stay_apart():
         assert "down:u1" in labels and "up:u1" in labels, near
 
 
+def test_a_stratum_whose_fields_are_all_zero_has_no_column():
+    """(stop 33) A stratum with only zero fields (feet planted, nothing moves) gave an extended system
+    with no column, whose construction raised numpy's zero-size ValueError; it now spans nothing, so
+    the strata around it are chosen (the plan: test_cli_attacks.test_strata_whose_fields_are_all_zero)."""
+    from stratplan.planning.paths import StraightPath
+
+    text = TWO_FEET.replace("u1: [1, 0, 0, 0]\n      u2: [0, 1, x, 0]", "u0: [0, 0, 0, 0]").replace("NEAR", "0")
+    robot = build_robot(parse_spec(text, "feet.yaml"))
+    ext = extended_system(robot, [robot.stratum("down")], {"down": 2})
+    assert ext.columns == [] and ext.max_degree == 0
+    assert ext.rank_failure(StraightPath([0.0] * 4, [1.0, 0, 0, 0])) is not None
+
+
 def test_a_rank_lost_to_the_size_of_the_fields_is_called_so():
     """Started at phi = 1.57 the trailer's brackets reach 1e13 and its steering field (length 1)
     counts as zero beside them: the message said 'missing directions: phi', the steering field's own
