@@ -49,6 +49,42 @@ def test_errors_name_file_line_and_column(old, new, message, where):
     assert message in text and text.startswith(where), text
 
 
+@pytest.mark.parametrize("old, new, message, where, quoted_reads", [
+    ("u1: [1, 0, -y]", "u1: [1, 0, atan2(y, x)]", "has 4 components but the state has 3 (x, y, z); some components' "
+     "parentheses do not balance", "robot.yaml:7:11", True),
+    ("u1: [1, 0, -y]", "u1: [1, atan2(y, x)]", "component y: syntax error", "robot.yaml:7:15", False),
+    ("u2: {y: 1, z: k*x}", "u2: {z: atan2(y, x), y: 1}", "component z: syntax error", "robot.yaml:8:15", True),
+])
+def test_a_comma_inside_a_call_in_a_yaml_list_says_to_quote(old, new, message, where, quoted_reads):
+    """(stop 34) In [0, atan2(y, x)] YAML ends an item at the comma inside the call. The error said
+    only "4 components" or "syntax error in 'atan2(y'", and a user reads the file without seeing why.
+    It now names the split and the fix; the quoted form reads as meant."""
+    text = err(GOOD.replace(old, new, 1))
+    assert message in text and text.startswith(where), text
+    assert 'quote the expression that holds it: "atan2(y, x)"' in text
+    quoted = GOOD.replace(old, new.replace("atan2(y, x)", '"atan2(y, x)"'), 1)
+    if quoted_reads:
+        build_robot(parse_spec(quoted, "robot.yaml"), cache=False)
+    else:
+        assert "has 2 components" in err(quoted)
+    balanced = err(GOOD.replace("-y]", "'sin(y) +']", 1))
+    assert "syntax error" in balanced and "parentheses" not in balanced
+
+
+def test_pythons_and_numpys_names_of_the_functions_are_the_same_functions():
+    """(stop 34) 'abs(x)' was refused ("call of 'abs' is not allowed ... Abs"): a researcher writes
+    Python's or numpy's names. They now build the same sympy objects as Abs, asin, ... ."""
+    import sympy
+
+    def field(text):
+        robot = build_robot(parse_spec(GOOD.replace("-y]", f"'{text}']"), "robot.yaml"), cache=False)
+        return robot.strata[0].fields[0][2]
+
+    for alias, name in [("abs", "Abs"), ("arcsin", "asin"), ("arccos", "acos"), ("arctan", "atan")]:
+        assert field(f"{alias}(y/3)") == field(f"{name}(y/3)")
+    assert field("arctan2(y, x)") == field("atan2(y, x)") == sympy.atan2(*sympy.symbols("y x", real=True))
+
+
 def test_not_a_mapping_and_empty():
     assert "must be a mapping" in err("- a\n- b\n")
     assert "empty" in err("")

@@ -30,6 +30,9 @@ FUNCTIONS = {
     "tanh": (sympy.tanh, 1), "exp": (sympy.exp, 1), "log": (sympy.log, 1),
     "sqrt": (sympy.sqrt, 1), "Abs": (sympy.Abs, 1), "sign": (sympy.sign, 1),
 }
+#: other names of the same functions: Python's ``abs`` and numpy's ``arc...`` (the same sympy objects)
+FUNCTIONS.update({"abs": FUNCTIONS["Abs"], "arcsin": FUNCTIONS["asin"], "arccos": FUNCTIONS["acos"],
+                  "arctan": FUNCTIONS["atan"], "arctan2": FUNCTIONS["atan2"]})
 CONSTANTS = {"pi": sympy.pi, "E": sympy.E}
 RESERVED = set(FUNCTIONS) | set(CONSTANTS)
 

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import sympy
 
-from .validate import MAX_ORDER, RESERVED_COLUMNS, Validator, excerpt, kind
+from .validate import MAX_ORDER, RESERVED_COLUMNS, SPLIT_HINT, Validator, excerpt, kind, split_by_yaml
 from .yaml_nodes import LocatedList, LocatedMap
 
 __all__ = ["StratumSpec", "read_strata", "STRATUM_KEYS"]
@@ -80,15 +80,17 @@ def _stratum_fields(r: Validator, st, sname, state, symbols, contacts) -> dict:
         what = f"field {iname!r} of stratum {sname!r}"
         if isinstance(fval, LocatedList):
             if len(fval) != len(state):
+                hint = f"; some components' {SPLIT_HINT}" if split_by_yaml(*fval) else "; give one per coordinate"
                 raise r.err(f"{what} has {len(fval)} components but the state has {len(state)} "
-                            f"({', '.join(state)}); give one per coordinate", fmark)
+                            f"({', '.join(state)}){hint}", fmark)
             comps = tuple(r.expr(v, symbols, m, f"{what}, component {state[i]}")
                           for i, (v, m) in enumerate(zip(fval, fval.marks)))
         elif isinstance(fval, LocatedMap):
-            for k in fval:
+            parsed = {}
+            for k in fval:  # in the file's order: a value cut at a comma is met before its rest
                 r.member(k, state, fval.key_marks[k], f"{what} names {k!r}, which is not a state coordinate")
-            comps = tuple(r.expr(fval[s], symbols, fval.value_marks[s], f"{what}, component {s}")
-                          if s in fval else sympy.Integer(0) for s in state)
+                parsed[k] = r.expr(fval[k], symbols, fval.value_marks[k], f"{what}, component {k}")
+            comps = tuple(parsed.get(s, sympy.Integer(0)) for s in state)
         else:
             raise r.err(f"{what} must be a list over the state or a mapping state: expression, "
                         f"got {kind(fval)}", fmark)

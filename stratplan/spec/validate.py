@@ -10,13 +10,22 @@ from .expressions import excerpt as cut
 from .expressions import kind, parse_expression, validate_name
 from .yaml_nodes import LocatedList, LocatedMap
 
-__all__ = ["Validator", "kind", "excerpt", "PATH_VARIABLE", "RESERVED_COLUMNS", "MAX_ORDER"]
+__all__ = ["Validator", "kind", "excerpt", "PATH_VARIABLE", "RESERVED_COLUMNS", "MAX_ORDER", "split_by_yaml"]
 
 #: the path variable of task paths
 PATH_VARIABLE = "t"
 #: output column names no robot name may take
 RESERVED_COLUMNS = {"segment", "move", "stratum", "t_start", "duration", "t"}
 MAX_ORDER = 8
+#: why an expression's parentheses do not balance in a robot file, most of the time
+SPLIT_HINT = ("parentheses do not balance: a comma inside a call, as in atan2(y, x), ends an item of a YAML "
+              "list [a, b] or mapping {x: a, y: b}, so quote the expression that holds it: \"atan2(y, x)\"")
+
+
+def split_by_yaml(*values) -> bool:
+    """Whether one of the values is text whose parentheses do not balance: an expression that YAML's
+    flow list or mapping cut at a comma inside a call."""
+    return any(isinstance(v, str) and v.count("(") != v.count(")") for v in values)
 
 
 class Validator:
@@ -68,7 +77,8 @@ class Validator:
         try:
             return parse_expression(value, symbols)
         except SpecError as exc:
-            raise self.err(f"{what}: {exc.message}", mark) from None
+            hint = f"; its {SPLIT_HINT}" if split_by_yaml(value) else ""
+            raise self.err(f"{what}: {exc.message}{hint}", mark) from None
 
     def integer(self, value, mark, what, low=1, high=None):
         if isinstance(value, bool) or not isinstance(value, int) or value < low or (high and value > high):
