@@ -92,3 +92,60 @@ def test_bracket_budgets_stop_a_blow_up(monkeypatch):
         check_controllability(load_robot(ROBOTS / "car_trailer.yaml", cache=False))
     monkeypatch.setattr(brackets, "BRACKET_BUDGET_SECONDS", 300.0)
     assert check_controllability(load_robot(ROBOTS / "car_trailer.yaml", cache=False)).controllable
+
+
+TEST_ROBOTS = Path(__file__).resolve().parent / "robots"
+
+
+def test_brackets_of_rational_fields_are_refused_by_size_before_they_are_computed(monkeypatch):
+    """(stop 34) The space arm's fields are rational in cos(q2): its brackets grow 4 times a degree in
+    expression nodes but not in terms (395 terms at degree 8), so MAX_BRACKET_TERMS never tripped, and
+    `plan --order 8` spent 136 s in the one sympy call of a degree-8 bracket (171 s in all, with a
+    30 s time limit). A bracket whose operands exceed MAX_BRACKET_NODES is now refused before it is
+    computed, naming the degree; a lower order is built as before."""
+    import time
+
+    import pytest
+
+    import stratplan.lie.brackets as brackets
+    from stratplan import PlanningError
+    from stratplan.lie.brackets import HallFields
+
+    robot = load_robot(TEST_ROBOTS / "space_arm.yaml", cache=False)
+    s = robot.strata[0]
+    hf = HallFields(s.fields, robot.x, 5, s.inputs)
+    sizes = {d: max(hf.nodes(b.index) for b in hf.basis if b.degree == d) for d in range(1, 6)}
+    assert sizes[1] < sizes[3] < sizes[5] and sizes[5] > 1000  # it grows with the degree
+    monkeypatch.setattr(brackets, "MAX_BRACKET_NODES", sizes[5])
+    started = time.perf_counter()
+    with pytest.raises(PlanningError, match=r"degree 6 of joint1, joint2 grow too large \(a bracket's operands "
+                                            r"have [0-9]+ expression nodes, more than [0-9]+\)"):
+        HallFields(s.fields, robot.x, 6, s.inputs)
+    assert time.perf_counter() - started < 30  # degree 5 again, and no degree-6 bracket (each about 2 s here)
+
+
+def test_no_bracket_is_computed_past_the_preparation_deadline(monkeypatch):
+    """(stop 34) The brackets stop at the bracket deadline (a plan's time limit, or PREPARATION_FLOOR
+    seconds when that is later), with a message that says where; without a deadline they are built."""
+    import time
+
+    import pytest
+
+    from stratplan import PlanningError, plan
+    from stratplan.lie.brackets import HallFields, bracket_deadline
+    from stratplan.planning import planner
+
+    robot = load_robot(ROBOTS / "car_trailer.yaml", cache=False)
+    s = robot.strata[0]
+    with bracket_deadline(time.perf_counter() - 1.0):
+        HallFields(s.fields, robot.x, 1, s.inputs)  # generators only: no bracket
+        with pytest.raises(PlanningError, match=r"time limit ran out in the symbolic preparation, at the Lie brackets "
+                                                r"of degree 2 of drive, steer \(2 of the 8 fields of order 4"):
+            HallFields(s.fields, robot.x, 4, s.inputs)
+    assert HallFields(s.fields, robot.x, 4, s.inputs).computed_degree == 4  # the deadline ended with the block
+    monkeypatch.setattr(planner, "PREPARATION_FLOOR", 0.0)
+    with pytest.raises(PlanningError, match="symbolic preparation.*raise --time-limit"):
+        plan(load_robot(ROBOTS / "car_trailer.yaml", cache=False), task="sideways", time_limit=1e-9)
+    monkeypatch.setattr(planner, "PREPARATION_FLOOR", 10.0)  # a short limit on the passes alone: an honest stop
+    result = plan(load_robot(ROBOTS / "car_trailer.yaml", cache=False), task="sideways", time_limit=1e-9)
+    assert not result.converged and "time limit" in result.stop["reason"]

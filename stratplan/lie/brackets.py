@@ -6,19 +6,43 @@ zero element are not computed.
 """
 from __future__ import annotations
 
+import contextlib
+import contextvars
+import math
+import time
+
 import numpy as np
 import sympy
 
 from .algebra import format_element, free_nilpotent_algebra, hall_basis
 
 __all__ = ["lie_bracket", "derivative", "jacobian", "entries", "simplify_field", "display_field", "is_zero_field", "bracket_is_zero",
-           "HallFields"]
+           "HallFields", "bracket_deadline"]
 
 _SIMPLIFY_OPS = 60
 #: a bracket component with more terms than this is refused (symbolic blow-up)
 MAX_BRACKET_TERMS = 4000
+#: a bracket whose two operands have more expression nodes than this (their largest components) is
+#: refused before it is computed: rational fields grow about 4 times a degree in nodes (not in terms),
+#: and one sympy call took 17 s on operands of 9,600 nodes, 136 s on 40,000, past any time limit
+#: (measured on a 2-core machine); the library's largest operands have 107 nodes
+MAX_BRACKET_NODES = 5000
 #: seconds one robot's brackets may take before the work is refused
 BRACKET_BUDGET_SECONDS = 300.0
+#: perf_counter() time after which no further bracket is computed (:func:`bracket_deadline`)
+_DEADLINE = contextvars.ContextVar("stratplan_bracket_deadline", default=math.inf)
+
+
+@contextlib.contextmanager
+def bracket_deadline(at: float | None):
+    """Within the block, a bracket asked for after ``at`` (a ``time.perf_counter`` value; None: no
+    deadline) raises PlanningError: a plan's time limit bounds its symbolic preparation too (order 8
+    of a two-input field of rational functions took minutes inside a plan limited to 30 s)."""
+    token = _DEADLINE.set(math.inf if at is None else at)
+    try:
+        yield
+    finally:
+        _DEADLINE.reset(token)
 
 
 def derivative(e, x):
@@ -145,6 +169,7 @@ class HallFields:
         self.input_names = tuple(input_names)
         self.fields: list = [None] * len(self.basis)
         self.zero = np.zeros(len(self.basis), dtype=bool)
+        self._nodes: dict = {}  # element index -> expression nodes of its largest component
         self.computed_degree = 0
         if reuse is not None:  # the basis up to a lower degree is a prefix of this one
             d = min(reuse.computed_degree, k)
@@ -162,9 +187,8 @@ class HallFields:
         """Compute the fields of all Hall elements up to ``degree`` (at most k).
 
         Raises :class:`~stratplan.errors.PlanningError` when the brackets blow up (a component with
-        more than :data:`MAX_BRACKET_TERMS` terms, or more than :data:`BRACKET_BUDGET_SECONDS`)."""
-        import time
-
+        more than :data:`MAX_BRACKET_TERMS` terms, or more than :data:`BRACKET_BUDGET_SECONDS`), and
+        when a bracket is asked for past the :func:`bracket_deadline`."""
         started = time.perf_counter()
         degree = min(degree, self.k)
         if len(self.basis) < len(hall_basis(len(self.generators), degree)):
@@ -183,8 +207,6 @@ class HallFields:
 
     def _element(self, b, started):
         """(field, vanishes) of the Hall element b, from the fields of its children."""
-        import time
-
         from ..errors import PlanningError
 
         if b.is_generator:
@@ -199,6 +221,18 @@ class HallFields:
                 key = (tuple(entries(self.fields[b.left])), tuple(entries(self.fields[b.right])))
                 if key in scratch:
                     return scratch[key]
+            size = self.nodes(b.left) + self.nodes(b.right)
+            if size > MAX_BRACKET_NODES:
+                raise PlanningError(
+                    f"the Lie brackets of degree {b.degree} of {', '.join(self.input_names)} grow too large (a bracket's "
+                    f"operands have {size} expression nodes, more than {MAX_BRACKET_NODES}); lower --order or "
+                    "--depth, or simplify the fields")
+            if time.perf_counter() > _DEADLINE.get():
+                done = sum(1 for f in self.fields if f is not None)
+                raise PlanningError(
+                    f"the time limit ran out in the symbolic preparation, at the Lie brackets of degree {b.degree} "
+                    f"of {', '.join(self.input_names)} ({done} of the {len(self.basis)} fields of order {self.k} "
+                    "computed): lower --order (--order auto takes the smallest that spans), or raise --time-limit")
             v = lie_bracket(self.fields[b.left], self.fields[b.right], self.x)
             terms = max(len(e.args) if e.is_Add else 1 for e in v.flat())
             if terms > MAX_BRACKET_TERMS or time.perf_counter() - started > BRACKET_BUDGET_SECONDS:
@@ -210,6 +244,14 @@ class HallFields:
                 scratch[key] = (v, is_zero_field(v, self.x))
                 return scratch[key]
         return v, is_zero_field(v, self.x)
+
+    def nodes(self, i: int) -> int:
+        """Expression nodes of the largest component of element i (the size a bracket of it grows by)."""
+        if i not in self._nodes:
+            field = self.fields[i]  # None: a zero element
+            self._nodes[i] = 0 if field is None else max(
+                (sum(1 for _ in sympy.preorder_traversal(e)) for e in entries(field)), default=0)
+        return self._nodes[i]
 
     def indices_of_degree(self, d: int):
         return [b.index for b in self.basis if b.degree == d]

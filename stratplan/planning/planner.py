@@ -15,6 +15,7 @@ import numpy as np
 
 from ..analysis import NOT_COMPUTABLE, computable
 from ..errors import UsageError
+from ..lie.brackets import bracket_deadline
 from ..model.robot import CONTACT_TOL, Robot
 from ..replay import replay_moves
 from .coordinates import backward_coordinates
@@ -39,6 +40,10 @@ __all__ = ["PlannedMove", "PassRecord", "PlanResult", "plan", "plan_pass", "back
 MOVE_DURATION = 1.0
 #: a stop at the time limit says what the symbolic preparation cost of it when above this share
 PREPARATION_SHARE = 0.25
+#: the symbolic preparation (the Lie brackets) stops at the time limit or after this many seconds,
+#: whichever is later: a plan of --order 8 on rational fields ran minutes past a limit of 30 s, and
+#: a limit of a fraction of a second (for the passes) still lets a first run prepare
+PREPARATION_FLOOR = 10.0
 
 
 @dataclass(frozen=True)
@@ -239,8 +244,9 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
                   "replay may end elsewhere); a smooth field, tanh(x/eps) say, is safer")
     top = problem.order if isinstance(problem.order, int) else max(s.order for s in strata)
     scheme, rapid = resolve_switching(robot, strata, switching, top, notes)
-    ext = choose_extended_system(robot, strata, bottom_problem, "exact" if scheme == "exact" else "blocks", notes,
-                                 deadline=t + problem.time_limit)
+    with bracket_deadline(t + max(problem.time_limit, PREPARATION_FLOOR)):
+        ext = choose_extended_system(robot, strata, bottom_problem, "exact" if scheme == "exact" else "blocks", notes,
+                                     deadline=t + problem.time_limit)
     input_degree = ext.spanning_degree(path)
     tube_check = _tube(robot, problem, path)
     seconds["analysis"] += time.perf_counter() - t
