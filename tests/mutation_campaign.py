@@ -288,6 +288,20 @@ MUTANTS = [
      "if loader_class is LOADERS[-1]:  # the last loader's error is the one reported", "if True:"),
     ("spec: Python's SyntaxWarning let through", "stratplan/spec/expressions.py",
      'warnings.simplefilter("error", SyntaxWarning)', 'warnings.simplefilter("ignore", SyntaxWarning)'),
+    ("spec: a split at a comma inside a call not named", "stratplan/spec/validate.py",
+     'return any(isinstance(v, str) and v.count("(") != v.count(")") for v in values)', "return False"),
+    ("spec: abs not the same function as Abs", "stratplan/spec/expressions.py",
+     'FUNCTIONS.update({"abs": FUNCTIONS["Abs"],', 'FUNCTIONS.update({"abs": FUNCTIONS["sign"],'),
+    ("brackets: no size test before a bracket", "stratplan/lie/brackets.py",
+     "            if size > MAX_BRACKET_NODES:", "            if False:"),
+    ("brackets: the preparation's deadline never read", "stratplan/lie/brackets.py",
+     "            if time.perf_counter() > _DEADLINE.get():", "            if False:"),
+    ("planner: the preparation given the time limit alone", "stratplan/planning/planner.py",
+     "with bracket_deadline(t + max(problem.time_limit, PREPARATION_FLOOR)):", "with bracket_deadline(t + problem.time_limit):"),
+    ("refinement: an outgrown pass replayed", "stratplan/planning/refinement.py",
+     "reference=first.step)", "reference=None)"),
+    ("aiming: a probe with no pass differenced", "stratplan/planning/aiming.py",
+     'if moved.failure is not None and moved.failure.startswith("planning"):', "if False:"),
 ]
 
 

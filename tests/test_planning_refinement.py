@@ -796,3 +796,54 @@ def test_a_plan_stopped_near_a_singular_start_says_so(tmp_path):
     further = plan(load_robot(path, cache=False), goal={"x": 0.5, "psi": 0.5}, max_moves=900)
     assert not further.converged and further.error < 0.05  # stopped by the budget well past half the way
     assert "singular" not in further.stop["hint"], further.stop
+
+
+def test_a_pass_whose_moves_outgrow_the_pass_it_corrects_is_not_replayed(monkeypatch):
+    """(stop 34) The space arm (tests/robots/space_arm.yaml) with --switching rapid:3: the aim
+    correction's probe of q2 by 1e-6, at the start where [joint1, joint2] vanishes, asked for a joint
+    move of 3,771 rad, where the pass it probed had moves of 1.9. Its replay took 18 s (600 turns of
+    cos(q2), halved to 256 pieces a move), only to be refused as rough. A pass of a correction whose
+    largest move is over MOVE_GROWTH times that of the pass it corrects is now thrown away before
+    its replay; the plan is the same and replays independently."""
+    from stratplan.planning import refinement
+    from stratplan.planning.passes import outgrown
+
+    ref = [("s", "u", 1.5), ("s", "v", -0.5)]
+    assert outgrown([("s", "u", -150.0)], ref) is None  # 100 times: replayed
+    assert "over 100 times that of the pass whose aim it corrects (1.5)" in outgrown([("s", "v", -151.0)], ref)
+    assert outgrown([("s", "u", 1e9)], None) is None and outgrown([("s", "u", 1e9)], []) is None
+    assert outgrown([("s", "u", float("nan"))], ref) is None  # NaN: the replay's own checks say why
+
+    replayed = []
+
+    def spy(robot, x, moves, *args, **kwargs):
+        replayed.append(max((abs(m.amplitude) for m in moves), default=0.0))
+        return real(robot, x, moves, *args, **kwargs)
+
+    real = refinement.replay_moves
+    monkeypatch.setattr(refinement, "replay_moves", spy)
+    path = ROOT / "tests" / "robots" / "space_arm.yaml"
+    result = plan(load_robot(path), "turn", switching="rapid:3", tol=1e-9)
+    assert result.converged and len(replayed) >= 10
+    assert max(replayed) < 10.0, sorted(replayed)[-3:]
+    assert assert_replays(result, path, goal={"theta": 1}) <= 1e-9
+
+
+def test_a_probe_with_no_pass_ends_the_aim_correction():
+    """(stop 34) A probe whose pass could not be planned (a rank lost there, or moves outgrown) ends
+    at the start state; its difference used to enter the Jacobian as a column of size miss / h."""
+    import types
+
+    from stratplan.planning import aiming
+
+    target, calls = np.zeros(2), []
+
+    def run(aim):
+        calls.append(aim)
+        if aim[0] != 0:
+            return types.SimpleNamespace(final=np.zeros(2), error=np.inf, failure="planning: rank lost")
+        x = 1.1 * aim + 0.1
+        return types.SimpleNamespace(final=x, error=float(np.linalg.norm(x - target)), failure=None)
+
+    assert aiming.correct_aim(run, target, 1.0, run(target.copy()), 1e-9) is None
+    assert len(calls) == 2  # the first pass and the probe with no pass

@@ -50,7 +50,10 @@ def correct_aim(run, target, step: float, first, want: float, a0=None, jacobian=
         for i in range(len(at)):
             probe = at.copy()
             probe[i] += h
-            change = run(probe).final - target - F_at
+            moved = run(probe)
+            if moved.failure is not None and moved.failure.startswith("planning"):
+                return None  # no pass there (a rank lost, moves outgrown): nothing to difference
+            change = moved.final - target - F_at
             if not np.linalg.norm(change) <= miss + ROUGH * h:
                 return None
             cols.append(change / h)

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["PassRecord", "Options", "Attempt", "DEFAULT_MAX_MOVES", "DEFAULT_TIME_LIMIT"]
+__all__ = ["PassRecord", "Options", "Attempt", "DEFAULT_MAX_MOVES", "DEFAULT_TIME_LIMIT", "MOVE_GROWTH", "outgrown"]
 
 DEFAULT_MAX_MOVES = 100_000
 #: seconds of planning (the symbolic preparation is not counted)
@@ -58,3 +58,20 @@ class Attempt:
         and out of the tube by no more than it lands off target (an excursion in mid-pass, the size of
         its commutator moves, is not where it lands: only a shorter step shrinks it)."""
         return self.failure is None or (self.failure.startswith("tube") and self.outside <= self.error)
+
+
+#: a pass of an aim correction whose largest move is this many times the largest of the pass whose
+#: aim it corrects is thrown away unreplayed: a small change of aim met a singular point of the
+#: fictitious inputs (a probe of 1e-6 on the space arm asked for a joint move of 3,771 rad, whose
+#: replay took 18 s, where the pass it probed had moves of 1.5)
+MOVE_GROWTH = 100.0
+
+
+def outgrown(step, reference) -> str | None:
+    """Why the pass ``step`` is not worth replaying: its largest move is over :data:`MOVE_GROWTH`
+    times that of the pass ``reference`` (None: no reference, or one without moves)."""
+    big, ref = (max((abs(a) for _, _, a in s), default=0.0) for s in (step, reference or ()))
+    if not ref > 0 or not big > MOVE_GROWTH * ref:
+        return None
+    return (f"planning: its largest move ({big:.3g}) is over {MOVE_GROWTH:g} times that of the pass whose aim it "
+            f"corrects ({ref:.3g}): the fictitious inputs are singular near this aim")

@@ -38,7 +38,7 @@ from .endings import WEAK_STEP, Stop, hint, out_of_time, shortfall
 from .detours import best_detour
 from .excursions import guard_for, inside
 from .paths import PathPiece, ShiftedPath, StraightPath, arc_length, leg_fraction
-from .passes import DEFAULT_MAX_MOVES, DEFAULT_TIME_LIMIT, Attempt, Options, PassRecord
+from .passes import DEFAULT_MAX_MOVES, DEFAULT_TIME_LIMIT, Attempt, Options, PassRecord, outgrown
 from .sampling import samples_needed
 
 __all__ = ["PassRecord", "Refinement", "Options", "CONTRACTION", "STRONG", "AIM_RATIO", "MIN_STEP", "AIM_GROW",
@@ -103,9 +103,10 @@ class Refinement:
         self.floor = max(MIN_STEP * self.length, 1e-9)
 
     # ---- one pass -------------------------------------------------------------------------------
-    def attempt(self, x, gamma, target, segment, iteration, guard=None) -> Attempt:
+    def attempt(self, x, gamma, target, segment, iteration, guard=None, reference=None) -> Attempt:
         """Plan a pass along gamma from x, replay it with every check; never raises for a pass
-        that fails (its failure says why). ``guard``: a quantity to guard (default: the walk's)."""
+        that fails (its failure says why). ``guard``: a quantity to guard (default: the walk's);
+        ``reference``: the pass whose aim this one corrects (:func:`.passes.outgrown`)."""
         self.trials += 1
         if time.perf_counter() - self.started > self.opt.time_limit:
             raise out_of_time(self.opt.time_limit, segment, self.segments, self.passes)
@@ -118,6 +119,8 @@ class Refinement:
             return Attempt([], x, np.inf, f"planning: {exc.message}")
         self.seconds["planning"] += time.perf_counter() - tp
         moves = self.new_moves(step, segment, iteration)
+        if outgrown(step, reference):
+            return Attempt(step, x, np.inf, outgrown(step, reference), moves)
         tr = time.perf_counter()
         try:
             rep = replay_moves(self.robot, x, moves, self.samples, check_contacts=True,
@@ -159,7 +162,7 @@ class Refinement:
         """Correct the aim of a pass along gamma from x (:func:`.aiming.correct_aim`); the Jacobian
         and the correction found are kept for the next steps."""
         def run(aim):
-            return self.attempt(x, ShiftedPath(gamma, x, aim), target, segment, iteration)
+            return self.attempt(x, ShiftedPath(gamma, x, aim), target, segment, iteration, reference=first.step)
 
         found = correct_aim(run, target, float(np.linalg.norm(target - x)), first, want, a0, self.jacobian)
         if found is None:
