@@ -215,6 +215,57 @@ def test_spectral_coordinates_on_a_curved_path_and_with_the_fallback(monkeypatch
         np.testing.assert_allclose(a, b, atol=1e-14)
 
 
+def test_the_order_a_rank_loss_names_is_one_the_plan_would_span_at():
+    """(stop 34) The fingers from their default start (every finger at one point of the rim) lose
+    rank at order 2. The message said "use --order 3", and --order 3 then said "use --order 4": the
+    default switching depends on the order (exact while the merged algebra is small: 45 elements at
+    order 2, 285 at 3, so rapid switching of blocks there), and the search built order 3 with the
+    exact switching of order 2. Each order searched is now built with its own switching."""
+    robot = load_robot(ROBOTS / "fingers.yaml")
+    for order in (None, 3):
+        with pytest.raises(PlanningError, match="smallest order that spans along the path is 4: use --order 4"):
+            plan(robot, goal={"psi": 1}, order=order)
+
+
+SLOW_ZONE = """name: slowzone
+parameters: {eps: 0.001}
+state: [x, y, theta]
+strata:
+  - name: ground
+    fields:
+      drive: [((x - 0.5)**2 + eps)*cos(theta), ((x - 0.5)**2 + eps)*sin(theta), 0]
+      turn: [0, 0, 1]
+"""
+
+
+def test_coordinates_not_resolved_on_the_whole_path_are_solved_on_pieces_of_it(monkeypatch):
+    """(stop 34) Where no node count resolves the fictitious inputs on the whole path, the path is
+    halved (up to 64 pieces, each from where the one before ended) and DOP853 takes only the pieces
+    still not resolved. The drive of this robot nearly vanishes at x = 0.5, so the inputs along a
+    path across it have a sharp peak: the whole path went to DOP853 (1,034 evaluations, 2.3 s a
+    pass here; the fingers' probes from their degenerate start took 36 s), pieces resolve it. The
+    same coordinates, from the pieces or from DOP853 on some of them."""
+    from stratplan.planning import coordinates
+
+    robot = build_robot(parse_spec(SLOW_ZONE, "slowzone.yaml"), cache=False)
+    ext = extended_system(robot, robot.strata, {"ground": 2})
+    gamma = StraightPath(np.zeros(3), np.array([1.0, 0.0, 0.0]))
+    reference = backward_coordinates(ext, gamma, 2, method="ode")
+    calls = []
+    real = coordinates._ode_coordinates
+    monkeypatch.setattr(coordinates, "_ode_coordinates", lambda *a, **k: calls.append(a[5:]) or real(*a, **k))
+    assert coordinates._spectral_piece(ext, gamma, 2, None, ext.basis_lengths(None), 0.0, 1.0, None,
+                                       coordinates.NODE_COUNTS) is None  # not on the whole path
+    for a, b in zip(backward_coordinates(ext, gamma, 2), reference):
+        np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-12)
+    assert calls == []
+    monkeypatch.setattr(coordinates, "PIECE_NODES", (3,))  # no piece resolved: DOP853 on the 2^k last ones
+    monkeypatch.setattr(coordinates, "MAX_HALVINGS", 2)
+    for a, b in zip(backward_coordinates(ext, gamma, 2), reference):
+        np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-12)
+    assert [(lo, hi) for lo, hi, _ in calls] == [(0.0, 0.25), (0.25, 0.5), (0.5, 0.75), (0.75, 1.0)]
+
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

@@ -23,6 +23,10 @@ __all__ = ["backward_coordinates", "COORD_RTOL", "COORD_ATOL"]
 #: tolerances for integrating h' = A(h) v
 COORD_RTOL = 1e-12
 COORD_ATOL = 1e-13
+#: node counts tried on a piece of the path, when the whole is not resolved, before it is halved
+PIECE_NODES = NODE_COUNTS[:3]
+#: at most this many halvings of the path (pieces of 1/64) before DOP853 takes a piece
+MAX_HALVINGS = 6
 
 
 def backward_coordinates(ext: ExtendedSystem, gamma, degree: int | None = None, method: str = "spectral",
@@ -34,24 +38,49 @@ def backward_coordinates(ext: ExtendedSystem, gamma, degree: int | None = None, 
     ``method="spectral"`` (default): v is sampled at Chebyshev nodes (17, 33, ... until resolved) and
     h is found by Picard sweeps of spectral quadrature. The rate of a degree-d coordinate depends only
     on coordinates of lower degree (nilpotency), so sweep d makes degree d exact and k sweeps give
-    h(1) to the quadrature's accuracy. If no node count resolves v and the rates, or with
-    ``method="ode"``, h' = A(h) v is integrated with DOP853. ``sizes``: the generators' lengths
+    h(1) to the quadrature's accuracy. If no node count resolves v and the rates, the path is cut in
+    halves (up to 64 pieces), each solved from where the one before ended, and a piece still not
+    resolved is integrated with DOP853, as is the whole path with ``method="ode"``. ``sizes``: the generators' lengths
     per block (:meth:`.ExtendedSystem.generator_sizes`), for inputs that do not depend on their units."""
     scale = None if sizes is None else ext.column_scales(sizes)
     lengths = ext.basis_lengths(sizes)  # resolution and tolerances are judged in the state's units
     if method == "spectral":
-        h = _spectral_coordinates(ext, gamma, degree, scale, lengths)
-        if h is not None:
-            return h
-    elif method != "ode":
+        return _spectral_coordinates(ext, gamma, degree, scale, lengths)
+    if method != "ode":
         raise ValueError(f"method must be 'spectral' or 'ode', not {method!r}")
     return _ode_coordinates(ext, gamma, degree, scale, lengths)
 
 
 def _spectral_coordinates(ext: ExtendedSystem, gamma, degree, scale, lengths):
+    """h(1) on the whole path, or else on halves of it, each from where the one before ended
+    (:func:`_pieces`); None when even those are not resolved."""
+    whole = _spectral_piece(ext, gamma, degree, scale, lengths, 0.0, 1.0, None, NODE_COUNTS)
+    if whole is not None:
+        return whole
+    return _pieces(ext, gamma, degree, scale, lengths, 0.0, 1.0, [np.zeros(d) for d in ext.block_dims], 1)
+
+
+def _pieces(ext, gamma, degree, scale, lengths, a, b, H0, halvings):
+    """h at t = b from h(a) = H0, on the halves of [a, b] in turn, each halved again
+    where not resolved (at most :data:`MAX_HALVINGS` times) and integrated by DOP853 there at last.
+    h' = A(h) v is an ODE in h, so pieces joined end to start are its solution; a kink of the
+    fictitious inputs (a graded solve changing degree along the path) is then resolved about it."""
+    mid = 0.5 * (a + b)
+    for lo, hi in ((a, mid), (mid, b)):
+        H = _spectral_piece(ext, gamma, degree, scale, lengths, lo, hi, H0, PIECE_NODES)
+        if H is None:
+            H = (_pieces(ext, gamma, degree, scale, lengths, lo, hi, H0, halvings + 1) if halvings < MAX_HALVINGS
+                 else _ode_coordinates(ext, gamma, degree, scale, lengths, lo, hi, H0))
+        H0 = H
+    return H0
+
+
+def _spectral_piece(ext, gamma, degree, scale, lengths, a, b, H0, counts):
+    """h(b) from h(a) = H0 (None: 0 at a = 0 of b = 1) by Picard sweeps on Chebyshev nodes of [a, b];
+    None when no node count in ``counts`` resolves the fictitious inputs and the rates."""
     algebras = ext.algebras
-    for N in NODE_COUNTS:
-        t = cheb_nodes(N)
+    for N in counts:
+        t = cheb_nodes(N) if H0 is None else a + (b - a) * cheb_nodes(N)
         X, Xdot = gamma.points(t), gamma.velocities(t)
         V, bad = ext.fictitious_inputs_many(X, Xdot, degree, scale)
         if bad is not None:
@@ -60,11 +89,17 @@ def _spectral_coordinates(ext: ExtendedSystem, gamma, degree, scale, lengths):
         blocks = ext.split_many(V)
         if not all(resolved(Vb * Lb) for Vb, Lb in zip(blocks, lengths)):
             continue
-        for alg, Vb, Lb in zip(algebras, blocks, lengths):
-            H = np.zeros_like(Vb)
-            for _ in range(alg.k):
-                R = alg.backward_rates_many(H, Vb)
-                H = cumulative_integral(R)
+        for b_, (alg, Vb, Lb) in enumerate(zip(algebras, blocks, lengths)):
+            if H0 is None:  # from 0 on the whole path: the sums as they always were
+                H = np.zeros_like(Vb)
+                for _ in range(alg.k):
+                    R = alg.backward_rates_many(H, Vb)
+                    H = cumulative_integral(R)
+            else:
+                H = np.repeat(H0[b_][None, :], N, axis=0)
+                for _ in range(alg.k):
+                    R = (b - a) * alg.backward_rates_many(H, Vb)
+                    H = H0[b_][None, :] + cumulative_integral(R)
             if not resolved(R * Lb):
                 break
             out.append(H[-1].copy())
@@ -73,7 +108,8 @@ def _spectral_coordinates(ext: ExtendedSystem, gamma, degree, scale, lengths):
     return None
 
 
-def _ode_coordinates(ext: ExtendedSystem, gamma, degree, scale, lengths):
+def _ode_coordinates(ext: ExtendedSystem, gamma, degree, scale, lengths, a=0.0, b=1.0, H0=None):
+    """h(b) from h(a) = H0 (None: 0) by DOP853."""
     dims = ext.block_dims
     offsets = np.cumsum([0] + dims)
     algebras = ext.algebras
@@ -84,7 +120,8 @@ def _ode_coordinates(ext: ExtendedSystem, gamma, degree, scale, lengths):
                                for b in range(len(dims))])
 
     try:
-        sol = _solve_ivp()(_counted(rates), (0.0, 1.0), np.zeros(offsets[-1]), method="DOP853",
+        start = np.zeros(offsets[-1]) if H0 is None else np.concatenate(H0)
+        sol = _solve_ivp()(_counted(rates), (a, b), start, method="DOP853",
                         rtol=COORD_RTOL, atol=COORD_ATOL / np.concatenate(lengths))
     except _OutOfTime:
         raise PlanningError("the time limit ran out while integrating the P. Hall coordinates: the fictitious "

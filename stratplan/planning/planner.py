@@ -242,11 +242,14 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
         notes.add(f"the fields {', '.join(rough)} use sign(), which jumps where its argument is 0: the method "
                   "assumes smooth fields, and a move that starts there goes where round-off sends it (another "
                   "replay may end elsewhere); a smooth field, tanh(x/eps) say, is safer")
-    top = problem.order if isinstance(problem.order, int) else max(s.order for s in strata)
-    scheme, rapid = resolve_switching(robot, strata, switching, top, notes)
+    resolve_switching(robot, strata, switching)  # a bad --switching refused before any bracket
+
+    def mode_at(k):  # the default scheme depends on the order: each order searched is built with its own
+        return "exact" if resolve_switching(robot, strata, switching, k)[0] == "exact" else "blocks"
+
     with bracket_deadline(t + max(problem.time_limit, PREPARATION_FLOOR)):
-        ext = choose_extended_system(robot, strata, bottom_problem, "exact" if scheme == "exact" else "blocks", notes,
-                                     deadline=t + problem.time_limit)
+        ext = choose_extended_system(robot, strata, bottom_problem, mode_at, notes, deadline=t + problem.time_limit)
+    scheme, rapid = resolve_switching(robot, strata, switching, max(ext.orders.values()), notes)
     input_degree = ext.spanning_degree(path)
     tube_check = _tube(robot, problem, path)
     seconds["analysis"] += time.perf_counter() - t
@@ -298,13 +301,12 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
     result.stop = walk.stop
     if walk.stop is not None:
         used = max(ext.orders.values())
-        switching_of = "exact" if scheme == "exact" else "blocks"
-        lower = smallest_spanning_order(robot, strata, bottom_problem, used, switching_of)
+        lower = smallest_spanning_order(robot, strata, bottom_problem, used, mode_at)
         if lower is not None:
             walk.stop["hint"] += (f"; or a lower --order: {lower} spans here, and on a system that is not nilpotent "
                                   f"the bracket moves of order {used} are larger (|c|^(1/{used})) and converge worse")
         stalled = final_error > 0.5 * float(np.linalg.norm(problem.goal - problem.start))  # not half the way
-        singular = (order_lost_at_the_start(robot, strata, bottom_problem, used, switching_of)
+        singular = (order_lost_at_the_start(robot, strata, bottom_problem, used, mode_at)
                     if lower is None and stalled else None)
         if singular is not None:
             walk.stop["hint"] = (f"the start is a singular point of the fields (at order {singular} they lose rank "

@@ -15,7 +15,7 @@ from .extended import ExtendedSystem, merged_block, stratum_block
 from .paths import PathPiece
 from .problem import MAX_ORDER, PlanningProblem
 
-__all__ = ["extended_system", "choose_extended_system", "choose_strata", "smallest_spanning_order",
+__all__ = ["extended_system", "at_order", "choose_extended_system", "choose_strata", "smallest_spanning_order",
            "order_lost_at_the_start", "resolve_switching", "MAX_AUTO_ORDER",
            "MAX_ALGEBRA_DIM", "MAX_EXACT_DIM", "FALLBACK_RAPID"]
 
@@ -23,6 +23,13 @@ __all__ = ["extended_system", "choose_extended_system", "choose_strata", "smalle
 MAX_AUTO_ORDER = 6
 #: the largest free nilpotent algebra a block may need (its structure constants are dense, dim^3)
 MAX_ALGEBRA_DIM = 400
+
+
+def at_order(switching, k: int) -> str:
+    """The switching of the extended system at order k: ``switching`` itself, or its value at k when
+    it is a function of the order (the default scheme is: exact while the merged algebra is small,
+    else rapid switching of blocks, so a search over orders must build each with its own)."""
+    return switching(k) if callable(switching) else switching
 
 
 def extended_system(robot: Robot, strata, orders: dict, switching: str = "blocks") -> ExtendedSystem:
@@ -47,20 +54,21 @@ def extended_system(robot: Robot, strata, orders: dict, switching: str = "blocks
     return cache[key]
 
 
-def choose_extended_system(robot: Robot, strata, problem: PlanningProblem, switching: str = "blocks",
+def choose_extended_system(robot: Robot, strata, problem: PlanningProblem, switching="blocks",
                            notes: set | None = None, deadline: float | None = None):
     """The extended system at the problem's order (``"auto"``: the smallest uniform order up to
     :data:`MAX_AUTO_ORDER` that spans along the path). PlanningError when the order cannot span,
     naming the missing directions and the smallest order that would. When no order was chosen at all
     (none in the robot file, its task or the call) and the default 2 does not span, the smallest
-    order that does is taken, and ``notes`` says so. ``deadline`` (a ``time.perf_counter`` value):
+    order that does is taken, and ``notes`` says so. ``switching``: "blocks", "exact", or a function
+    of the order giving one (:func:`at_order`). ``deadline`` (a ``time.perf_counter`` value):
     past it no higher order is tried and the failure's diagnosis is cut short (a broken octopod
     took a minute of symbolic work to say it loses rank)."""
     if problem.order == "auto":
         candidates = range(1, MAX_AUTO_ORDER + 1)
     else:
         orders = {s.name: problem.order if problem.order is not None else s.order for s in strata}
-        ext = extended_system(robot, strata, orders, switching)
+        ext = extended_system(robot, strata, orders, at_order(switching, max(orders.values())))
         failure = ext.rank_failure(problem.path)
         if failure is None:
             return ext
@@ -71,7 +79,7 @@ def choose_extended_system(robot: Robot, strata, problem: PlanningProblem, switc
             searched, late = k - 1, True
             break
         try:
-            higher = extended_system(robot, strata, {s.name: k for s in strata}, switching)
+            higher = extended_system(robot, strata, {s.name: k for s in strata}, at_order(switching, k))
         except PlanningError:  # the algebra of this order is too large: search no further
             if problem.order == "auto" and k == 1:
                 raise
@@ -152,19 +160,20 @@ def _nowhere_controllable(robot: Robot, x, rank: int, deadline: float | None = N
     return True
 
 
-def smallest_spanning_order(robot: Robot, strata, problem: PlanningProblem, below: int, switching: str = "blocks"):
+def smallest_spanning_order(robot: Robot, strata, problem: PlanningProblem, below: int, switching="blocks"):
     """The smallest uniform order under ``below`` whose extended system spans along the problem's
     path, or None (the hint of a plan that stopped at a higher order than it needs)."""
     for k in range(1, below):
         try:
-            if extended_system(robot, strata, {s.name: k for s in strata}, switching).rank_failure(problem.path) is None:
+            if extended_system(robot, strata, {s.name: k for s in strata},
+                               at_order(switching, k)).rank_failure(problem.path) is None:
                 return k
         except PlanningError:
             return None
     return None
 
 
-def order_lost_at_the_start(robot: Robot, strata, problem: PlanningProblem, below: int, switching: str = "blocks"):
+def order_lost_at_the_start(robot: Robot, strata, problem: PlanningProblem, below: int, switching="blocks"):
     """The smallest uniform order under ``below`` whose extended system loses rank at the start of
     the problem's path and nowhere on the rest of it (from 1 % of the way), or None: the start is a
     singular point of the fields at that order (the hint of a plan that stopped)."""
@@ -172,7 +181,7 @@ def order_lost_at_the_start(robot: Robot, strata, problem: PlanningProblem, belo
     rest = PathPiece(path, 0.01, 1.0, path.point(0.01))
     for k in range(1, below):
         try:
-            ext = extended_system(robot, strata, {s.name: k for s in strata}, switching)
+            ext = extended_system(robot, strata, {s.name: k for s in strata}, at_order(switching, k))
         except PlanningError:
             return None
         failure = ext.rank_failure(path)
