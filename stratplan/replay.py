@@ -44,6 +44,17 @@ class _OutOfTime(_Budget):
     """The deadline of :func:`integration_deadline` passed during an integration."""
 
 
+class _Undefined(Exception):
+    """The rates of an integration are NaN or infinite where it starts, or at :data:`UNDEFINED_RUN`
+    evaluations in a row: the field is not defined there (args: the state)."""
+
+
+#: evaluations in a row whose rates are not finite before an integration is given up as undefined
+#: (a stage of a step may fall outside a field's domain and the step be retried shorter; a move whose
+#: start is outside it ran DOP853 through 200,000 evaluations of NaN)
+UNDEFINED_RUN = 64
+
+
 #: perf_counter() time after which counted integrations stop (:func:`integration_deadline`); a
 #: context variable, so plans in other threads keep their own deadlines
 _DEADLINE = contextvars.ContextVar("stratplan_integration_deadline", default=math.inf)
@@ -62,9 +73,10 @@ def integration_deadline(at: float):
 
 def _counted(f, limit=None):
     """f, raising _Budget after ``limit`` calls (default :data:`MAX_EVALUATIONS`, read when called),
-    and _OutOfTime once the deadline passed (checked every 64 calls)."""
+    _OutOfTime once the deadline passed (checked every 64 calls), and _Undefined where its rates are
+    not finite at the first call or :data:`UNDEFINED_RUN` calls in a row."""
     limit = MAX_EVALUATIONS if limit is None else limit
-    calls = [0]
+    calls, undefined = [0], [0]
 
     def g(t, y):
         calls[0] += 1
@@ -72,7 +84,14 @@ def _counted(f, limit=None):
             raise _Budget
         if not calls[0] % 64 and time.perf_counter() > _DEADLINE.get():
             raise _OutOfTime
-        return f(t, y)
+        r = f(t, y)
+        if np.isfinite(r).all():
+            undefined[0] = 0
+        else:
+            undefined[0] += 1
+            if calls[0] == 1 or undefined[0] >= UNDEFINED_RUN:
+                raise _Undefined(np.array(y, float))
+        return r
 
     return g
 
@@ -146,6 +165,11 @@ def replay_moves(robot, start, moves, samples_per_move: int = 0, t0: float = 0.0
                 except _OutOfTime:
                     raise PlanningError(f"the time limit ran out while replaying move {k + 1} "
                                         f"({_label(mv, pairs)}): the field is stiff there") from None
+                except _Undefined as exc:
+                    where = ", ".join(f"{n}={v:.4g}" for n, v in zip(robot.state, exc.args[0]))
+                    raise PlanningError(f"replay of move {k + 1} ({_label(mv, pairs)}) meets a state where the field "
+                                        f"is not defined ({where}): its rate is NaN or infinite there. Try more "
+                                        "--segments or another path") from None
                 except _Budget:
                     raise PlanningError(f"replay of move {k + 1} ({_label(mv, pairs)}) needs more than "
                                         f"{MAX_EVALUATIONS} field evaluations: the field is stiff or blows up there. "

@@ -306,7 +306,9 @@ MUTANTS = [
     ("coordinates: a piece started from 0", "stratplan/planning/coordinates.py",
      "H = H0[b_][None, :] + cumulative_integral(R)", "H = cumulative_integral(R)"),
     ("coordinates: a piece's rates not scaled by its length", "stratplan/planning/coordinates.py",
-     "R = (b - a) * alg.backward_rates_many(H, Vb)", "R = alg.backward_rates_many(H, Vb)"),
+     "R = (b - a) * R", "R = R"),
+    ("replay: NaN rates integrated until the budget", "stratplan/replay.py",
+     "if calls[0] == 1 or undefined[0] >= UNDEFINED_RUN:", "if False:"),
     ("aiming: a probe with no pass differenced", "stratplan/planning/aiming.py",
      'if moved.failure is not None and moved.failure.startswith("planning"):', "if False:"),
 ]

@@ -279,15 +279,27 @@ def test_a_stratum_with_one_input_and_the_sign_function_plan(tmp_path, capsys):
 def test_brackets_undefined_at_the_start_say_so_quietly(tmp_path, capsys):
     """(the fuzz) biped.yaml with x moved by acos(theta + 1): its derivative is undefined at theta = 0,
     numpy's divide-by-zero warning reached the terminal, and the message said "Try --order 4" (which
-    ran into the time limit). Now one quiet line that names the undefined bracket."""
+    ran into the time limit). Now one quiet line that names the undefined bracket.
+
+    (stop 34) Order 2 switches exactly (its merged algebra is small), and its brackets across strata
+    differentiate acos at theta = 0; order 4 switches rapidly between blocks, whose brackets stay
+    within a stratum and are defined. Each order searched is now built with its own switching, so
+    the message names order 4. That plan met theta = 0.0015, where acos(theta + 1) is NaN, at the
+    start of a move, and DOP853 ran 200,000 evaluations of NaN a pass until the 30 s were out; a
+    replay that starts where its field is NaN now says so at once, and the plan ends naming it."""
     import yaml
 
     doc = yaml.safe_load((ROBOTS / "biped.yaml").read_text())
     doc["strata"][1]["fields"]["u1"]["x"] = "acos(theta + 1)"
     path = robot(tmp_path, yaml.safe_dump(doc, sort_keys=False))
     code, _, err = cli(capsys, "plan", path, "--goal", "x=0.2", "--iterations", "2", "--no-plots", "--out", tmp_path / "o")
-    one_line_error(code, err, "the extended system is not defined at t=0", "Some bracket of the fields is not defined")
-    assert "Warning" not in err and "Try --order" not in err
+    one_line_error(code, err, "the extended system is not defined at t=0", "use --order 4")
+    assert "Warning" not in err
+    started = time.perf_counter()
+    code, out, err = cli(capsys, "plan", path, "--goal", "x=0.2", "--iterations", "2", "--order", "4", "--no-plots",
+                         "--out", tmp_path / "o4")
+    assert code == 1 and "meets a state where the field is not defined" in out and "Warning" not in err, out + err
+    assert "time limit" not in out and time.perf_counter() - started < 25
 
 
 def test_a_plan_through_a_jump_of_sign_says_another_replay_may_part_from_it(tmp_path, capsys):

@@ -93,3 +93,33 @@ def test_a_plans_deadline_does_not_reach_plans_in_other_threads():
             for _ in range(200):
                 mine(0.0, 1.0)
     assert seen == ["ran"]
+
+
+def test_an_integration_whose_rates_are_nan_where_it_starts_stops_at_once():
+    """(stop 34) A move whose start lies outside its field's domain (acos(theta + 1) at theta =
+    0.0015) ran DOP853 through 200,000 evaluations of NaN before the budget said "stiff". Rates that
+    are not finite at the first evaluation, or UNDEFINED_RUN evaluations in a row, now stop the
+    integration as undefined; a stage that falls outside the domain now and then is retried as before."""
+    import pytest
+
+    from stratplan import replay
+
+    nan = np.array([np.nan])
+    with pytest.raises(replay._Undefined):
+        replay._counted(lambda t, y: nan)(0.0, np.zeros(1))
+    calls = [0]
+
+    def sometimes(t, y):
+        calls[0] += 1
+        return nan if calls[0] % 3 == 0 else np.ones(1)
+
+    g = replay._counted(sometimes)
+    for _ in range(300):
+        g(0.0, np.zeros(1))  # a NaN in three, never UNDEFINED_RUN in a row: no stop
+    stuck = replay._counted(lambda t, y: np.ones(1) if calls[0] == 0 else nan)
+    calls[0] = 0
+    stuck(0.0, np.zeros(1))
+    calls[0] = 1
+    with pytest.raises(replay._Undefined):
+        for _ in range(replay.UNDEFINED_RUN):
+            stuck(0.0, np.zeros(1))

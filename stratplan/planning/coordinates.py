@@ -7,7 +7,7 @@ import numpy as np
 from ..chebyshev import NODE_COUNTS, cumulative_integral, resolved
 from ..chebyshev import nodes as cheb_nodes
 from ..errors import PlanningError
-from ..replay import MAX_EVALUATIONS, _Budget, _counted, _OutOfTime
+from ..replay import MAX_EVALUATIONS, _Budget, _counted, _OutOfTime, _Undefined
 from .extended import ExtendedSystem
 
 
@@ -90,15 +90,13 @@ def _spectral_piece(ext, gamma, degree, scale, lengths, a, b, H0, counts):
         if not all(resolved(Vb * Lb) for Vb, Lb in zip(blocks, lengths)):
             continue
         for b_, (alg, Vb, Lb) in enumerate(zip(algebras, blocks, lengths)):
-            if H0 is None:  # from 0 on the whole path: the sums as they always were
-                H = np.zeros_like(Vb)
-                for _ in range(alg.k):
-                    R = alg.backward_rates_many(H, Vb)
+            H = np.zeros_like(Vb) if H0 is None else np.repeat(H0[b_][None, :], N, axis=0)
+            for _ in range(alg.k):
+                R = alg.backward_rates_many(H, Vb)
+                if H0 is None:  # from 0 on the whole path: the sums as they always were
                     H = cumulative_integral(R)
-            else:
-                H = np.repeat(H0[b_][None, :], N, axis=0)
-                for _ in range(alg.k):
-                    R = (b - a) * alg.backward_rates_many(H, Vb)
+                else:  # on [a, b], from H0
+                    R = (b - a) * R
                     H = H0[b_][None, :] + cumulative_integral(R)
             if not resolved(R * Lb):
                 break
@@ -126,6 +124,9 @@ def _ode_coordinates(ext: ExtendedSystem, gamma, degree, scale, lengths, a=0.0, 
     except _OutOfTime:
         raise PlanningError("the time limit ran out while integrating the P. Hall coordinates: the fictitious "
                             "inputs are stiff along this path. Try more --segments or another path") from None
+    except _Undefined:
+        raise PlanningError("the P. Hall coordinates' rates are NaN or infinite on this path: the fictitious inputs "
+                            "are not defined there. Try more --segments or another path") from None
     except _Budget:
         raise PlanningError(f"integrating the P. Hall coordinates needs more than {MAX_EVALUATIONS} steps: the "
                             "fictitious inputs are stiff along this path. Try more --segments or another path") from None
