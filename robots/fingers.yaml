@@ -21,12 +21,11 @@ legs:
       air: {h: 1}
   allowed: {min_down: 2}
 order: 2
-tasks:   # the fingers start spread around the rim (all at one point the grasp is degenerate)
+start: {s_F2: 2*pi/3, s_F3: 4*pi/3}   # the fingers spread around the rim (all at one point the grasp is degenerate)
+tasks:
   reorient:
-    start: {s_F2: 2*pi/3, s_F3: 4*pi/3}
     goal: {psi: 1.0}
     segments: 2
   regrasp_and_shift:
-    start: {s_F2: 2*pi/3, s_F3: 4*pi/3}
     goal: {x: 0.1, psi: 0.5}
     segments: 2

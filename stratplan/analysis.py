@@ -12,6 +12,7 @@ from .lie.brackets import HallFields, bracket_is_zero, display_field, entries, l
 from .errors import PlanningError, UsageError
 from .model.compile import compile_vector
 from .model.robot import Robot
+from .model.start import nominal_start
 
 __all__ = ["ControllabilityReport", "StratumClosure", "check_controllability", "DecouplingReport",
            "check_decoupling", "field_owners", "rank", "rank_margin", "directions", "normalized_columns",
@@ -163,7 +164,7 @@ class ControllabilityReport:
 
 
 def _point(robot: Robot, at) -> np.ndarray:
-    x0 = np.zeros(robot.n)
+    x0 = nominal_start(robot)  # the robot file's start:, under --at
     for k, v in (at or {}).items():
         if k not in robot.state:
             raise UsageError(f"--at names {k!r}, which is not a state coordinate of {robot.name} "

@@ -234,13 +234,14 @@ def _number(value, env) -> float:
 
 def requested_problem(robot_text: str, params=None, task=None, start=None, goal=None, path=None):
     """(state names, start, goal) that a test asked for: its own start/goal/path (dicts of numbers or
-    expressions) over a task of the robot file, by the rules of the README (coordinates not named keep
-    their start value; a path fixes start and goal), evaluated here, never read from a planner's output."""
+    expressions) over a task of the robot file and its start:, by the rules of the README (coordinates
+    not named keep their start value; a path fixes start and goal), evaluated here, never read from a
+    planner's output."""
     doc = yaml.safe_load(robot_text)
     values = _parameters(doc, params)
     state = _TemplateFields(doc, values).state if "legs" in doc else list(doc["state"])
     spec = (doc.get("tasks") or {})[task] if task else {}
-    start_v = {**(spec.get("start") or {}), **(start or {})}
+    start_v = {**(doc.get("start") or {}), **(spec.get("start") or {}), **(start or {})}  # file, task, test
     goal_v, path_v = (goal or {}, path or {}) if (goal or path) else (spec.get("goal") or {}, spec.get("path") or {})
     x0 = np.zeros(len(state))
     for k, v in start_v.items():

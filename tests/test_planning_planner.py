@@ -216,15 +216,15 @@ def test_spectral_coordinates_on_a_curved_path_and_with_the_fallback(monkeypatch
 
 
 def test_the_order_a_rank_loss_names_is_one_the_plan_would_span_at():
-    """(stop 34) The fingers from their default start (every finger at one point of the rim) lose
-    rank at order 2. The message said "use --order 3", and --order 3 then said "use --order 4": the
+    """(stop 34) The fingers with every finger at one point of the rim (the file's default start
+    then) lose rank at order 2. The message said "use --order 3", and --order 3 then said "use --order 4": the
     default switching depends on the order (exact while the merged algebra is small: 45 elements at
     order 2, 285 at 3, so rapid switching of blocks there), and the search built order 3 with the
     exact switching of order 2. Each order searched is now built with its own switching."""
     robot = load_robot(ROBOTS / "fingers.yaml")
     for order in (None, 3):
         with pytest.raises(PlanningError, match="smallest order that spans along the path is 4: use --order 4"):
-            plan(robot, goal={"psi": 1}, order=order)
+            plan(robot, start={"s_F2": 0, "s_F3": 0}, goal={"psi": 1}, order=order)
 
 
 SLOW_ZONE = """name: slowzone

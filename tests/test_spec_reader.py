@@ -208,3 +208,29 @@ def test_libyamls_events_give_the_pure_python_parsers_values_and_positions(monke
 def test_a_text_with_a_lone_surrogate_is_an_input_error():
     """libyaml takes UTF-8: a text given to the API with a lone surrogate was a UnicodeEncodeError."""
     assert err(GOOD.replace("u1: [1, 0, -y]", "u1: [1, 0, -y\udcff]")).startswith("robot.yaml:7:20: unacceptable character #xdcff")
+
+
+def test_the_robot_files_start_is_where_plans_and_checks_begin():
+    """(stop 34) robots/fingers.yaml put its spread grasp in each task's start, so `plan --goal psi=1`
+    began with every finger at one point of the rim (a degenerate grasp), ran the 30 s out at order
+    4 and wrote no move. A robot file may now give `start:` (over its parameters): plans begin
+    there unless a task's start or --start says otherwise, and check-controllability looks there
+    unless --at says otherwise."""
+    from stratplan import check_controllability
+    from stratplan.planning.problem import resolve_problem
+
+    text = GOOD.replace("strata:", "start: {x: k/4, z: -1}\nstrata:") + \
+        "tasks:\n  t: {start: {z: 2}, goal: {y: 1}}\n"
+    robot = build_robot(parse_spec(text, "robot.yaml"), cache=False)
+    assert list(resolve_problem(robot, goal={"y": 1}).start) == [0.5, 0.0, -1.0]
+    assert list(resolve_problem(robot, "t").start) == [0.5, 0.0, 2.0]  # the task's start over the file's
+    assert list(resolve_problem(robot, "t", start={"x": 3}).start) == [3.0, 0.0, 2.0]  # and --start over both
+    other = build_robot(parse_spec(text, "robot.yaml"), {"k": 8}, cache=False)
+    assert list(resolve_problem(other, goal={"y": 1}).start) == [2.0, 0.0, -1.0]  # with the override's value
+    assert check_controllability(robot).point == {"x": 0.5, "y": 0.0, "z": -1.0}
+    assert check_controllability(robot, at={"z": 0}).point == {"x": 0.5, "y": 0.0, "z": 0.0}
+    text = err(GOOD.replace("strata:", "start: {w: 1}\nstrata:"))
+    assert text.startswith("robot.yaml:4:9: start: 'w' is not a state coordinate"), text
+    with pytest.raises(SpecError, match="start of x: .* not a finite real number"):
+        resolve_problem(build_robot(parse_spec(GOOD.replace("strata:", "start: {x: 1/k}\nstrata:"), "robot.yaml"),
+                                    {"k": 0}, cache=False), goal={"y": 1})

@@ -11,6 +11,7 @@ import sympy
 from ..errors import SpecError, UsageError
 from ..spec.expressions import excerpt, parse_expression, parse_real
 from ..model.robot import Robot, mapping
+from ..model.start import nominal_start
 from .paths import ExpressionPath, StraightPath
 from .refinement import DEFAULT_MAX_MOVES, DEFAULT_TIME_LIMIT
 from ..spec import PATH_VARIABLE
@@ -188,7 +189,7 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
     if not goal_v and not path_v:
         raise UsageError("nothing to plan: give --task, --goal or --path")
 
-    x0 = np.zeros(robot.n)
+    x0 = nominal_start(robot)  # the robot file's start:, under the task's and the call's
 
     def origin(k, given, what):  # where a value came from, for its error message
         return f"--{what} {k}" if k in (given or {}) else f"task {task!r}: {what} {k}"

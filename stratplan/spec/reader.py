@@ -17,7 +17,7 @@ from ..files import read_text_file
 from .legs import read_legs
 from .limits import read_limits
 from .strata import read_strata
-from .tasks import read_task
+from .tasks import read_task, read_values
 from .validate import MAX_ORDER, PATH_VARIABLE, RESERVED_COLUMNS, Validator, kind
 from .yaml_nodes import LocatedMap, load_located
 
@@ -25,7 +25,8 @@ __all__ = ["RobotSpec", "load_spec", "parse_spec", "TOP_KEYS"]
 
 TOP_KEYS = {"name": True, "description": False, "parameters": False, "state": True,
             "contacts": False, "order": False, "strata": False, "legs": False, "inputs": False,
-            "drawing": False, "limits": False, "input_limits": False, "move_duration": False, "tasks": False}
+            "drawing": False, "limits": False, "input_limits": False, "move_duration": False, "start": False,
+            "tasks": False}
 
 
 @dataclass
@@ -52,6 +53,7 @@ class RobotSpec:
     input_limits: dict = field(default_factory=dict)  # input name -> the largest |u|
     move_duration: float = 1.0  # the shortest duration of a move, seconds
     order_given: bool = True  # the file sets order: (at the top or for a stratum); else 2 is a default
+    start: dict = field(default_factory=dict)  # state name -> expression over parameters: the nominal start
 
     @property
     def symbols(self) -> dict:
@@ -103,6 +105,7 @@ def parse_spec(text: str, source: str = "<robot>") -> RobotSpec:
     move_duration = r.positive(doc["move_duration"], vm["move_duration"], "move_duration") \
         if doc.get("move_duration") is not None else 1.0
 
+    start = read_values(r, doc.get("start"), vm.get("start"), state, parameter_symbols, "the robot file", "start")
     tasks = {}
     if doc.get("tasks") is not None:
         tmap = r.mapping(doc["tasks"], vm["tasks"], "tasks")
@@ -113,7 +116,7 @@ def parse_spec(text: str, source: str = "<robot>") -> RobotSpec:
     return RobotSpec(source, name, description, parameters, tuple(state), contacts, order, strata,
                      tasks, tuple(inputs), tuple(state_symbols), parameter_symbols, parameter_rules, template,
                      drawing, hashlib.sha256(text.encode("utf-8")).hexdigest(), limits, input_limits, move_duration,
-                     "order" in doc or any(st.order is not None for st in strata))
+                     "order" in doc or any(st.order is not None for st in strata), start)
 
 
 def _read_name(r: Validator, doc) -> tuple[str, str]:

@@ -7,7 +7,7 @@ import sympy
 
 from .validate import MAX_ORDER, PATH_VARIABLE, Validator
 
-__all__ = ["TaskSpec", "read_task", "TASK_KEYS"]
+__all__ = ["TaskSpec", "read_task", "read_values", "TASK_KEYS"]
 
 TASK_KEYS = {"start": False, "goal": False, "path": False, "segments": False, "order": False,
              "iterations": False, "tol": False, "tube": False, "fixed_segments": False, "profile": False,
@@ -30,6 +30,18 @@ class TaskSpec:
     profile: str | None = None  # constant or smooth
 
 
+def read_values(r: Validator, value, mark, state, symbols, where: str, key: str) -> dict:
+    """{coordinate: expression} of a start, goal or path (``where``: "task 'x'" or "the robot file")."""
+    if value is None:
+        return {}
+    m = r.mapping(value, mark, f"{key} of {where}")
+    out, prefix = {}, (f"{where}:" if where.startswith("task") else f"{key}:")
+    for coord, expr in m.items():
+        r.member(coord, state, m.key_marks[coord], f"{prefix} {coord!r} is not a state coordinate", "state")
+        out[coord] = r.expr(expr, symbols, m.value_marks[coord], f"{where}, {key} of {coord}")
+    return out
+
+
 def read_task(r: Validator, name, value, mark, state, parameter_symbols) -> TaskSpec:
     t = r.mapping(value, mark, f"task {name!r}")
     r.check_keys(t, TASK_KEYS, f"task {name!r}")
@@ -37,16 +49,8 @@ def read_task(r: Validator, name, value, mark, state, parameter_symbols) -> Task
     path_symbols[PATH_VARIABLE] = sympy.Symbol(PATH_VARIABLE, real=True)
     parts = {}
     for key in ("start", "goal", "path"):
-        if t.get(key) is None:
-            parts[key] = {}
-            continue
-        m = r.mapping(t[key], t.value_marks[key], f"{key} of task {name!r}")
-        out = {}
-        for coord, expr in m.items():
-            r.member(coord, state, m.key_marks[coord], f"task {name!r}: {coord!r} is not a state coordinate", "state")
-            syms = path_symbols if key == "path" else parameter_symbols
-            out[coord] = r.expr(expr, syms, m.value_marks[coord], f"task {name!r}, {key} of {coord}")
-        parts[key] = out
+        parts[key] = read_values(r, t.get(key), t.value_marks.get(key), state,
+                                 path_symbols if key == "path" else parameter_symbols, f"task {name!r}", key)
     if parts["path"] and parts["goal"]:
         raise r.err(f"task {name!r} has both a path and a goal; a path fixes the goal (its value at t=1)",
                     t.key_marks["goal"])
