@@ -552,3 +552,16 @@ def test_a_unicycle_with_inputs_in_very_different_units_gets_the_same_plan(robot
     assert got.converged and [m.input for m in got.moves] == [m.input for m in ref.moves]
     assert np.allclose([m.amplitude * factor[m.input] for m in got.moves], [m.amplitude for m in ref.moves], rtol=1e-9)
     assert assert_replays(got, tmp_path / "u.yaml", task="parallel_park") <= got.problem.tol
+
+
+def test_a_goal_on_no_stratum_is_named_with_its_contacts():
+    """(stop 34) The biped from --start h2=0.05 to --goal x=0.3,h1=0.1: the goal keeps h2 = 0.05, so no
+    foot touches there, and the message said only "at this state (none)", not which end nor why."""
+    from stratplan import UsageError
+
+    robot = load_robot(ROBOTS / "biped.yaml")
+    with pytest.raises(UsageError, match=r"touching at the goal \(none; F1=0\.1, F2=0\.05\).*a goal keeps the "
+                                         r"start's value of a coordinate it does not name"):
+        plan(robot, start={"h2": 0.05}, goal={"x": 0.3, "h1": 0.1})
+    with pytest.raises(UsageError, match=r"touching at the start \(none; F1=0\.1, F2=0\.05\)"):
+        plan(robot, start={"h1": 0.1, "h2": 0.05}, goal={"x": 0.3, "h1": 0.0, "h2": 0.0})

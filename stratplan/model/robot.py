@@ -326,14 +326,16 @@ class Robot:
             return self._template_stratum(contacts)
         return self._built.get(contacts)
 
-    def bottom_stratum(self, x, tol: float = CONTACT_TOL) -> Stratum:
+    def bottom_stratum(self, x, tol: float = CONTACT_TOL, what: str = "this state") -> Stratum:
         """The stratum whose contacts are exactly those touching at x (the paper's bottom stratum)."""
         touching = self.touching(x, tol)
         found = self.stratum_with(touching)
         if found is None:
             names = ", ".join(sorted(touching)) or "none"
-            raise UsageError(f"no stratum of {self.name} has exactly the contacts touching at this state "
-                             f"({names}); add that stratum or move the start/goal onto a listed one")
+            heights = ", ".join(f"{c}={float(v):.4g}" for c, v in self.contact_values(x).items())
+            raise UsageError(f"no stratum of {self.name} has exactly the contacts touching at {what} ({names}; "
+                             f"{heights}); add that stratum or move the start/goal onto a listed one (a goal keeps "
+                             "the start's value of a coordinate it does not name)")
         return found
 
     def strata_around(self, bottom: Stratum, max_lifted: int | None = None) -> list:

@@ -210,7 +210,7 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
     start_touch, goal_touch = robot.touching(problem.start), robot.touching(problem.goal)
     for what, touch in (("start", start_touch), ("goal", goal_touch)):
         if robot.stratum_with(touch) is None:
-            robot.bottom_stratum(problem.start if what == "start" else problem.goal)  # raises, naming them
+            robot.bottom_stratum(problem.start if what == "start" else problem.goal, what=f"the {what}")  # raises
     # the lowest stratum both reach: the most contacts down, including all that touch at either end
     bottom = robot.lowest_containing(start_touch | goal_touch)
     if bottom is None:
