@@ -563,5 +563,5 @@ def test_a_goal_on_no_stratum_is_named_with_its_contacts():
     with pytest.raises(UsageError, match=r"touching at the goal \(none; F1=0\.1, F2=0\.05\).*a goal keeps the "
                                          r"start's value of a coordinate it does not name"):
         plan(robot, start={"h2": 0.05}, goal={"x": 0.3, "h1": 0.1})
-    with pytest.raises(UsageError, match=r"touching at the start \(none; F1=0\.1, F2=0\.05\)"):
+    with pytest.raises(UsageError, match=r"touching at the start \(none; F1=0\.1, F2=0\.05\); [^(]*$"):
         plan(robot, start={"h1": 0.1, "h2": 0.05}, goal={"x": 0.3, "h1": 0.0, "h2": 0.0})

@@ -333,9 +333,9 @@ class Robot:
         if found is None:
             names = ", ".join(sorted(touching)) or "none"
             heights = ", ".join(f"{c}={float(v):.4g}" for c, v in self.contact_values(x).items())
+            kept = " (a goal keeps the start's value of a coordinate it does not name)" if what == "the goal" else ""
             raise UsageError(f"no stratum of {self.name} has exactly the contacts touching at {what} ({names}; "
-                             f"{heights}); add that stratum or move the start/goal onto a listed one (a goal keeps "
-                             "the start's value of a coordinate it does not name)")
+                             f"{heights}); add that stratum or move the start/goal onto a listed one{kept}")
         return found
 
     def strata_around(self, bottom: Stratum, max_lifted: int | None = None) -> list:
