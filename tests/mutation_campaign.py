@@ -295,6 +295,8 @@ MUTANTS = [
      'FUNCTIONS.update({"abs": FUNCTIONS["Abs"],', 'FUNCTIONS.update({"abs": FUNCTIONS["sign"],'),
     ("brackets: no size test before a bracket", "stratplan/lie/brackets.py",
      "            if size > MAX_BRACKET_NODES:", "            if False:"),
+    ("brackets: a bracket never interrupted at the deadline", "stratplan/lie/brackets.py",
+     "                with _interrupted_at(_DEADLINE.get()):", "                with contextlib.nullcontext():"),
     ("brackets: the preparation's deadline never read", "stratplan/lie/brackets.py",
      "            if time.perf_counter() > _DEADLINE.get():", "            if False:"),
     ("planner: the preparation given the time limit alone", "stratplan/planning/planner.py",

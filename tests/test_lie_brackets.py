@@ -149,3 +149,32 @@ def test_no_bracket_is_computed_past_the_preparation_deadline(monkeypatch):
     monkeypatch.setattr(planner, "PREPARATION_FLOOR", 10.0)  # a short limit on the passes alone: an honest stop
     result = plan(load_robot(ROBOTS / "car_trailer.yaml", cache=False), task="sideways", time_limit=1e-9)
     assert not result.converged and "time limit" in result.stop["reason"]
+
+
+def test_a_bracket_running_past_the_preparation_deadline_is_interrupted():
+    """(stop 34) A check between brackets let one bracket run on past the deadline: fields of sqrt, log
+    and atan (a random robot) took about 8 s a bracket at degree 3 here, and a plan limited to 10 s
+    ran 40 s. A timer now interrupts the sympy call at the deadline (in the main thread)."""
+    import time
+
+    import pytest
+    import sympy
+
+    from stratplan import PlanningError
+    from stratplan.lie.brackets import HallFields, bracket_deadline
+
+    x, y, z = X3 = sympy.symbols("x y z", real=True)
+    a = [-sympy.sin(x) * x * y + z + sympy.Rational(3, 10) / (2 + sympy.cos(x)),
+         -y * sympy.sqrt(1 + x ** 2) + sympy.Rational(3, 10) * x * y * sympy.cos(y),
+         -z * sympy.cos(y) + sympy.cos(y) * sympy.atan(z) + z]
+    b = [-sympy.log(2 + y ** 2) ** 2 - sympy.sqrt(1 + x ** 2) * z, sympy.sqrt(1 + x ** 2), 0]
+    ab = lie_bracket(sympy.Matrix(a), sympy.Matrix(b), X3)
+    aab = lie_bracket(sympy.Matrix(a), ab, X3)  # [ab, aab] is one sympy call of 156 s here
+    started = time.perf_counter()
+    with bracket_deadline(started + 0.5):
+        with pytest.raises(PlanningError, match="time limit ran out in the symbolic preparation, at the Lie "
+                                                "brackets of degree 2 of ab, aab"):
+            HallFields([ab, aab], X3, 2, ("ab", "aab"))
+    assert time.perf_counter() - started < 3.0
+    hf = HallFields([a, b], X3, 2, ("a", "b"))  # no deadline: built, and no timer left behind
+    assert hf.computed_degree == 2

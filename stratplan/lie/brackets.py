@@ -9,6 +9,8 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import math
+import signal
+import threading
 import time
 
 import numpy as np
@@ -31,6 +33,37 @@ MAX_BRACKET_NODES = 5000
 BRACKET_BUDGET_SECONDS = 300.0
 #: perf_counter() time after which no further bracket is computed (:func:`bracket_deadline`)
 _DEADLINE = contextvars.ContextVar("stratplan_bracket_deadline", default=math.inf)
+
+
+class _PastDeadline(BaseException):
+    """Raised by the timer of :func:`_interrupted_at` inside a sympy call that ran past the deadline (a
+    BaseException, as KeyboardInterrupt is, so that no ``except Exception`` inside sympy swallows it)."""
+
+
+@contextlib.contextmanager
+def _interrupted_at(deadline: float):
+    """Within the block, a SIGALRM timer raises _PastDeadline once ``deadline`` (perf_counter) passes:
+    one sympy call on a bracket of sqrt and log fields took 25 s, so a check between brackets alone
+    overshot a plan's limit by that much. Sympy's caches keep only finished results. Only in the main
+    thread (signals are delivered there) and where the platform has timers; else nothing."""
+    left = deadline - time.perf_counter()
+    if not math.isfinite(left) or threading.current_thread() is not threading.main_thread() \
+            or not hasattr(signal, "setitimer"):
+        yield
+        return
+
+    def stop(signum, frame):
+        raise _PastDeadline
+
+    previous = signal.signal(signal.SIGALRM, stop)
+    timer = signal.setitimer(signal.ITIMER_REAL, max(left, 1e-3))
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+        if timer[0] > 0:  # someone else's timer: set again (what it had left, less this block's time)
+            signal.setitimer(signal.ITIMER_REAL, *timer)
 
 
 @contextlib.contextmanager
@@ -227,13 +260,18 @@ class HallFields:
                     f"the Lie brackets of degree {b.degree} of {', '.join(self.input_names)} grow too large (a bracket's "
                     f"operands have {size} expression nodes, more than {MAX_BRACKET_NODES}); lower --order or "
                     "--depth, or simplify the fields")
-            if time.perf_counter() > _DEADLINE.get():
+            try:
+                if time.perf_counter() > _DEADLINE.get():
+                    raise _PastDeadline
+                with _interrupted_at(_DEADLINE.get()):
+                    v = lie_bracket(self.fields[b.left], self.fields[b.right], self.x)
+            except _PastDeadline:
                 done = sum(1 for f in self.fields if f is not None)
                 raise PlanningError(
                     f"the time limit ran out in the symbolic preparation, at the Lie brackets of degree {b.degree} "
                     f"of {', '.join(self.input_names)} ({done} of the {len(self.basis)} fields of order {self.k} "
-                    "computed): lower --order (--order auto takes the smallest that spans), or raise --time-limit")
-            v = lie_bracket(self.fields[b.left], self.fields[b.right], self.x)
+                    "computed): lower --order (--order auto takes the smallest that spans), or raise --time-limit"
+                ) from None
             terms = max(len(e.args) if e.is_Add else 1 for e in v.flat())
             if terms > MAX_BRACKET_TERMS or time.perf_counter() - started > BRACKET_BUDGET_SECONDS:
                 raise PlanningError(
