@@ -178,3 +178,29 @@ def test_a_bracket_running_past_the_preparation_deadline_is_interrupted():
     assert time.perf_counter() - started < 3.0
     hf = HallFields([a, b], X3, 2, ("a", "b"))  # no deadline: built, and no timer left behind
     assert hf.computed_degree == 2
+
+
+def test_the_brackets_timer_gives_back_a_timer_set_before_it():
+    """(stop 34) A caller's own SIGALRM timer, set before a bracket's timer, is set again with what it
+    had left when the bracket is done, and its handler restored."""
+    import signal
+    import threading
+    import time
+
+    import pytest
+
+    from stratplan.lie import brackets
+
+    if threading.current_thread() is not threading.main_thread():
+        pytest.skip("signals are delivered to the main thread only")
+    fired, previous = [], signal.signal(signal.SIGALRM, lambda *a: fired.append(time.perf_counter()))
+    try:
+        started = time.perf_counter()
+        signal.setitimer(signal.ITIMER_REAL, 0.5)
+        with brackets._interrupted_at(time.perf_counter() + 5.0):
+            time.sleep(0.2)
+        time.sleep(0.6)
+        assert len(fired) == 1 and 0.45 <= fired[0] - started <= 0.75, fired
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)

@@ -56,6 +56,7 @@ def _interrupted_at(deadline: float):
         raise _PastDeadline
 
     previous = signal.signal(signal.SIGALRM, stop)
+    started = time.perf_counter()
     timer = signal.setitimer(signal.ITIMER_REAL, max(left, 1e-3))
     try:
         yield
@@ -63,7 +64,7 @@ def _interrupted_at(deadline: float):
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
         if timer[0] > 0:  # someone else's timer: set again (what it had left, less this block's time)
-            signal.setitimer(signal.ITIMER_REAL, *timer)
+            signal.setitimer(signal.ITIMER_REAL, max(timer[0] - (time.perf_counter() - started), 1e-3), timer[1])
 
 
 @contextlib.contextmanager
