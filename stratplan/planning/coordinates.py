@@ -53,7 +53,7 @@ def backward_coordinates(ext: ExtendedSystem, gamma, degree: int | None = None, 
 
 def _spectral_coordinates(ext: ExtendedSystem, gamma, degree, scale, lengths):
     """h(1) on the whole path, or else on halves of it, each from where the one before ended
-    (:func:`_pieces`); None when even those are not resolved."""
+    (:func:`_pieces`, where DOP853 takes a piece that is still not resolved)."""
     whole = _spectral_piece(ext, gamma, degree, scale, lengths, 0.0, 1.0, None, NODE_COUNTS)
     if whole is not None:
         return whole

@@ -119,8 +119,9 @@ class Refinement:
             return Attempt([], x, np.inf, f"planning: {exc.message}")
         self.seconds["planning"] += time.perf_counter() - tp
         moves = self.new_moves(step, segment, iteration)
-        if outgrown(step, reference):
-            return Attempt(step, x, np.inf, outgrown(step, reference), moves)
+        too_large = outgrown(step, reference)
+        if too_large:
+            return Attempt(step, x, np.inf, too_large, moves)
         tr = time.perf_counter()
         try:
             rep = replay_moves(self.robot, x, moves, self.samples, check_contacts=True,

@@ -105,7 +105,8 @@ def parse_spec(text: str, source: str = "<robot>") -> RobotSpec:
     move_duration = r.positive(doc["move_duration"], vm["move_duration"], "move_duration") \
         if doc.get("move_duration") is not None else 1.0
 
-    start = read_values(r, doc.get("start"), vm.get("start"), state, parameter_symbols, "the robot file", "start")
+    start = read_values(r, doc.get("start"), vm.get("start"), state, parameter_symbols, "the robot file", "start",
+                        prefix="start:")
     tasks = {}
     if doc.get("tasks") is not None:
         tmap = r.mapping(doc["tasks"], vm["tasks"], "tasks")

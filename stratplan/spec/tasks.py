@@ -30,12 +30,13 @@ class TaskSpec:
     profile: str | None = None  # constant or smooth
 
 
-def read_values(r: Validator, value, mark, state, symbols, where: str, key: str) -> dict:
-    """{coordinate: expression} of a start, goal or path (``where``: "task 'x'" or "the robot file")."""
+def read_values(r: Validator, value, mark, state, symbols, where: str, key: str, prefix: str | None = None) -> dict:
+    """{coordinate: expression} of a start, goal or path (``where``: "task 'x'" or "the robot file");
+    ``prefix`` begins the message of a name that is not a coordinate (default: ``where:``)."""
     if value is None:
         return {}
     m = r.mapping(value, mark, f"{key} of {where}")
-    out, prefix = {}, (f"{where}:" if where.startswith("task") else f"{key}:")
+    out, prefix = {}, f"{where}:" if prefix is None else prefix
     for coord, expr in m.items():
         r.member(coord, state, m.key_marks[coord], f"{prefix} {coord!r} is not a state coordinate", "state")
         out[coord] = r.expr(expr, symbols, m.value_marks[coord], f"{where}, {key} of {coord}")
