@@ -62,7 +62,11 @@ CASES = [("car", {"phi": 1.19, "y": 0.3}, STEERING), ("car", {"phi": 1.2, "y": 0
          # the body's heading on its bound: a left and a right leg's stance swings turn it opposite
          # ways, so their commutator is turned cyclically to go to the inside only (moves.word_for)
          ("quadruped", {"x": 1, "theta": 0.2}, HEADING), ("octopod", {"x": 1, "theta": 0.2}, HEADING),
-         ("quadruped", {"x": 1, "y": 0.3, "theta": -0.2}, HEADING)]
+         ("quadruped", {"x": 1, "y": 0.3, "theta": -0.2}, HEADING),
+         # a tight limit that every commutator crosses, whichever way it is turned: squeezed, the
+         # limited field's moves shrink and the other's grow (moves.squeeze, stop 35)
+         ("unicycle", {"y": 1}, {"theta": (-0.01, 0.01)}), ("car", {"y": 0.5}, {"phi": (-0.05, 0.05)}),
+         ("car_trailer", {"y": 0.5}, {"phi": (-0.3, 0.3)}), ("chained5", {"x5": 0.5}, {"x2": (-0.1, 0.1)})]
 
 
 def measure():
@@ -100,10 +104,11 @@ def section(rows) -> str:
              f"Written by `python benchmarks/limits.py` ({time.strftime('%Y-%m-%d')}). The library's car and car "
              "with a trailer with the steering limited to |phi| <= 1.2, and the hexapod, the biped and the coupled "
              "walker with their legs' angles limited, the quadruped and the octopod with the body's heading limited "
-             "to |theta| <= 0.2; goals on a bound or next to it (two from a start steered to the limit), `tol` "
+             "to |theta| <= 0.2, and four tight limits (the unicycle's heading, the car's steering, chained5's x2); goals on a bound or next to it (two from a start steered to the limit), `tol` "
              f"{TOL:g} and nothing else; each plan replayed independently at 16 instants inside every move. A pass "
              "that leaves a limit is planned again with its commutators turned away from the bound (mirrored, or for "
-             "two legs that turn the body opposite ways turned cyclically) and its strata's "
+             "two legs that turn the body opposite ways turned cyclically, or where it still crosses squeezed: the "
+             "limited field's moves shorter, the others' longer) and its strata's "
              "blocks in the order that keeps the limited coordinates inside, and a last approach that lands on a "
              "bound with an error left retreats from it "
              "(docs/method.md, \"Goals at a limit\"); a walk whose steps become short takes a detour with the "

@@ -313,6 +313,14 @@ MUTANTS = [
      "if calls[0] == 1 or undefined[0] >= UNDEFINED_RUN:", "if False:"),
     ("aiming: a probe with no pass differenced", "stratplan/planning/aiming.py",
      'if moved.failure is not None and moved.failure.startswith("planning"):', "if False:"),
+    ("moves: a crossing word never squeezed", "stratplan/planning/moves.py",
+     "    if not used > CLOSE or m == 0 or m == d or not np.isfinite(used):", "    if True:"),
+    ("moves: the widened leaves not grown (the leading term changed)", "stratplan/planning/moves.py",
+     "a / k if flag else a * wide)", "a / k if flag else a)"),
+    ("moves: the widening not capped", "stratplan/planning/moves.py",
+     "k = min(used / SQUEEZE_TO, SQUEEZE_MAX, WIDEN_MAX ** ((d - m) / m))", "k = min(used / SQUEEZE_TO, SQUEEZE_MAX)"),
+    ("endings: a time limit at a bound not named", "stratplan/planning/endings.py",
+     'if recent and recent[-1].startswith(("limit", "tube")):', "if False:"),
 ]
 
 

@@ -91,7 +91,9 @@ def test_words_turned_from_a_bound_are_exact_and_go_no_nearer_to_it(mk, values, 
     h = np.array(values[:L.dim])
     moves = synthesize_moves(L, h, weights=weights, room=room)
     got = L.moves_to_group([(m.generator, m.amplitude) for m in moves])
-    assert np.abs(got - L.from_backward(h)).max() < 1e-10
+    # exact up to round-off, which grows with the words' amplitudes (a squeezed word's widened leaves)
+    size = max([1.0] + [abs(m.amplitude) for m in moves]) ** mk[1]
+    assert np.abs(got - L.from_backward(h)).max() < 1e-10 + 1e3 * np.finfo(float).eps * size
 
 
 def test_a_bracket_turned_from_a_bound_keeps_its_excursion_on_the_inside():
@@ -107,6 +109,68 @@ def test_a_bracket_turned_from_a_bound_keeps_its_excursion_on_the_inside():
         assert excursion(turned, [0.0, 1.0], room) == 0.0 and min(np.cumsum([a for g, a in turned if g == 1])) < 0
         assert L.first_kind(L.moves_to_group(turned))[2] == pytest.approx(c, abs=1e-12)
         assert word_for(L, 2, c, weights=[0.0, 1.0], room=(np.inf, 0.6)) == word_for(L, 2, c)  # it does not cross
+
+
+def _leaves(basis, i):
+    e = basis[i]
+    return [e.generator] if e.is_generator else _leaves(basis, e.left) + _leaves(basis, e.right)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.sampled_from([(2, 2), (2, 3), (3, 3), (2, 4)]), st.floats(0.01, 3), st.sampled_from([1, -1]),
+       st.floats(1e-4, 0.5), st.sampled_from([0, 1]))
+def test_a_commutator_that_crosses_a_bound_either_way_is_squeezed_inside(mk, size, sign, up, moving):
+    """(stop 35) Mirrored or turned, a commutator along a field that alone moves the guarded quantity
+    still crosses a bound closer than its amplitude. moves.squeeze divides that field's amplitudes
+    by k and multiplies the others' by k^(m / (d - m)) (m of the Hall element's d leaves move it):
+    the excursion falls inside the room (to SQUEEZE_TO of it; k at most SQUEEZE_MAX), each
+    generator's amplitudes still sum to zero, and the degree-d part of the log, c B, is unchanged."""
+    from stratplan.planning.moves import CLOSE, SQUEEZE_MAX, WIDEN_MAX, excursion
+
+    L = free_nilpotent_algebra(*mk)
+    weights = [0.0] * mk[0]
+    weights[moving] = 1.0
+    room = (up, up)
+    for i in range(mk[0], L.dim):
+        c = sign * size
+        plain, squeezed = word_for(L, i, c), word_for(L, i, c, weights=weights, room=room)
+        d = L.basis[i].degree
+        leaves = [g for g, _ in plain]
+        if moving not in leaves or all(g == moving for g in leaves):
+            assert excursion(squeezed, weights, room) <= excursion(plain, weights, room)
+            continue
+        used, before = excursion(squeezed, weights, room), excursion(plain, weights, room)
+        m = _leaves(L.basis, i).count(moving)
+        assert used <= max(CLOSE, before / min(SQUEEZE_MAX, WIDEN_MAX ** ((d - m) / m))) * (1 + 1e-9)
+        assert used <= before * (1 + 1e-12)
+        for g in range(mk[0]):
+            assert abs(sum(a for h, a in squeezed if h == g)) < 1e-9 * max(1.0, size)
+        lead = L.elements_of_degree(d)
+        got = L.first_kind(L.moves_to_group(squeezed), degree=d)[lead]
+        want = L.first_kind(L.moves_to_group(plain), degree=d)[lead]
+        scale = max(1.0, max(abs(a) for _, a in squeezed)) ** d  # the log's terms cancel at this size
+        assert np.abs(got - want).max() < 1e-12 * scale
+
+
+def test_squeeze_by_hand():
+    """X, Y, -X, -Y of amplitude 1 with Y guarded and 0.1 of room: k = (1 / 0.1) / SQUEEZE_TO = 20,
+    so Y's amplitude is 0.05 (half the room) and X's 20; a room of 1e-6 would need k = 2e6, capped
+    where X would grow more than WIDEN_MAX times. A word that fits, or whose leaves all move the
+    quantity, is left alone."""
+    from stratplan.planning.moves import WIDEN_MAX, excursion, squeeze
+
+    word = [(0, 1.0), (1, 1.0), (0, -1.0), (1, -1.0)]
+    got = squeeze(word, [0.0, 1.0], (np.inf, 0.1))
+    assert [g for g, _ in got] == [0, 1, 0, 1]
+    assert [a for _, a in got] == pytest.approx([20.0, 0.05, -20.0, -0.05])
+    assert excursion(got, [0.0, 1.0], (np.inf, 0.1)) == pytest.approx(0.5)
+    capped = squeeze(word, [0.0, 1.0], (np.inf, 1e-6))
+    assert capped[1][1] == pytest.approx(1 / WIDEN_MAX) and capped[0][1] == pytest.approx(WIDEN_MAX)
+    assert squeeze(word, [0.0, 1.0], (np.inf, 2.0)) == word
+    assert squeeze(word, [1.0, 1.0], (np.inf, 0.1), m=2, d=2) == word
+    # [X, [X, Y]]: Y is one of 3 leaves, so X's amplitude grows by k^(1/2)
+    deep = squeeze([(0, 1.0), (1, 1.0)], [0.0, 1.0], (np.inf, 0.1), m=1, d=3)
+    assert [a for _, a in deep] == pytest.approx([20.0 ** 0.5, 0.05])
 
 
 def test_a_commutator_of_two_fields_that_both_move_the_quantity_is_turned_to_one_side():

@@ -183,16 +183,46 @@ def test_a_walk_pinned_at_a_bound_retreats_before_it_lands(tmp_path, robot, goal
 
 
 def test_a_limit_that_blocks_ends_honestly(tmp_path):
-    p = cli("plan", "robots/unicycle.yaml", "--goal", "y=1", "--limit", "theta=-0.001:0.001", "--tol", "1e-9",
-            "--out", tmp_path, "--no-plots")
+    """The heading and x both within 0.001: a sideways commutator moves y by at most 1e-6, so a
+    goal 1 away would take millions of moves (before stop 35 the heading alone blocked it; a
+    squeezed commutator now parks with it, see the test below)."""
+    p = cli("plan", "robots/unicycle.yaml", "--goal", "y=1", "--limit", "theta=-0.001:0.001", "--limit",
+            "x=-0.001:0.001", "--tol", "1e-9", "--out", tmp_path, "--no-plots")
     assert p.returncode == 1, p.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["converged"] is False and "limit" in summary["stopped"]["reason"]
     assert "widen it" in summary["stopped"]["hint"] and "limit" in p.stdout
     final, states = dense_replay(tmp_path, ROBOTS / "unicycle.yaml", goal={"y": 1})
     np.testing.assert_allclose(final, list(summary["final_state"].values()), atol=1e-9)  # the best plan written
-    assert np.abs(states[:, 2]).max() <= 0.001 + 1e-9
+    assert np.abs(states[:, 2]).max() <= 0.001 + 1e-9 and np.abs(states[:, 0]).max() <= 0.001 + 1e-9
     assert np.linalg.norm(final - [0, 1, 0]) <= 1.0 + 1e-12  # never worse than standing still
+
+
+@pytest.mark.parametrize("robot, goal, limits, passes, exact", [
+    ("unicycle", {"y": 1}, {"theta": (-0.01, 0.01)}, 4, False),
+    ("unicycle", {"y": 1}, {"theta": (-0.01, 0.01), "x": (-5, 5)}, 100, False),
+    ("car", {"y": 0.5}, {"phi": (-0.05, 0.05)}, 6, False),
+    ("chained4", {"x4": 0.5}, {"x2": (-0.1, 0.1)}, 1, True)])
+def test_a_tight_limit_is_kept_by_squeezed_commutators(tmp_path, robot, goal, limits, passes, exact):
+    """Found at stop 35: with a tight limit every commutator crossed it, whichever way it was turned,
+    so the steps shrank until the moves' amplitude (a root of the step) fit: the unicycle with
+    |theta| <= 0.01 went 12 % of the way to y = 1 in 10 s (1,998 passes), the car with |phi| <= 0.05
+    ran out its 30 s at 0.26 from y = 0.5, chained4 with |x2| <= 0.1 took 512 passes. A commutator
+    still crossing is now squeezed (moves.squeeze): its leaves along the fields that move the
+    limited coordinate shrink and the others grow, the product kept. Each plan converges in a few
+    passes (65 with x kept within 5 as well, where the long drives must be cut), stays inside at 16
+    instants of every move, and the nilpotent one is exact."""
+    path = ROBOTS / f"{robot}.yaml"
+    result = plan(load_robot(path), goal=goal, tol=1e-9, limits=limits)
+    assert result.converged and result.iterations <= passes
+    write_outputs(result, tmp_path, plots=False)
+    final, states = dense_replay(tmp_path, path, goal=goal)
+    _, want = requested(path, goal=goal)
+    assert np.linalg.norm(final - want) < (1e-13 if exact else 1e-9)
+    state = load_robot(path).state
+    for name, (low, high) in limits.items():
+        q = states[:, state.index(name)]
+        assert q.min() >= low - 1e-9 and q.max() <= high + 1e-9, name
 
 
 def test_inputs_outside_the_limits_or_below_the_ground_are_refused(tmp_path):
@@ -289,6 +319,22 @@ def test_budgets_end_with_the_best_plan(tmp_path, monkeypatch, capsys, robot, go
     assert "spans here" not in summary["stopped"]["hint"]  # planned at the smallest order that spans
     if option == "--max-moves":  # a cap on the plan written: the pass past it was not kept (it used to be)
         assert 0 < summary["moves"] <= int(value)
+
+
+def test_a_time_limit_reached_at_a_limit_names_it(tmp_path, monkeypatch, capsys):
+    """(stop 35) The heading and x both within 0.001, the move budget lifted so that the clock ends
+    the walk: the message said only "the time limit ran out; give more --segments or a nearer goal".
+    It now names the bound that cut the steps short and says to widen it."""
+    path = ROBOTS / "unicycle.yaml"
+    p = cli_on_a_steady_clock(monkeypatch, capsys, "plan", path, "--goal", "y=1", "--limit", "theta=-0.001:0.001",
+                              "--limit", "x=-0.001:0.001", "--max-moves", "100000000", "--time-limit", "0.5",
+                              "--out", tmp_path, "--no-plots")
+    assert p.returncode == 1, p.stderr
+    stopped = json.loads((tmp_path / "summary.json").read_text())["stopped"]
+    assert "time limit" in stopped["reason"] and "cut short by: limit:" in stopped["reason"]
+    assert "widen it" in stopped["hint"] and "raise --time-limit" in stopped["hint"]
+    final, err, _ = replayed_error(tmp_path, path, goal={"y": 1})
+    assert err < 1.0  # some progress, kept
 
 
 def test_a_stop_at_a_higher_order_than_spans_says_so(tmp_path, monkeypatch, capsys):

@@ -12,6 +12,8 @@ __all__ = ["Stop", "WEAK_STEP", "shortfall", "out_of_time", "hint"]
 
 #: a pass that does not contract at a step this short (a fraction of the path's length) is not cured by shorter ones
 WEAK_STEP = 0.01
+#: the passes before a stop at the time limit that say what cut the steps short
+RECENT = 20
 #: how to let the planner subdivide when the fixed segments (the paper's scheme) are what stops it
 UNFIX = "drop --fixed-segments (--no-fixed-segments where the task sets fixed_segments: true)"
 
@@ -52,6 +54,10 @@ def out_of_time(time_limit, segment, segments, passes) -> Stop:
     if segments > 1 and kept >= 8 and thrown <= kept // 4:
         return Stop(reason, f"raise --time-limit, or give fewer --segments: {kept} passes were kept and {thrown} "
                             f"thrown away, so the time went to the {segments} segments, each with its own passes")
+    recent = [p.reason for p in passes[-RECENT:] if not p.accepted]
+    if recent and recent[-1].startswith(("limit", "tube")):  # the steps were cut short by a bound
+        return Stop(f"{reason}; the steps were cut short by: {recent[-1]}",
+                    f"{hint(recent, None, 1.0)}; or raise --time-limit")
     return Stop(reason, "raise --time-limit, or give more --segments or a nearer goal")
 
 

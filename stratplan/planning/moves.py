@@ -21,12 +21,17 @@ import numpy as np
 
 from ..lie.algebra import FreeNilpotentLieAlgebra, leaf_product
 
-__all__ = ["Move", "bracket_word", "leaf_size", "word_for", "excursion", "synthesize_moves", "order_flows", "merge_moves", "invert_word"]
+__all__ = ["Move", "bracket_word", "leaf_size", "word_for", "squeeze", "excursion", "synthesize_moves", "order_flows", "merge_moves", "invert_word"]
 
 #: residual components shorter than this (in the state) are left alone (they are round-off)
 RESIDUAL_TOL = 1e-13
 #: a commutator is turned from a guarded bound only when it would use more than this part of the room
 CLOSE = 1.0
+#: a commutator still crossing a bound is squeezed until it uses this part of the room ...
+SQUEEZE_TO = 0.5
+#: ... with the amplitudes of its guarded leaves divided by at most this factor, and its other
+#: leaves' multiplied by at most this one (the round-off of a word grows with its amplitudes)
+SQUEEZE_MAX, WIDEN_MAX = 1e3, 1e2
 
 
 @dataclass(frozen=True)
@@ -89,7 +94,7 @@ def word_for(algebra: FreeNilpotentLieAlgebra, index: int, c: float, sizes=None,
     both sides: a left and a right leg turning the body) takes, of it and its cyclic turns
     (conjugates: -Q, P, Q, -P realises [P, Q] too), the first whose excursion uses the smallest
     part. Deeper words are not turned: on the trailer at order 4 that doubled the moves of the turn
-    round (2,627 to 5,475).
+    round (2,627 to 5,475). A word of any degree that still crosses is squeezed (:func:`squeeze`).
     """
     d = algebra.basis[index].degree
     r = (abs(c) * leaf_size(algebra, index, sizes)) ** (1.0 / d)
@@ -99,10 +104,33 @@ def word_for(algebra: FreeNilpotentLieAlgebra, index: int, c: float, sizes=None,
         return word
     mirrored = _signed_word(algebra, index, a, c, sizes, [rate != 0 for rate in weights])
     best = mirrored if excursion(mirrored, weights, room) < excursion(word, weights, room) else word
-    if d > 2 or excursion(best, weights, room) <= CLOSE:
-        return best
-    # a commutator of two flows, P, Q, -P, -Q: every cyclic turn is a conjugate, the same bracket
-    return min([best[k:] + best[:k] for k in range(len(best))], key=lambda w: excursion(w, weights, room))
+    if d == 2 and excursion(best, weights, room) > CLOSE:
+        # a commutator of two flows, P, Q, -P, -Q: every cyclic turn is a conjugate, the same bracket
+        best = min([best[k:] + best[:k] for k in range(len(best))], key=lambda w: excursion(w, weights, room))
+    guarded = round(np.log2(leaf_product(algebra.basis, index, [2.0 if w != 0 else 1.0 for w in weights])))
+    return squeeze(best, weights, room, guarded, d)
+
+
+def squeeze(word, weights, room=(np.inf, 1.0), m=1, d=2):
+    """A commutator word that still crosses a bound (uses more than :data:`CLOSE` of the room) with
+    the amplitudes of its leaves along generators that move the guarded quantity divided by k, and
+    those of its other leaves multiplied by k^(m / (d - m)) (m of its d leaves guarded): the product
+    of the amplitudes, so the leading term ``c B``, is unchanged, and the excursion (first order in
+    the guarded amplitudes) shrinks k times, to :data:`SQUEEZE_TO` of the room (k at most
+    :data:`SQUEEZE_MAX`, and the other leaves grown at most :data:`WIDEN_MAX` times); m and d count
+    the leaves of the word's Hall element, with repeats. A
+    unicycle whose heading is limited to 0.01 parks sideways with a small turn and a long drive,
+    instead of steps of 1e-4. The degree-1 part of the word's log stays zero (each generator's
+    amplitudes still sum to zero); its higher terms change, and the graded correction realises what
+    they miss, so the pass stays exact on nilpotent systems. A word with every leaf guarded, or
+    none, is returned as it is."""
+    used = excursion(word, weights, room)
+    if not used > CLOSE or m == 0 or m == d or not np.isfinite(used):
+        return word
+    guarded = [weights[g] != 0 for g, _ in word]
+    k = min(used / SQUEEZE_TO, SQUEEZE_MAX, WIDEN_MAX ** ((d - m) / m))
+    wide = k ** (m / (d - m))
+    return [(g, a / k if flag else a * wide) for (g, a), flag in zip(word, guarded)]
 
 
 def _signed_word(algebra, index: int, a: float, c: float, sizes, mirror=None):
