@@ -104,7 +104,7 @@ def section(rows) -> str:
              f"Written by `python benchmarks/limits.py` ({time.strftime('%Y-%m-%d')}). The library's car and car "
              "with a trailer with the steering limited to |phi| <= 1.2, and the hexapod, the biped and the coupled "
              "walker with their legs' angles limited, the quadruped and the octopod with the body's heading limited "
-             "to |theta| <= 0.2, and four tight limits (the unicycle's heading, the car's steering, chained5's x2); goals on a bound or next to it (two from a start steered to the limit), `tol` "
+             "to |theta| <= 0.2, and four tight limits (the unicycle's heading, the car's and the trailer's steering, chained5's x2); goals on a bound or next to it (two from a start steered to the limit), `tol` "
              f"{TOL:g} and nothing else; each plan replayed independently at 16 instants inside every move. A pass "
              "that leaves a limit is planned again with its commutators turned away from the bound (mirrored, or for "
              "two legs that turn the body opposite ways turned cyclically, or where it still crosses squeezed: the "

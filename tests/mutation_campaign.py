@@ -73,7 +73,7 @@ MUTANTS = [
     ("excursions: the order judged by the guarded quantity alone", "stratplan/planning/planner.py",
      "order_blocks(ext.robot, x0, (guard, *bounds), blocks)", "order_blocks(ext.robot, x0, (guard,), blocks)"),
     ("moves: no cyclic turns of a commutator", "stratplan/planning/moves.py",
-     "    if d > 2 or excursion(best, weights, room) <= CLOSE:", "    if True:"),
+     "    if d == 2 and excursion(best, weights, room) > CLOSE:", "    if False:"),
     ("moves: only the turn by two moves", "stratplan/planning/moves.py",
      "for k in range(len(best))], key=", "for k in (0, 2)], key="),
     ("moves: the flows in the planned order", "stratplan/planning/moves.py",
