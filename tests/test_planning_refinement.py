@@ -412,6 +412,31 @@ def test_random_goals_converge_or_end_honestly(tmp_path_factory, goal, robot, tr
         assert summary["stopped"]["reason"] and "not converged" in p.stderr
 
 
+#: a coordinate one field moves alone, to limit tightly: the heading, the steering, x2 of the chain
+TIGHT = {"unicycle": ("theta", ["x", "y"]), "car": ("phi", ["x", "y"]), "chained4": ("x2", ["x3", "x4"])}
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(robot=st.sampled_from(sorted(TIGHT)), a=st.floats(-1, 1), b=st.floats(-1, 1), width=st.floats(-2.3, -0.7))
+def test_random_goals_under_a_tight_limit_converge_inside_it(tmp_path_factory, robot, a, b, width):
+    """(stop 35) A campaign of 30 random goals with a tight limit on 8 library robots converged 10
+    before the squeezed commutators and 23 after (every plan inside its limit at 16 instants of each
+    move). On these three, where one field alone moves the limited coordinate, every draw
+    converged: each must, replayed independently, inside the limit."""
+    limited, named = TIGHT[robot]
+    path = ROBOTS / f"{robot}.yaml"
+    goal, w = dict(zip(named, (round(a, 3), round(b, 3)))), 10 ** width
+    result = plan(load_robot(path), goal=goal, tol=1e-9, limits={limited: (-w, w)})
+    assert result.converged, result.stop
+    out = tmp_path_factory.mktemp("tight")
+    write_outputs(result, out, plots=False)
+    final, states = dense_replay(out, path, goal=goal)
+    _, want = requested(path, goal=goal)
+    assert np.linalg.norm(final - want) < 1e-8
+    q = states.reshape(-1, len(want))[:, load_robot(path).state.index(limited)]  # none: the goal is the start
+    assert np.all(q >= -w - 1e-9) and np.all(q <= w + 1e-9)
+
+
 def test_rank_loss_along_the_way_is_a_rejection_not_a_crash():
     """A field that loses rank on a line the straight path does not cross, but a long step's moves do:
     the planner shortens the step instead of failing."""
