@@ -180,6 +180,35 @@ def test_a_bracket_running_past_the_preparation_deadline_is_interrupted():
     assert hf.computed_degree == 2
 
 
+def test_a_zero_test_running_past_the_preparation_deadline_is_interrupted(monkeypatch):
+    """(stop 35) The timer covered the bracket's sympy call but not its zero test, which falls back
+    to sympy.simplify where a field does not evaluate at the sample points (minutes on a large
+    bracket). A zero test that would take 10 s now ends at the deadline too."""
+    import time
+
+    import pytest
+    import sympy
+
+    from stratplan import PlanningError
+    from stratplan.lie import brackets
+
+    x, y, z = X3 = sympy.symbols("x y z", real=True)
+    calls, plain = [], brackets.is_zero_field
+
+    def slow(v, at):
+        calls.append(v)
+        if len(calls) > 2:  # the generators' tests are quick; the bracket's is not
+            time.sleep(10)
+        return plain(v, at)
+
+    monkeypatch.setattr(brackets, "is_zero_field", slow)
+    started = time.perf_counter()
+    with brackets.bracket_deadline(started + 0.5):
+        with pytest.raises(PlanningError, match="time limit ran out in the symbolic preparation"):
+            brackets.HallFields([sympy.Matrix([1, 0, 0]), sympy.Matrix([0, 1, x])], X3, 2, ("a", "b"))
+    assert time.perf_counter() - started < 3.0 and len(calls) == 3
+
+
 def test_the_brackets_timer_gives_back_a_timer_set_before_it():
     """(stop 34) A caller's own SIGALRM timer, set before a bracket's timer, is set again with what it
     had left when the bracket is done, and its handler restored."""

@@ -264,8 +264,15 @@ class HallFields:
             try:
                 if time.perf_counter() > _DEADLINE.get():
                     raise _PastDeadline
-                with _interrupted_at(_DEADLINE.get()):
+                with _interrupted_at(_DEADLINE.get()):  # the bracket and its zero test (which may simplify)
                     v = lie_bracket(self.fields[b.left], self.fields[b.right], self.x)
+                    terms = max(len(e.args) if e.is_Add else 1 for e in v.flat())
+                    if terms > MAX_BRACKET_TERMS or time.perf_counter() - started > BRACKET_BUDGET_SECONDS:
+                        raise PlanningError(
+                            f"the Lie brackets of degree {b.degree} of {', '.join(self.input_names)} grow too "
+                            f"large ({terms} terms, {time.perf_counter() - started:.0f} s); lower --order or "
+                            "--depth, or simplify the fields")
+                    found = (v, is_zero_field(v, self.x))
             except _PastDeadline:
                 done = sum(1 for f in self.fields if f is not None)
                 raise PlanningError(
@@ -273,15 +280,9 @@ class HallFields:
                     f"of {', '.join(self.input_names)} ({done} of the {len(self.basis)} fields of order {self.k} "
                     "computed): lower --order (--order auto takes the smallest that spans), or raise --time-limit"
                 ) from None
-            terms = max(len(e.args) if e.is_Add else 1 for e in v.flat())
-            if terms > MAX_BRACKET_TERMS or time.perf_counter() - started > BRACKET_BUDGET_SECONDS:
-                raise PlanningError(
-                    f"the Lie brackets of degree {b.degree} of {', '.join(self.input_names)} grow too "
-                    f"large ({terms} terms, {time.perf_counter() - started:.0f} s); lower --order or "
-                    "--depth, or simplify the fields")
             if scratch is not None:
-                scratch[key] = (v, is_zero_field(v, self.x))
-                return scratch[key]
+                scratch[key] = found
+            return found
         return v, is_zero_field(v, self.x)
 
     def nodes(self, i: int) -> int:
