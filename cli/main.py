@@ -110,23 +110,9 @@ def _params(text):
 
 def _limits(text):
     """``phi=-1.2:1.2, h1=0:`` -> {"phi": (-1.2, 1.2), "h1": (0.0, None)}."""
-    from stratplan.planning.problem import parse_assignments, parse_numbers
-    from stratplan.spec.expressions import names_infinity
+    from stratplan.planning.problem import parse_limits
 
-    out = {}
-    for k, v in parse_assignments(text, "--limit").items():
-        if v.count(":") != 1:
-            raise UsageError(f"--limit {k}: give LOW:HIGH (an empty side is open), got {v!r}")
-        sides = []
-        for part in v.split(":"):
-            if not part.strip():
-                sides.append(None)
-                continue
-            if names_infinity(part):
-                raise UsageError(f"--limit {k}: an open side is left empty ({k}=:1.2), not {part.strip()}")
-            sides.append(float(parse_numbers(f"{k}={part}", "--limit")[k]))
-        out[k] = tuple(sides)
-    return out
+    return parse_limits(text, "--limit")
 
 
 def _plots(no_plots, names):

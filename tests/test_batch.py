@@ -217,6 +217,50 @@ def test_new_columns_left_empty_keep_old_fingerprints(tmp_path):
     assert fingerprint(plain) == old.hexdigest()
     assert fingerprint(plain) != fingerprint(Job("a", str(robot), goal="x=1", tol="1e-9"))
     assert fingerprint(plain) != fingerprint(Job("a", str(robot), goal="x=1", profile="smooth"))
+    assert fingerprint(plain) != fingerprint(Job("a", str(robot), goal="x=1", limit="phi=-1:1"))
+
+
+def test_jobs_set_state_limits_and_sweep_them(tmp_path):
+    """(stop 35) A ``limit`` column (as --limit, on top of the robot file's limits), in YAML also as
+    [low, high] and swept by ``limit.NAME``: how tight a steering limit the car takes is one batch.
+    Each plan replays independently to tol and stays inside its limit at 16 instants of every move;
+    a bad limit fails its own job, and a [low, high] that is not a pair is refused at its line."""
+    import json
+
+    import numpy as np
+
+    from independent_replay import replay_controls
+
+    (tmp_path / "robots").symlink_to(ROOT / "robots")
+    f = tmp_path / "jobs.yaml"
+    f.write_text("robot: robots/car.yaml\ngoal: {y: 0.5}\ntol: 1e-9\njobs:\n"
+                 "  - id: tight\n    limit: {phi: [-0.05, 0.05]}\n"
+                 "  - id: width\n    sweep: {limit.phi: [[-0.3, 0.3], \"-0.02:0.02\", [null, 0.01]]}\n"
+                 "  - id: text\n    limit: \"phi=-0.05:0.05,theta=-0.3:0.3\"\n"
+                 "  - id: bad\n    limit: {phi: \"0.05\"}\n")
+    report = run_batch(read_jobs(f), tmp_path / "out", plots=False)
+    rows = {r["id"]: r for r in report["rows"]}
+    assert rows["bad"]["status"] == "failed" and "give LOW:HIGH" in rows["bad"]["message"]
+    bounds = {"tight": {"phi": (-0.05, 0.05)}, "width-1": {"phi": (-0.3, 0.3)}, "width-2": {"phi": (-0.02, 0.02)},
+              "width-3": {"phi": (None, 0.01)}, "text": {"phi": (-0.05, 0.05), "theta": (-0.3, 0.3)}}
+    robot = (ROOT / "robots/car.yaml").read_text()
+    state = ["x", "y", "theta", "phi"]
+    for job, limits in bounds.items():
+        assert rows[job]["status"] == "ok", rows[job]
+        out = tmp_path / "out" / job
+        assert json.loads((out / "summary.json").read_text())["limits"] == {k: list(v) for k, v in limits.items()}
+        dense = []
+        final, _ = replay_controls((out / "controls.csv").read_text(), robot, [0, 0, 0, 0], samples=16, dense=dense)
+        assert np.linalg.norm(final - [0, 0.5, 0, 0]) < 1e-9
+        for name, (low, high) in limits.items():
+            q = np.array(dense)[:, state.index(name)]
+            assert (low is None or q.min() >= low - 1e-9) and q.max() <= high + 1e-9, (job, name)
+    with open(tmp_path / "out" / "results.csv", newline="") as fh:
+        swept = {r["id"]: r["limit.phi"] for r in csv.DictReader(fh)}
+    assert swept["width-1"] == "-0.3:0.3" and swept["width-3"] == ":0.01" and swept["tight"] == ""
+    f.write_text("robot: robots/car.yaml\njobs:\n  - id: a\n    limit: {phi: [-1, 0, 1]}\n")
+    with pytest.raises(Exception, match="jobs.yaml:4.*a limit is \\[low, high\\]"):
+        read_jobs(f)
 
 
 def test_chosen_plots_and_a_rerun_that_asks_for_more_plots(tmp_path):

@@ -91,3 +91,30 @@ def test_the_robot_files_shown_load_and_are_controllable(tmp_path, where, text):
     path = tmp_path / "shown.yaml"
     path.write_text(text)
     assert check_controllability(load_robot(path, cache=False)).controllable, where
+
+
+def test_the_jobs_files_shown_run(tmp_path):
+    """(stop 35) The YAML jobs files of the README and docs/ (a mapping with ``jobs:``) run as shown,
+    on the library's robots, and every job ends ok (the README's sweep of a leg's limit was first
+    written on the hexapod's straight task, whose fixed segments leave the limit: every job failed)."""
+    import textwrap
+
+    import yaml
+
+    from stratplan.batch import read_jobs, run_batch
+
+    (tmp_path / "robots").symlink_to(ROOT / "robots")
+    shown = 0
+    for doc in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        for start, text in fenced_blocks(doc, "yaml"):
+            text = textwrap.dedent(text)
+            data = yaml.safe_load(text)
+            if not (isinstance(data, dict) and "jobs" in data):
+                continue
+            shown += 1
+            f = tmp_path / f"{doc.stem}_{start}.yaml"
+            f.write_text(text)
+            report = run_batch(read_jobs(f), tmp_path / f"out_{doc.stem}_{start}", plots=False)
+            bad = [(r["id"], r["message"]) for r in report["rows"] if r["status"] != "ok"]
+            assert not bad, f"{doc.name}:{start}: {bad}"
+    assert shown >= 1

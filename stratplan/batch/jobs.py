@@ -1,7 +1,7 @@
 """The jobs file of a batch (:mod:`stratplan.batch`): what to plan, read and checked.
 
 A jobs file is CSV (columns ``id,robot,task,start,goal,path,param,segments,order,tol,switching,profile,
-optimize``; robot paths
+optimize,limit``; robot paths
 relative to the jobs file; empty cells mean the default) or YAML with defaults and sweeps::
 
     robot: robots/hexapod.yaml          # defaults for every job
@@ -41,7 +41,7 @@ from ..spec.yaml_nodes import LocatedList, LocatedMap, load_located
 __all__ = ["Job", "read_jobs", "fingerprint", "cell_text", "int_cell", "float_cell", "JOB_COLUMNS", "BATCH_FILES", "MAX_JOBS"]
 
 JOB_COLUMNS = ["id", "robot", "task", "start", "goal", "path", "param", "segments", "order", "tol", "switching",
-               "profile", "optimize"]
+               "profile", "optimize", "limit"]
 #: the names the batch writes beside the job folders: no job may take them
 BATCH_FILES = ("results.csv", "summary.png")
 #: the most jobs one jobs file may expand to (a sweep is a product of its lists)
@@ -63,6 +63,7 @@ class Job:
     switching: str = ""
     profile: str = ""
     optimize: str = ""
+    limit: str = ""  # state limits on top of the robot file's, as --limit: phi=-0.1:0.1
     swept: dict = field(default_factory=dict)
 
     def values(self) -> dict:
@@ -200,7 +201,7 @@ def _read_yaml_jobs(text, source, base, allow_any_path=False):
         cells = {k: _cell(values.get(k), k, source, where[k]) for k in JOB_COLUMNS}
         for n, combo in enumerate(combos, start=1):
             v = dict(cells)
-            swept = dict(zip(keys, combo))
+            swept = {k: _limit_cell(c, k, source, mark) if k.split(".")[0] == "limit" else c for k, c in zip(keys, combo)}
             # whole columns first, then one name of a column (goal.y on top of a swept goal)
             for k, value in sorted(swept.items(), key=lambda kv: "." in kv[0]):
                 if "." in k:
@@ -215,7 +216,8 @@ def _read_yaml_jobs(text, source, base, allow_any_path=False):
 
 
 #: the columns a YAML job may give as a mapping, as the robot file's tasks do: goal: {x: 1, y: 0.5}
-ASSIGNMENTS = ("start", "goal", "path", "param")
+#: (a limit's value: LOW:HIGH, or [low, high] as in a robot file's limits)
+ASSIGNMENTS = ("start", "goal", "path", "param", "limit")
 
 
 def _swept_name(key: str):
@@ -243,6 +245,8 @@ def _cell(value, column, source, mark) -> str:
     start, goal, path or param, the text of a number or a string; a list only under ``sweep``."""
     if value is None:
         return ""
+    if column.split(".")[0] == "limit":
+        value = _limit_cell(value, column, source, mark)
     if isinstance(value, dict):
         if column not in ASSIGNMENTS:
             raise SpecError(f"{column}: a mapping is only for {', '.join(ASSIGNMENTS)}", source, *mark)
@@ -251,6 +255,24 @@ def _cell(value, column, source, mark) -> str:
     if isinstance(value, list):
         raise SpecError(f"{column}: a list of values goes under sweep ({column}: [...] there)", source, *mark)
     return cell_text(value)
+
+
+def _limit_cell(value, column, source, mark):
+    """A limit as written in YAML: ``[low, high]`` (null: an open side) becomes ``low:high``, in a
+    mapping (``limit: {phi: [-0.1, 0.1]}``) or as a swept value of ``limit.phi``."""
+    def side(v):
+        return "" if v is None else str(v)
+
+    def pair(v):
+        if isinstance(v, list):
+            if len(v) != 2 or any(isinstance(e, (dict, list)) for e in v):
+                raise SpecError(f"{column}: a limit is [low, high] (null for an open side) or LOW:HIGH", source, *mark)
+            return f"{side(v[0])}:{side(v[1])}"
+        return v
+
+    if isinstance(value, dict):
+        return {k: pair(v) for k, v in value.items()}
+    return pair(value) if column != "limit" else value
 
 
 def cell_text(value) -> str:

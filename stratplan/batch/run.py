@@ -98,7 +98,7 @@ def run_job(job: Job, out_dir: str, plots=True) -> dict:
     never raises: failures become a result row."""
     from ..outputs.files import plot_names, write_outputs
     from ..planning.planner import plan
-    from ..planning.problem import parse_assignments, parse_numbers
+    from ..planning.problem import parse_assignments, parse_limits, parse_numbers
 
     t0 = time.perf_counter()
     out = Path(out_dir) / job.id
@@ -115,7 +115,8 @@ def run_job(job: Job, out_dir: str, plots=True) -> dict:
         result = plan(robot, job.task or None, start=parse_assignments(job.start, "start"),
                       goal=parse_assignments(job.goal, "goal"), path=parse_assignments(job.path, "path"),
                       segments=segments, order=order, tol=float_cell(job.tol, "tol"),
-                      switching=job.switching or None, profile=job.profile or None, optimize=job.optimize or None)
+                      switching=job.switching or None, profile=job.profile or None, optimize=job.optimize or None,
+                      limits=parse_limits(job.limit, "limit") or None)
         robot.save_cache()
         row.update(status="ok" if result.converged else "not-converged", error=f"{result.error:.6g}",
                    iterations=result.iterations, moves=len(result.moves))

@@ -9,14 +9,14 @@ import numpy as np
 import sympy
 
 from ..errors import SpecError, UsageError
-from ..spec.expressions import excerpt, parse_expression, parse_real
+from ..spec.expressions import excerpt, names_infinity, parse_expression, parse_real
 from ..model.robot import Robot, mapping
 from ..model.start import nominal_start
 from .paths import ExpressionPath, StraightPath
 from .refinement import DEFAULT_MAX_MOVES, DEFAULT_TIME_LIMIT
 from ..spec import PATH_VARIABLE
 
-__all__ = ["PlanningProblem", "resolve_problem", "parse_assignments", "parse_numbers", "DEFAULTS"]
+__all__ = ["PlanningProblem", "resolve_problem", "parse_assignments", "parse_numbers", "parse_limits", "DEFAULTS"]
 
 DEFAULTS = {"segments": 1, "tol": 1e-6, "iterations": 10}
 #: a path (or its velocity) larger than this somewhere is taken to pass a pole (tan(2*pi*t) at t = 1/4)
@@ -100,6 +100,25 @@ def parse_numbers(text: str, what: str) -> dict:
             out[k] = parse_real(v)
         except SpecError as exc:
             raise UsageError(f"{what} {k}: {exc.message}") from None
+    return out
+
+
+def parse_limits(text: str, what: str = "--limit") -> dict:
+    """``"phi=-1.2:1.2, h1=0:"`` -> {"phi": (-1.2, 1.2), "h1": (0.0, None)} (an empty side is open;
+    for --limit and a batch job's ``limit``)."""
+    out = {}
+    for k, v in parse_assignments(text, what).items():
+        if v.count(":") != 1:
+            raise UsageError(f"{what} {k}: give LOW:HIGH (an empty side is open), got {v!r}")
+        sides = []
+        for part in v.split(":"):
+            if not part.strip():
+                sides.append(None)
+                continue
+            if names_infinity(part):
+                raise UsageError(f"{what} {k}: an open side is left empty ({k}=:1.2), not {part.strip()}")
+            sides.append(float(parse_numbers(f"{k}={part}", what)[k]))
+        out[k] = tuple(sides)
     return out
 
 
