@@ -171,6 +171,9 @@ def test_an_open_limit_written_as_infinity_says_how_to_write_it(tmp_path, capsys
     code, _, err = cli(capsys, "plan", ROBOTS / "unicycle.yaml", "--goal", "y=1", "--limit", "theta=-inf:1",
                        "--out", tmp_path / "o")
     one_line_error(code, err, "an open side is left empty (theta=:1.2)")
+    code, _, err = cli(capsys, "plan", ROBOTS / "unicycle.yaml", "--goal", "y=1", "--limit", ":",
+                       "--out", tmp_path / "o")  # the example was x=1,y=0.5, which is no limit
+    one_line_error(code, err, "is not of the form name=value (e.g. --limit phi=-1.2:1.2,h1=0:)")
 
 
 def test_an_error_naming_a_path_with_a_newline_stays_one_line(tmp_path, capsys):

@@ -58,8 +58,9 @@ class PlanningProblem:
     move_duration: float = 1.0
 
 
-def parse_assignments(text: str, what: str) -> dict:
-    """``"x=1, y=cos(2*pi*t)"`` -> {"x": "1", "y": "cos(2*pi*t)"}; commas inside parentheses are kept."""
+def parse_assignments(text: str, what: str, example: str = "x=1,y=0.5") -> dict:
+    """``"x=1, y=cos(2*pi*t)"`` -> {"x": "1", "y": "cos(2*pi*t)"}; commas inside parentheses are kept
+    (``example``: of the form, in the message for a part that is not name=value)."""
     if text is None:
         return {}
     out, depth, cur = {}, 0, ""
@@ -79,7 +80,7 @@ def parse_assignments(text: str, what: str) -> dict:
         if not part.strip():
             continue
         if "=" not in part:
-            raise UsageError(f"{what}: {part.strip()!r} is not of the form name=value (e.g. {what} x=1,y=0.5)")
+            raise UsageError(f"{what}: {part.strip()!r} is not of the form name=value (e.g. {what} {example})")
         key, value = part.split("=", 1)
         key = key.strip()
         if not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", key):
@@ -107,7 +108,7 @@ def parse_limits(text: str, what: str = "--limit") -> dict:
     """``"phi=-1.2:1.2, h1=0:"`` -> {"phi": (-1.2, 1.2), "h1": (0.0, None)} (an empty side is open;
     for --limit and a batch job's ``limit``)."""
     out = {}
-    for k, v in parse_assignments(text, what).items():
+    for k, v in parse_assignments(text, what, "phi=-1.2:1.2,h1=0:").items():
         if v.count(":") != 1:
             raise UsageError(f"{what} {k}: give LOW:HIGH (an empty side is open), got {v!r}")
         sides = []
