@@ -107,8 +107,15 @@ def word_for(algebra: FreeNilpotentLieAlgebra, index: int, c: float, sizes=None,
     if d == 2 and excursion(best, weights, room) > CLOSE:
         # a commutator of two flows, P, Q, -P, -Q: every cyclic turn is a conjugate, the same bracket
         best = min([best[k:] + best[:k] for k in range(len(best))], key=lambda w: excursion(w, weights, room))
-    guarded = round(np.log2(leaf_product(algebra.basis, index, [2.0 if w != 0 else 1.0 for w in weights])))
-    return squeeze(best, weights, room, guarded, d)
+    return squeeze(best, weights, room, _guarded_leaves(algebra.basis, index, weights), d)
+
+
+def _guarded_leaves(basis, index: int, weights) -> int:
+    """How many leaves of element ``index`` (with repeats) are along generators that move the guarded quantity."""
+    e = basis[index]
+    if e.is_generator:
+        return int(weights[e.generator] != 0)
+    return _guarded_leaves(basis, e.left, weights) + _guarded_leaves(basis, e.right, weights)
 
 
 def squeeze(word, weights, room=(np.inf, 1.0), m=1, d=2):
@@ -118,9 +125,8 @@ def squeeze(word, weights, room=(np.inf, 1.0), m=1, d=2):
     of the amplitudes, so the leading term ``c B``, is unchanged, and the excursion (first order in
     the guarded amplitudes) shrinks k times, to :data:`SQUEEZE_TO` of the room (k at most
     :data:`SQUEEZE_MAX`, and the other leaves grown at most :data:`WIDEN_MAX` times); m and d count
-    the leaves of the word's Hall element, with repeats. A
-    unicycle whose heading is limited to 0.01 parks sideways with a small turn and a long drive,
-    instead of steps of 1e-4. The degree-1 part of the word's log stays zero (each generator's
+    the leaves of the word's Hall element, with repeats. A unicycle whose heading is limited to 0.01
+    parks sideways with a small turn and a long drive, instead of steps of 1e-4. The degree-1 part of the word's log stays zero (each generator's
     amplitudes still sum to zero); its higher terms change, and the graded correction realises what
     they miss, so the pass stays exact on nilpotent systems. A word with every leaf guarded, or
     none, is returned as it is."""
