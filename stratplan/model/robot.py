@@ -276,9 +276,14 @@ class Robot:
 
     def discontinuous_fields(self, strata) -> list:
         """``stratum.input`` of each field of these strata that uses sign(), which jumps where its
-        argument is 0: there the flow is not unique and a replay goes where round-off sends it."""
-        return [f"{s.name}.{name}" for s in strata for name, g in zip(s.inputs, s.fields)
-                if any(e.has(sympy.sign) for e in g)]
+        argument is 0: there the flow is not unique and a replay goes where round-off sends it.
+        Asked once per set of strata (a symbolic test; every plan asks it)."""
+        memo = self.__dict__.setdefault("_discontinuous", {})
+        key = tuple(s.name for s in strata)
+        if key not in memo:
+            memo[key] = [f"{s.name}.{name}" for s in strata for name, g in zip(s.inputs, s.fields)
+                         if any(e.has(sympy.sign) for e in g)]
+        return list(memo[key])
 
     def contact_symbols(self) -> frozenset:
         """The state symbols some contact expression uses (moving one of them lifts or sinks a foot)."""

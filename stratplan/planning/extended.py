@@ -151,8 +151,16 @@ class ExtendedSystem:
         random sample points) or the block's longest length at x, whichever is less: a field that
         vanishes near x (``tan(theta)`` at theta = 0) is not taken for one in tiny units, whose moves
         would be huge; a field in other units is k times longer everywhere, so the floor leaves it
-        alone. One zero or undefined both ways gets the others' geometric mean."""
-        E = self.matrix(np.asarray(x, dtype=float))
+        alone. One zero or undefined both ways gets the others' geometric mean.
+
+        The last answer is kept: an aim correction plans every probe from the same x. The lists
+        returned are shared, not to be changed in place."""
+        x = np.asarray(x, dtype=float)
+        key = x.tobytes()
+        memo = self.__dict__.get("_sizes_memo")
+        if memo is not None and memo[0] == key:
+            return memo[1]
+        E = self.matrix(x)
         out = []
         for cols, typical in zip(self._generator_columns, self._typical_sizes()):
             s = np.array([np.sqrt(E[:, c] @ E[:, c]) if c >= 0 else 0.0 for c in cols])
@@ -166,7 +174,9 @@ class ExtendedSystem:
                 out.append(None)
                 continue
             s[~ok] = np.exp(np.mean(np.log(s[ok])))
+            s.flags.writeable = False  # shared by the memo below
             out.append(s)
+        self._sizes_memo = (key, out)
         return out
 
     def _typical_sizes(self) -> list:
@@ -201,8 +211,14 @@ class ExtendedSystem:
         """Per block, per Hall element, the length in the state of a unit fictitious input or P. Hall
         coordinate: the product of its generators' sizes over its leaves (1 where ``sizes`` is None).
         Tests of accuracy judge inputs and coordinates in these units, not in the inputs' own."""
+        memo = self.__dict__.get("_lengths_memo")
+        if memo is not None and memo[0] is sizes:  # the sizes :meth:`generator_sizes` keeps
+            return memo[1]
+        given = sizes
         sizes = [None] * len(self.hall) if sizes is None else sizes
-        return [np.array([leaf_size(hf.algebra, i, s) for i in range(len(hf.basis))]) for hf, s in zip(self.hall, sizes)]
+        lengths = [np.array([leaf_size(hf.algebra, i, s) for i in range(len(hf.basis))]) for hf, s in zip(self.hall, sizes)]
+        self._lengths_memo = (given, lengths)
+        return lengths
 
     def column_lengths(self, sizes) -> np.ndarray:
         """:meth:`basis_lengths` of the columns of E."""
