@@ -73,7 +73,7 @@ def integration_deadline(at: float):
 
 def _counted(f, limit=None):
     """f, raising _Budget after ``limit`` calls (default :data:`MAX_EVALUATIONS`, read when called),
-    _OutOfTime once the deadline passed (checked every 64 calls), and _Undefined where its rates are
+    _OutOfTime once the deadline passed (checked at every call), and _Undefined where its rates are
     not finite at the first call or :data:`UNDEFINED_RUN` calls in a row."""
     limit = MAX_EVALUATIONS if limit is None else limit
     calls, undefined = [0], [0]
@@ -82,7 +82,7 @@ def _counted(f, limit=None):
         calls[0] += 1
         if calls[0] > limit:
             raise _Budget
-        if not calls[0] % 64 and time.perf_counter() > _DEADLINE.get():
+        if time.perf_counter() > _DEADLINE.get():  # every call: one call may take seconds (a large algebra)
             raise _OutOfTime
         r = f(t, y)
         if np.isfinite(r).all():

@@ -720,6 +720,63 @@ strata:
     assert assert_replays(result, tmp_path / "stiff.yaml", goal={"y": 1.0}) == pytest.approx(result.error)
 
 
+def _walker(tmp_path, legs, side, stance, min_down, extra=""):
+    text = f"""name: rwalker
+parameters: {{l: 0.4}}
+state: [x, y, theta]
+legs:
+  names: [{', '.join(legs)}]
+  parameters: {{side: [{', '.join(map(str, side))}]}}
+  coordinates: [phi, h]
+  contact: h
+  inputs:
+    swing:
+      stance: {stance}
+      air: {{phi: 1}}
+    lift:
+      air: {{h: 1}}
+  allowed: {{min_down: {min_down}}}
+{extra}"""
+    (tmp_path / "walker.yaml").write_text(text)
+    return load_robot(tmp_path / "walker.yaml", cache=False)
+
+
+def test_the_time_limit_holds_in_the_coordinates_of_a_large_merged_algebra(tmp_path):
+    """(stop 36, a campaign of random walkers) Three legs, any one down, order 3, exact switching:
+    one free nilpotent algebra of 285 elements over the 9 merged fields. Its P. Hall coordinates fell
+    back to DOP853, whose rates formed M(h) at O(dim^4), seconds a call, and the deadline was read
+    every 64 calls: --time-limit 3 ran past 100 s. The rates now take the forward substitution
+    (O(dim^3)) and the deadline is read at every call."""
+    robot = _walker(tmp_path, ["L0", "L1", "L2"], [1, 1, -1],
+                    '{x: "0.218*sin(theta)", y: "0.631*sin(theta) + 0.2*phi", theta: "side*0.110", phi: 1}', 1,
+                    "order: 3\nlimits: {phi_L0: [-1.37, 1.37], phi_L1: [-1.37, 1.37], phi_L2: [-1.37, 1.37]}\n")
+    goal = {"x": 0.851, "y": -0.459, "theta": 0.623, "phi_L0": 0.155}
+    started = time.perf_counter()
+    result = plan(robot, goal=goal, switching="exact", time_limit=3)
+    assert time.perf_counter() - started < 40
+    assert not result.converged and "time limit of 3 s ran out" in result.stop["reason"]
+    assert assert_replays(result, tmp_path / "walker.yaml", goal=goal) == pytest.approx(result.error)
+
+
+def test_the_preparation_deadline_covers_the_choice_of_strata(tmp_path, monkeypatch):
+    """(stop 36, random walkers) Six legs, any two down: the strata around the start are chosen by
+    building extended systems on more and more strata (22 at the last level), which ran before the
+    preparation's deadline was set and compiled hundreds of fields with no timer at all: 29 s on
+    an idle machine with --time-limit 20 (72 s under load). Now the choice is timed too, and so is
+    all the symbolic work of building an extended system (here with a preparation floor of 1 s)."""
+    import stratplan.planning.planner as planner
+    from stratplan.errors import PlanningError
+
+    monkeypatch.setattr(planner, "PREPARATION_FLOOR", 1.0)
+    robot = _walker(tmp_path, [f"L{i}" for i in range(6)], [1, -1, 1, 1, -1, -1],
+                    '{x: "0.973*cos(theta + phi)", y: "0.303*cos(theta)*sin(phi)", theta: "side*0.372", phi: 1}', 2,
+                    "order: 2\n")
+    started = time.perf_counter()
+    with pytest.raises(PlanningError, match="time limit ran out in the symbolic preparation"):
+        plan(robot, goal={"x": 1.443, "y": 0.471, "phi_L0": -0.045}, order=3, time_limit=1)
+    assert time.perf_counter() - started < 8
+
+
 TURN_ROUND = {"theta": np.pi, "theta1": np.pi}
 
 

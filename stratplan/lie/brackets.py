@@ -19,7 +19,7 @@ import sympy
 from .algebra import format_element, free_nilpotent_algebra, hall_basis
 
 __all__ = ["lie_bracket", "derivative", "jacobian", "entries", "simplify_field", "display_field", "is_zero_field", "bracket_is_zero",
-           "HallFields", "bracket_deadline"]
+           "HallFields", "bracket_deadline", "preparation_deadline"]
 
 _SIMPLIFY_OPS = 60
 #: a bracket component with more terms than this is refused (symbolic blow-up)
@@ -65,6 +65,28 @@ def _interrupted_at(deadline: float):
         signal.signal(signal.SIGALRM, previous)
         if timer[0] > 0:  # someone else's timer: set again (what it had left, less this block's time)
             signal.setitimer(signal.ITIMER_REAL, max(timer[0] - (time.perf_counter() - started), 1e-3), timer[1])
+
+
+@contextlib.contextmanager
+def preparation_deadline(what: str):
+    """Within the block, the deadline of :func:`bracket_deadline` interrupts any symbolic work (the
+    compiling and the relations of an extended system's hundreds of fields, not only its brackets:
+    a merged algebra of 15 states spent 20 s in lambdify past a plan's limit): PlanningError naming
+    ``what``. Nested with the brackets' own timers (each restores the one around it)."""
+    deadline = _DEADLINE.get()
+    if not math.isfinite(deadline):
+        yield
+        return
+    try:
+        if time.perf_counter() > deadline:
+            raise _PastDeadline
+        with _interrupted_at(deadline):
+            yield
+    except _PastDeadline:
+        from ..errors import PlanningError
+
+        raise PlanningError(f"the time limit ran out in the symbolic preparation, {what}: lower --order (--order auto "
+                            "takes the smallest that spans), or raise --time-limit") from None
 
 
 @contextlib.contextmanager

@@ -80,10 +80,10 @@ class PHallCoordinates:
         return out
 
     def backward_rates(self, h, v):
-        """h' = A(h) v for the backward P. Hall coordinates (paper Eq. 7)."""
-        from scipy.linalg import solve_triangular
-
-        return solve_triangular(self.M(h), v, lower=True, unit_diagonal=True, check_finite=False)
+        """h' = A(h) v for the backward P. Hall coordinates (paper Eq. 7), by the forward substitution
+        of :meth:`backward_rates_many`: O(dim^3) a point, where forming M(h) is O(dim^4) (a merged
+        algebra of 285 elements took seconds a call, and a DOP853 fallback minutes a step)."""
+        return self.backward_rates_many(np.asarray(h, float)[None, :], np.asarray(v, float)[None, :])[0]
 
     def backward_rates_many(self, H, V):
         """h' = A(h) v at many points at once (rows of H and V), without forming M(h).

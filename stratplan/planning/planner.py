@@ -236,7 +236,8 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
     bottom_problem = replace(problem, start=x_low, goal=goal_low, path=path)
     for what, x in (("start", x_low), ("goal", goal_low)):
         _check_fields_defined(robot, bottom, x, what)  # before any bracket is computed
-    strata = choose_strata(robot, bottom, bottom_problem)
+    with bracket_deadline(t + max(problem.time_limit, PREPARATION_FLOOR)):  # its extended systems too
+        strata = choose_strata(robot, bottom, bottom_problem)
     rough = robot.discontinuous_fields(strata)
     if rough:
         notes.add(f"the fields {', '.join(rough)} use sign(), which jumps where its argument is 0: the method "

@@ -10,6 +10,7 @@ import numpy as np
 from ..analysis import computable
 from ..errors import PlanningError, StratplanError, UsageError
 from ..lie.algebra import nilpotent_dimension
+from ..lie.brackets import preparation_deadline
 from ..model.robot import Robot
 from .extended import ExtendedSystem, merged_block, stratum_block
 from .paths import PathPiece
@@ -50,7 +51,10 @@ def extended_system(robot: Robot, strata, orders: dict, switching: str = "blocks
                 raise PlanningError(f"order {b.order} on {b.name} ({len(b.generators)} inputs) needs a free nilpotent "
                                     f"algebra of dimension {dim}, more than {MAX_ALGEBRA_DIM}; lower the order "
                                     "(--order, or order: in the robot file)")
-        cache[key] = ExtendedSystem(robot, blocks)
+        names = ", ".join(b.name for b in blocks) if len(blocks) <= 3 else \
+            f"{len(blocks)} strata ({', '.join(b.name for b in blocks[:2])}, ...)"
+        with preparation_deadline(f"building the extended system of order {max(orders.values())} on {names}"):
+            cache[key] = ExtendedSystem(robot, blocks)
     return cache[key]
 
 
