@@ -2,6 +2,7 @@
 correction, adaptive segments, limits, tubes, budgets and an honest end. Every plan is replayed by
 tests/independent_replay.py from the start the test asked for and judged against the goal it asked for."""
 import json
+import os
 import subprocess
 import sys
 import time
@@ -775,6 +776,46 @@ def test_the_preparation_deadline_covers_the_choice_of_strata(tmp_path, monkeypa
     with pytest.raises(PlanningError, match="time limit ran out in the symbolic preparation"):
         plan(robot, goal={"x": 1.443, "y": 0.471, "phi_L0": -0.045}, order=3, time_limit=1)
     assert time.perf_counter() - started < 8
+
+
+@settings(max_examples=int(os.environ.get("WALKER_EXAMPLES", 3)), deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow,
+                                 HealthCheck.filter_too_much])
+@given(st.integers(3, 4), st.data())
+def test_random_walkers_converge_or_end_with_a_reason(tmp_path_factory, legs, data):
+    """(stop 36) Walkers the library does not have: leg templates with random stance fields (not
+    nilpotent), sides and goals, all legs but one down. Each plan converges, replayed independently
+    within tol, or ends with its reason (a plan that does not reach its goal still replays to where
+    it says); never an exception other than a PlanningError (fields that lose rank, a preparation
+    out of time), which does not count as an example; never past its time limit. The campaign
+    behind it (106 robots at 20 s, 63 converged) found the two time limits above;
+    ``WALKER_EXAMPLES=100`` runs a larger one."""
+    from hypothesis import assume
+
+    from stratplan.errors import PlanningError
+
+    f = st.floats(0.2, 1.0)
+    a, b, c, turn = data.draw(f), data.draw(f), data.draw(st.floats(0.3, 1.2)), data.draw(st.floats(0.1, 0.8))
+    side = [(-1) ** i for i in range(legs)]
+    side[data.draw(st.integers(0, legs - 1))] *= data.draw(st.sampled_from([1, -1]))
+    stance = (f'{{x: "{a:.3f}*cos(theta + {c:.3f}*phi)", y: "{b:.3f}*sin(theta + {c:.3f}*phi)", '
+              f'theta: "side*{turn:.3f}*cos(phi)", phi: 1}}')
+    folder = tmp_path_factory.mktemp("walker")
+    robot = _walker(folder, [f"L{i}" for i in range(legs)], side, stance, legs - 1, "order: 2\n")
+    goal = {"x": data.draw(st.floats(0.2, 1)) * data.draw(st.sampled_from([1, -1])), "y": data.draw(st.floats(-0.6, 0.6)),
+            "theta": data.draw(st.floats(-0.6, 0.6))}
+    started = time.perf_counter()
+    try:
+        result = plan(robot, goal=goal, time_limit=6)
+    except PlanningError as exc:
+        assert exc.message
+        assume(False)
+    assert time.perf_counter() - started < 6 + 15  # the limit, and a preparation floor of 10 s
+    err = assert_replays(result, folder / "walker.yaml", goal=goal)
+    if result.converged:
+        assert err <= result.problem.tol * 1.01 + 1e-12
+    else:
+        assert result.stop and result.stop["reason"], result.stop
 
 
 TURN_ROUND = {"theta": np.pi, "theta1": np.pi}
