@@ -71,6 +71,12 @@ def integration_deadline(at: float):
         _DEADLINE.reset(token)
 
 
+def past_deadline() -> bool:
+    """Whether the deadline of :func:`integration_deadline` has passed (for loops of work that is not
+    one counted integration: the P. Hall coordinates on pieces of a path)."""
+    return time.perf_counter() > _DEADLINE.get()
+
+
 def _counted(f, limit=None):
     """f, raising _Budget after ``limit`` calls (default :data:`MAX_EVALUATIONS`, read when called),
     _OutOfTime once the deadline passed (checked at every call), and _Undefined where its rates are

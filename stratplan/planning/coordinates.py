@@ -7,7 +7,7 @@ import numpy as np
 from ..chebyshev import NODE_COUNTS, cumulative_integral, resolved
 from ..chebyshev import nodes as cheb_nodes
 from ..errors import PlanningError
-from ..replay import MAX_EVALUATIONS, _Budget, _counted, _OutOfTime, _Undefined
+from ..replay import MAX_EVALUATIONS, _Budget, _counted, _OutOfTime, _Undefined, past_deadline
 from .extended import ExtendedSystem
 
 
@@ -27,6 +27,8 @@ COORD_ATOL = 1e-13
 PIECE_NODES = NODE_COUNTS[:3]
 #: at most this many halvings of the path (pieces of 1/64) before DOP853 takes a piece
 MAX_HALVINGS = 6
+OUT_OF_TIME = ("the time limit ran out while integrating the P. Hall coordinates: the fictitious inputs are stiff "
+               "along this path. Try more --segments or another path")
 
 
 def backward_coordinates(ext: ExtendedSystem, gamma, degree: int | None = None, method: str = "spectral",
@@ -67,6 +69,8 @@ def _pieces(ext, gamma, degree, scale, lengths, a, b, H0, halvings):
     fictitious inputs (a graded solve changing degree along the path) is then resolved about it."""
     mid = 0.5 * (a + b)
     for lo, hi in ((a, mid), (mid, b)):
+        if past_deadline():  # up to 64 pieces, each of up to three node counts: seconds on a large algebra
+            raise PlanningError(OUT_OF_TIME)
         H = _spectral_piece(ext, gamma, degree, scale, lengths, lo, hi, H0, PIECE_NODES)
         if H is None:
             H = (_pieces(ext, gamma, degree, scale, lengths, lo, hi, H0, halvings + 1) if halvings < MAX_HALVINGS
@@ -122,8 +126,7 @@ def _ode_coordinates(ext: ExtendedSystem, gamma, degree, scale, lengths, a=0.0, 
         sol = _solve_ivp()(_counted(rates), (a, b), start, method="DOP853",
                         rtol=COORD_RTOL, atol=COORD_ATOL / np.concatenate(lengths))
     except _OutOfTime:
-        raise PlanningError("the time limit ran out while integrating the P. Hall coordinates: the fictitious "
-                            "inputs are stiff along this path. Try more --segments or another path") from None
+        raise PlanningError(OUT_OF_TIME) from None
     except _Undefined:
         raise PlanningError("the P. Hall coordinates' rates are NaN or infinite on this path: the fictitious inputs "
                             "are not defined there. Try more --segments or another path") from None
