@@ -41,6 +41,8 @@ def assignments(*names, **kw):
 
 PARAM = assignments("--param", "param", metavar="K=V,...", help="Override parameters of the robot file.")
 JSON = click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
+#: check-controllability's default time limit (seconds)
+CHECK_SECONDS = 60.0
 
 
 class _about:
@@ -141,13 +143,15 @@ def cli():
 @assignments("--at", "at", metavar="K=V,...", help="The point (default: all coordinates 0).")
 @PARAM
 @click.option("--depth", type=click.IntRange(1, 12), help="Largest bracket degree (default: the state dimension).")
+@click.option("--time-limit", type=click.FloatRange(0, 1e6, min_open=True), default=CHECK_SECONDS, show_default=True,
+              help="Seconds of work; then the strata closed so far, undecided (exit 1).")
 @JSON
-def check_controllability_cmd(robot, at, param, depth, as_json):
+def check_controllability_cmd(robot, at, param, depth, time_limit, as_json):
     """Rank of each stratum's involutive closure and of their sum (Eq. 9). Exit 0 if controllable."""
     from stratplan.reports import controllability_report
 
     with _about(robot):
-        rep = controllability_report(robot, param, at, depth, warn=_warn)
+        rep = controllability_report(robot, param, at, depth, warn=_warn, time_limit=time_limit)
     if as_json:
         _say(json_text(rep))
     else:
@@ -161,6 +165,9 @@ def check_controllability_cmd(robot, at, param, depth, as_json):
              "(the smallest singular value of the unit directions; near 0: nearly rank-deficient)")
         if rep["controllable"]:
             _say("controllable")
+        elif rep.get("stopped"):
+            _say(f"UNDECIDED: {rep['stopped']}, rank {rep['rank']} of {rep['dimension']} so far; raise --time-limit, "
+                 f"or give a lower --depth (default: the state dimension, {rep['dimension']})")
         else:
             cut = [s["depth"] for s in rep["strata"] if not s["complete"]]
             deeper = (f" (a closure was cut at depth {max(cut)}: deeper brackets may add them; try --depth "

@@ -1,6 +1,7 @@
 """Analysis of a stratified robot: controllability (paper Eq. 9) and strata decoupling (Section 4)."""
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass, field
 
@@ -8,8 +9,9 @@ import numpy as np
 import sympy
 
 from .lie.algebra import leaf_product
-from .lie.brackets import HallFields, bracket_is_zero, display_field, entries, lie_bracket
-from .errors import PlanningError, UsageError
+from .lie.brackets import (HallFields, bracket_deadline, bracket_is_zero, display_field, entries, lie_bracket,
+                           preparation_deadline)
+from .errors import OutOfTime, PlanningError, UsageError
 from .model.compile import compile_vector
 from .model.robot import Robot
 from .model.start import nominal_start
@@ -149,6 +151,7 @@ class ControllabilityReport:
     rank: int
     missing: list  # directions (as text) not spanned by the sum of the closures
     margin: float = 0.0  # the n-th singular value of the unit directions over the largest: near 0, nearly deficient
+    stopped: str | None = None  # why the check ended undecided (its time limit), with the strata done so far
 
     @property
     def controllable(self) -> bool:
@@ -160,7 +163,7 @@ class ControllabilityReport:
                 "margin": self.margin,
                 "strata": [{"stratum": s.stratum, "contacts": list(s.contacts), "rank": s.rank,
                             "depth": s.degree, "brackets": s.brackets, "complete": s.complete}
-                           for s in self.strata]}
+                           for s in self.strata], **({"stopped": self.stopped} if self.stopped else {})}
 
 
 def _point(robot: Robot, at) -> np.ndarray:
@@ -320,12 +323,14 @@ def closure_at(robot: Robot, stratum, x0, depth: int, deadline: float | None = N
 
 
 def check_controllability(robot: Robot, at: dict | None = None, depth: int | None = None,
-                          deadline: float | None = None) -> ControllabilityReport:
+                          deadline: float | None = None, partial: bool = False) -> ControllabilityReport:
     """Eq. 9: the involutive closures of the strata at a point must together span the tangent space.
 
     ``at`` gives state values (default all zeros); ``depth`` the largest bracket degree (default the
     dimension of the state). The strata considered are those whose contacts all touch at the point.
-    ``deadline`` (a ``time.perf_counter`` value): TimeoutError past it, between bracket degrees.
+    ``deadline`` (a ``time.perf_counter`` value): TimeoutError past it (between bracket degrees, and a
+    bracket or compile running then is interrupted); with ``partial`` the report of the strata done
+    so far instead, its ``stopped`` saying why (a rank short of full is then undecided, not a no).
     """
     at = robot.as_named(at, "--at")
     x0 = _point(robot, at)
@@ -334,23 +339,32 @@ def check_controllability(robot: Robot, at: dict | None = None, depth: int | Non
         raise UsageError("--depth must be at least 1")
     touching = robot.touching(x0)
     # level by level (one more contact lifted each time) until the sum is full or all are in
-    closures, done = [], set()
-    for lifted in range(len(touching) + 1):
-        for s in robot.strata_within(touching, lifted):
-            if s.name not in done:
-                done.add(s.name)
-                _check_defined_at(robot, s, at, x0)
-                closures.append(closure_at(robot, s, x0, depth, deadline))
-        if rank([v for c in closures for v in c.vectors], robot.n) == robot.n:
-            break
-    if not closures:
+    closures, done, stopped, current = [], set(), None, None
+    try:
+        with bracket_deadline(deadline) if deadline is not None else contextlib.nullcontext(), \
+                preparation_deadline("checking the closures"):
+            for lifted in range(len(touching) + 1):
+                for s in robot.strata_within(touching, lifted):
+                    if s.name not in done:
+                        done.add(s.name)
+                        current = s.name
+                        _check_defined_at(robot, s, at, x0)
+                        closures.append(closure_at(robot, s, x0, depth, deadline))
+                if rank([v for c in closures for v in c.vectors], robot.n) == robot.n:
+                    break
+    except (TimeoutError, OutOfTime) as exc:
+        if not partial:
+            raise TimeoutError(str(exc)) from None
+        stopped = f"the time limit ran out closing {current}, after {len(closures)} strata closed"
+    if not closures and stopped is None:
         raise UsageError(f"no stratum of {robot.name} is defined at this point (touching contacts: "
                          f"{', '.join(sorted(touching)) or 'none'})")
     allv = [v for c in closures for v in c.vectors]
     total = rank(allv, robot.n)
     missing = [describe_direction(v, robot.state) for v in complement(allv, robot.n)]
     point = {name: float(v) for name, v in zip(robot.state, x0)}
-    return ControllabilityReport(robot.name, point, robot.n, closures, total, missing, rank_margin(allv, robot.n))
+    return ControllabilityReport(robot.name, point, robot.n, closures, total, missing,
+                                 rank_margin(allv, robot.n) if allv else 0.0, stopped)
 
 
 @dataclass

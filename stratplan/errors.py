@@ -1,7 +1,7 @@
 """Errors that the command line reports in one line (exit code 2), without a traceback."""
 from __future__ import annotations
 
-__all__ = ["StratplanError", "SpecError", "PlanningError", "UsageError"]
+__all__ = ["StratplanError", "SpecError", "PlanningError", "UsageError", "OutOfTime"]
 
 
 class StratplanError(Exception):
@@ -39,3 +39,7 @@ class UsageError(StratplanError):
 
 class PlanningError(StratplanError):
     """The problem cannot be planned as posed (singular path, order too low, ...)."""
+
+
+class OutOfTime(PlanningError):
+    """The time limit ran out in symbolic work (a plan's preparation, a check's brackets)."""

@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import json
 import sys
+import time
 from pathlib import Path
 
 from .files import (cache_directory, cache_file, code_digest, folder_problem, package_version, read_private,
@@ -27,16 +28,20 @@ MAX_MEMO_BYTES = 4_000_000
 
 
 def controllability_report(path, param: str | None = None, at: str | None = None, depth: int | None = None,
-                           warn=None) -> dict:
+                           warn=None, time_limit: float | None = None) -> dict:
     """:func:`stratplan.analysis.check_controllability` of the robot file at ``path`` as a dict
     (``ControllabilityReport.to_dict()``), from the memo when the same check of the same text was
     made before. ``param`` and ``at`` are the command line's ``K=V,...`` texts; ``warn(message)``
-    hears why the disk cache is not used."""
+    hears why the disk cache is not used. ``time_limit`` (seconds of the check, None: none): past
+    it the report of the strata closed so far, with ``stopped`` (never kept in the memo)."""
+    started = time.perf_counter()
+
     def compute(robot):
         from .analysis import check_controllability
         from .planning.problem import parse_numbers
 
-        return check_controllability(robot, parse_numbers(at, "--at"), depth).to_dict()
+        deadline = None if time_limit is None else started + time_limit
+        return check_controllability(robot, parse_numbers(at, "--at"), depth, deadline, partial=True).to_dict()
 
     return _report("controllability", path, {"param": param, "at": at, "depth": depth}, compute, warn)
 
@@ -85,7 +90,7 @@ def _report(kind, path, options, compute, warn):
     except (ValueError, TypeError):
         return data  # a margin of inf, say: not stored
     data = json.loads(body)["report"]
-    if memo is not None and SHAPES[kind](data):
+    if memo is not None and SHAPES[kind](data) and "stopped" not in data:  # an undecided check is not kept
         write_private(memo, body)
     return data
 

@@ -68,6 +68,45 @@ def test_not_converged_exits_1_and_still_writes(tmp_path):
     assert s["converged"] is False and s["iterations"] == 1
 
 
+SLOW_WALKER = """name: slow_walker
+parameters: {l: 0.4}
+state: [x, y, theta]
+legs:
+  names: [L0, L1, L2, L3, L4, L5]
+  parameters: {side: [1, -1, 1, -1, 1, -1]}
+  coordinates: [phi, h]
+  contact: h
+  inputs:
+    swing:
+      stance: {x: "0.610*sin(theta)", y: "0.633*cos(theta)*sin(phi)", theta: "side*0.539 + 0.3*phi", phi: 1}
+      air: {phi: 1}
+    lift:
+      air: {h: 1}
+  allowed: {min_down: 3}
+"""
+
+
+def test_a_check_that_runs_out_of_time_says_it_is_undecided(tmp_path):
+    """(stop 36, random walkers) Six legs whose stance fields never span y: the check closes each of
+    the 42 strata up to degree 15 (the state dimension) and ran past two minutes without a word. It
+    now stops at --time-limit (default 60 s), prints the strata closed so far and UNDECIDED (exit 1,
+    not a verdict), and keeps no memo of it: a rerun checks again."""
+    import time
+
+    robot = tmp_path / "slow.yaml"
+    robot.write_text(SLOW_WALKER)
+    started = time.perf_counter()
+    p = run("check-controllability", robot, "--time-limit", "2")
+    assert time.perf_counter() - started < 30
+    assert p.returncode == 1 and "UNDECIDED: the time limit ran out closing down_all" in p.stdout, p.stdout
+    assert "raise --time-limit, or give a lower --depth" in p.stdout and not p.stderr.strip(), p.stderr
+    p = run("check-controllability", robot, "--time-limit", "2", "--json")
+    rep = json.loads(p.stdout)
+    assert p.returncode == 1 and rep["controllable"] is False and rep["stopped"].startswith("the time limit ran out")
+    p = run("check-controllability", robot, "--depth", "2", "--time-limit", "120")  # decided: a memo
+    assert p.returncode == 1 and "NOT controllable" in p.stdout and "UNDECIDED" not in p.stdout, p.stdout
+
+
 def test_check_commands_exit_codes(tmp_path):
     p = run("check-controllability", "robots/hexapod.yaml")
     assert p.returncode == 0 and "controllable" in p.stdout and "S12" in p.stdout

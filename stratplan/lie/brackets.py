@@ -83,9 +83,9 @@ def preparation_deadline(what: str):
         with _interrupted_at(deadline):
             yield
     except _PastDeadline:
-        from ..errors import PlanningError
+        from ..errors import OutOfTime
 
-        raise PlanningError(f"the time limit ran out in the symbolic preparation, {what}: lower --order (--order auto "
+        raise OutOfTime(f"the time limit ran out in the symbolic preparation, {what}: lower --order (--order auto "
                             "takes the smallest that spans), or raise --time-limit") from None
 
 
@@ -263,7 +263,7 @@ class HallFields:
 
     def _element(self, b, started):
         """(field, vanishes) of the Hall element b, from the fields of its children."""
-        from ..errors import PlanningError
+        from ..errors import OutOfTime, PlanningError
 
         if b.is_generator:
             v = self.generators[b.generator]
@@ -297,7 +297,7 @@ class HallFields:
                     found = (v, is_zero_field(v, self.x))
             except _PastDeadline:
                 done = sum(1 for f in self.fields if f is not None)
-                raise PlanningError(
+                raise OutOfTime(
                     f"the time limit ran out in the symbolic preparation, at the Lie brackets of degree {b.degree} "
                     f"of {', '.join(self.input_names)} ({done} of the {len(self.basis)} fields of order {self.k} "
                     "computed): lower --order (--order auto takes the smallest that spans), or raise --time-limit"

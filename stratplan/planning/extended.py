@@ -53,12 +53,8 @@ def merged_block(robot, strata, order: int) -> Block:
     from ..analysis import field_owners
 
     owners = field_owners(robot, strata)
-    gens = []
-    for s in strata:
-        for i in s.inputs:
-            if owners[(s.name, i)] == (s.name, i):
-                gens.append((s.name, i))
-    return Block("merged", tuple(gens), order)
+    gens = tuple((s.name, i) for s in strata for i in s.inputs if owners[(s.name, i)] == (s.name, i))
+    return Block("merged", gens, order)
 
 
 def block_hall_fields(robot, block: Block) -> HallFields:
@@ -151,14 +147,11 @@ class ExtendedSystem:
         random sample points) or the block's longest length at x, whichever is less: a field that
         vanishes near x (``tan(theta)`` at theta = 0) is not taken for one in tiny units, whose moves
         would be huge; a field in other units is k times longer everywhere, so the floor leaves it
-        alone. One zero or undefined both ways gets the others' geometric mean.
-
-        The last answer is kept: an aim correction plans every probe from the same x. The lists
-        returned are shared, not to be changed in place."""
+        alone. One zero or undefined both ways gets the others' geometric mean. The last answer is
+        kept, shared (read-only): an aim correction plans every probe from the same x."""
         x = np.asarray(x, dtype=float)
-        key = x.tobytes()
         memo = self.__dict__.get("_sizes_memo")
-        if memo is not None and memo[0] == key:
+        if memo is not None and memo[0] == x.tobytes():
             return memo[1]
         E = self.matrix(x)
         out = []
@@ -174,9 +167,9 @@ class ExtendedSystem:
                 out.append(None)
                 continue
             s[~ok] = np.exp(np.mean(np.log(s[ok])))
-            s.flags.writeable = False  # shared by the memo below
+            s.flags.writeable = False
             out.append(s)
-        self._sizes_memo = (key, out)
+        self._sizes_memo = (x.tobytes(), out)
         return out
 
     def _typical_sizes(self) -> list:
@@ -212,13 +205,11 @@ class ExtendedSystem:
         coordinate: the product of its generators' sizes over its leaves (1 where ``sizes`` is None).
         Tests of accuracy judge inputs and coordinates in these units, not in the inputs' own."""
         memo = self.__dict__.get("_lengths_memo")
-        if memo is not None and memo[0] is sizes:  # the sizes :meth:`generator_sizes` keeps
-            return memo[1]
-        given = sizes
-        sizes = [None] * len(self.hall) if sizes is None else sizes
-        lengths = [np.array([leaf_size(hf.algebra, i, s) for i in range(len(hf.basis))]) for hf, s in zip(self.hall, sizes)]
-        self._lengths_memo = (given, lengths)
-        return lengths
+        if memo is None or memo[0] is not sizes:  # kept for the sizes :meth:`generator_sizes` keeps
+            sizes_or_none = [None] * len(self.hall) if sizes is None else sizes
+            self._lengths_memo = memo = (sizes, [np.array([leaf_size(hf.algebra, i, s) for i in range(len(hf.basis))])
+                                                 for hf, s in zip(self.hall, sizes_or_none)])
+        return memo[1]
 
     def column_lengths(self, sizes) -> np.ndarray:
         """:meth:`basis_lengths` of the columns of E."""

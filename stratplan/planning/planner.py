@@ -236,7 +236,8 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
     bottom_problem = replace(problem, start=x_low, goal=goal_low, path=path)
     for what, x in (("start", x_low), ("goal", goal_low)):
         _check_fields_defined(robot, bottom, x, what)  # before any bracket is computed
-    with bracket_deadline(t + max(problem.time_limit, PREPARATION_FLOOR)):  # its extended systems too
+    preparation = t + max(problem.time_limit, PREPARATION_FLOOR)  # the symbolic work's deadline
+    with bracket_deadline(preparation):  # the strata's extended systems too
         strata = choose_strata(robot, bottom, bottom_problem)
     rough = robot.discontinuous_fields(strata)
     if rough:
@@ -248,7 +249,7 @@ def plan(robot: Robot, task: str | None = None, *, start=None, goal=None, path=N
     def mode_at(k):  # the default scheme depends on the order: each order searched is built with its own
         return "exact" if resolve_switching(robot, strata, switching, k)[0] == "exact" else "blocks"
 
-    with bracket_deadline(t + max(problem.time_limit, PREPARATION_FLOOR)):
+    with bracket_deadline(preparation):
         ext = choose_extended_system(robot, strata, bottom_problem, mode_at, notes, deadline=t + problem.time_limit)
     scheme, rapid = resolve_switching(robot, strata, switching, max(ext.orders.values()), notes)
     input_degree = ext.spanning_degree(path)
