@@ -88,7 +88,7 @@ def _counted(f, limit=None):
         calls[0] += 1
         if calls[0] > limit:
             raise _Budget
-        if time.perf_counter() > _DEADLINE.get():  # every call: one call may take seconds (a large algebra)
+        if past_deadline():  # every call: one call may take seconds (a large algebra)
             raise _OutOfTime
         r = f(t, y)
         if np.isfinite(r).all():

@@ -117,3 +117,25 @@ def replay_passes(out_dir: Path, robot_path: Path, params=None, **request):
         out.append(x)
         used += count
     return out
+
+
+def walker_text(legs, side, stance: str, min_down: int, extra: str = "") -> str:
+    """A leg template robot (body x, y, theta; per leg phi and h): ``stance`` is the swing's stance
+    mapping as YAML text, the air swing moves phi alone and lift raises h; ``extra``: more top-level
+    YAML (order, limits)."""
+    return f"""name: rwalker
+parameters: {{l: 0.4}}
+state: [x, y, theta]
+legs:
+  names: [{', '.join(legs)}]
+  parameters: {{side: [{', '.join(map(str, side))}]}}
+  coordinates: [phi, h]
+  contact: h
+  inputs:
+    swing:
+      stance: {stance}
+      air: {{phi: 1}}
+    lift:
+      air: {{h: 1}}
+  allowed: {{min_down: {min_down}}}
+{extra}"""

@@ -284,7 +284,7 @@ MUTANTS = [
     ("units: the pass's columns judged by the longest field", "stratplan/planning/extended.py",
      "self.column_units()[use]), compute_uv=False), n)", "None), compute_uv=False), n)"),
     ("deadline: never checked inside a flow", "stratplan/replay.py",
-     "if time.perf_counter() > _DEADLINE.get():  # every call", "if False:  # every call"),
+     "if past_deadline():  # every call", "if False:  # every call"),
     ("spec: no pure-Python reading of what libyaml refuses", "stratplan/spec/yaml_nodes.py",
      "if loader_class is LOADERS[-1]:  # the last loader's error is the one reported", "if True:"),
     ("spec: Python's SyntaxWarning let through", "stratplan/spec/expressions.py",

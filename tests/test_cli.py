@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import assert_replays, replayed_error
+from conftest import assert_replays, replayed_error, walker_text
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -68,22 +68,9 @@ def test_not_converged_exits_1_and_still_writes(tmp_path):
     assert s["converged"] is False and s["iterations"] == 1
 
 
-SLOW_WALKER = """name: slow_walker
-parameters: {l: 0.4}
-state: [x, y, theta]
-legs:
-  names: [L0, L1, L2, L3, L4, L5]
-  parameters: {side: [1, -1, 1, -1, 1, -1]}
-  coordinates: [phi, h]
-  contact: h
-  inputs:
-    swing:
-      stance: {x: "0.610*sin(theta)", y: "0.633*cos(theta)*sin(phi)", theta: "side*0.539 + 0.3*phi", phi: 1}
-      air: {phi: 1}
-    lift:
-      air: {h: 1}
-  allowed: {min_down: 3}
-"""
+SLOW_WALKER = walker_text([f"L{i}" for i in range(6)], [1, -1, 1, -1, 1, -1],
+                          '{x: "0.610*sin(theta)", y: "0.633*cos(theta)*sin(phi)", theta: "side*0.539 + 0.3*phi", '
+                          'phi: 1}', 3)
 
 
 def test_a_check_that_runs_out_of_time_says_it_is_undecided(tmp_path):

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from conftest import assert_replays, replayed_error, requested
+from conftest import assert_replays, replayed_error, requested, walker_text
 from independent_replay import replay_controls
 from stratplan import load_robot, plan, write_outputs
 from stratplan.model import build_robot
@@ -722,22 +722,7 @@ strata:
 
 
 def _walker(tmp_path, legs, side, stance, min_down, extra=""):
-    text = f"""name: rwalker
-parameters: {{l: 0.4}}
-state: [x, y, theta]
-legs:
-  names: [{', '.join(legs)}]
-  parameters: {{side: [{', '.join(map(str, side))}]}}
-  coordinates: [phi, h]
-  contact: h
-  inputs:
-    swing:
-      stance: {stance}
-      air: {{phi: 1}}
-    lift:
-      air: {{h: 1}}
-  allowed: {{min_down: {min_down}}}
-{extra}"""
+    text = walker_text(legs, side, stance, min_down, extra)
     (tmp_path / "walker.yaml").write_text(text)
     return load_robot(tmp_path / "walker.yaml", cache=False)
 
@@ -788,7 +773,7 @@ def test_random_walkers_converge_or_end_with_a_reason(tmp_path_factory, legs, da
     within tol, or ends with its reason (a plan that does not reach its goal still replays to where
     it says); never an exception other than a PlanningError (fields that lose rank, a preparation
     out of time), which does not count as an example; never past its time limit. The campaign
-    behind it (106 robots at 20 s, 63 converged) found the two time limits above;
+    behind it (110 robots at 20 s, 49 converged) found the two time limits above;
     ``WALKER_EXAMPLES=100`` runs a larger one."""
     from hypothesis import assume
 

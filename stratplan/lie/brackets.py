@@ -71,8 +71,8 @@ def _interrupted_at(deadline: float):
 def preparation_deadline(what: str):
     """Within the block, the deadline of :func:`bracket_deadline` interrupts any symbolic work (the
     compiling and the relations of an extended system's hundreds of fields, not only its brackets:
-    a merged algebra of 15 states spent 20 s in lambdify past a plan's limit): PlanningError naming
-    ``what``. Nested with the brackets' own timers (each restores the one around it)."""
+    a merged algebra of 15 states spent 20 s in lambdify past a plan's limit): OutOfTime (a
+    PlanningError) naming ``what``. Nested with the brackets' own timers (each restores the one around it)."""
     deadline = _DEADLINE.get()
     if not math.isfinite(deadline):
         yield
