@@ -27,7 +27,7 @@ TESTS = ["tests/test_analysis.py", "tests/test_planning_extended.py", "tests/tes
          "tests/test_planning_refinement.py", "tests/test_planning_polish.py", "tests/test_planning_timing.py",
          "tests/test_spec_expressions.py", "tests/test_model_cache.py", "tests/test_cli.py",
          "tests/test_spec_reader.py", "tests/test_spec_templates.py", "tests/test_model_robot.py",
-         "tests/test_planning_detours.py"]
+         "tests/test_planning_detours.py", "tests/test_planning_shooting.py"]
 
 #: (name, file, the text replaced, its replacement): each a fault a plausible bug would make
 MUTANTS = [
@@ -112,18 +112,22 @@ MUTANTS = [
      "for values in (middle, zero, end[free], x[free]):", "for values in (x[free], end[free], zero, middle):"),
     ("detours: a detour taken that probes no better", "stratplan/planning/detours.py",
      "best, found = BETTER * straight, None", "best, found = np.inf, None"),
+    ("shooting: the field of a move taken where it starts", "stratplan/planning/shooting.py",
+     "(states[k + 1][None, :])[0]", "(states[k][None, :])[0]"),
+    ("shooting: the moves that lift or lower a foot corrected too", "stratplan/planning/shooting.py",
+     "if np.abs(values[k + 1] - values[k]).max(initial=0.0) <= scale]", "]"),
     ("refinement: a detour's legs carry the last aim", "stratplan/planning/refinement.py",
      "self.radius, self.jacobian, self.correction = np.inf, None, None", "self.radius = np.inf"),
     ("refinement: no probe again at shorter steps", "stratplan/planning/refinement.py",
      "REPROBE = 8.0", "REPROBE = 1e300"),
-    ("refinement: no detour on short steps", "stratplan/planning/refinement.py",
-     "short = 0 < step <= WEAK_STEP * self.length", "short = False"),
+    ("refinement: no detour on short steps", "stratplan/planning/endings.py",
+     "short = 0 < step <= WEAK_STEP * walk.length", "short = False"),
     ("refinement: no retreat from a bound", "stratplan/planning/refinement.py",
      "if kept is None and final and att.limit is not None and e0", "if False and final and att.limit is not None and e0"),
     ("excursions: the retreat lands on the bound", "stratplan/planning/excursions.py",
      "x[k], target[k] = max(x[k], low + margin), max(target[k], low + margin)",
      "x[k] = max(x[k], low + margin)"),
-    ("refinement: the retreat's margin without the bracket moves' size", "stratplan/planning/refinement.py",
+    ("refinement: the retreat's margin without the bracket moves' size", "stratplan/planning/excursions.py",
      "2 * over + np.sqrt(e0))", "2 * over + e0)"),
     ("refinement: a guard that helped is forgotten", "stratplan/planning/refinement.py",
      "            self.guard = guard\n", "            pass\n"),

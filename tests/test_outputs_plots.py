@@ -80,7 +80,9 @@ def test_the_animation_is_faithful_and_smaller_than_a_palette_per_frame(name, ta
     monkeypatch.setattr(plots, "gif_bytes", spy)
     robot = load_robot(ROBOTS / f"{name}.yaml")
     gif = animation_gif(plan(robot, task), drawing_functions(robot))
-    frames = rendered["frames"]
+    # the GIF writer merges a frame identical to the one before it into that one (the trailer's
+    # steering does not show in its drawing: two such frames in its 44 moves of stop 37)
+    frames = [f for k, f in enumerate(rendered["frames"]) if k == 0 or not np.array_equal(f, rendered["frames"][k - 1])]
     got = decoded(gif)
     assert len(got) == len(frames)
     worst = max(int(np.abs(g - f.astype(int)).max()) for g, f in zip(got, frames))

@@ -50,7 +50,10 @@ def test_the_trailer_reaches_the_sideways_goal_with_the_defaults(tmp_path, trail
     assert err < 1e-9 and summary["converged"]
     assert np.allclose(final, list(summary["final_state"].values()), atol=1e-9)
     kept, thrown = summary["passes"], summary["rejected_passes"]
-    assert len(thrown) >= 1 and all(r["reason"] for r in thrown)  # the full step was tried and refused
+    assert all(r["reason"] for r in thrown)
+    # the full step's pass lands 2.3 from its target, 4.6 times as far as it began: its moves are
+    # corrected (planning/shooting.py) instead of the step being cut (303 moves in 26 trials before)
+    assert kept[0]["shot"] and not kept[0]["aimed"] and summary["moves"] < 100
     assert sum(p["moves"] for p in kept) == summary["moves"]  # no rejected pass left a move behind
     assert summary["trial_passes"] > len(kept)
 
@@ -59,11 +62,11 @@ def test_each_kept_pass_contracts_toward_its_target(tmp_path):
     """The replay, cut at the ends of the kept passes, must be where each pass says it ended, each at
     most half as far from its target as the pass before it began (or within tol)."""
     robot = load_robot(ROBOTS / "unicycle.yaml")
-    result = plan(robot, goal={"y": 6}, tol=1e-9)
+    result = plan(robot, goal={"y": 50}, tol=1e-9)
     assert result.converged and result.rejected and len(result.passes) > 3
     write_outputs(result, tmp_path, plots=False)
     rows = (tmp_path / "controls.csv").read_text().splitlines()
-    x = requested(ROBOTS / "unicycle.yaml", goal={"y": 6})[0]
+    x = requested(ROBOTS / "unicycle.yaml", goal={"y": 50})[0]
     used = 0
     for p in result.passes:
         text = "\n".join([rows[0]] + rows[1 + used:1 + used + p.moves]) + "\n"
@@ -168,7 +171,7 @@ def test_a_walk_pinned_at_a_bound_retreats_before_it_lands(tmp_path, robot, goal
     from there needs room on the bound's side (its bracket moves are about sqrt of the error), so
     before it ended 'no step helps' at 1.7e-3 (hexapod, 12 moves) or 8e-8 (coupled walker). A final
     approach that crosses the limit its target is on now retreats: one pass moves only the legs
-    inside, one lands with them inside, and the next approach has room (Refinement._retreat)."""
+    inside, one lands with them inside, and the next approach has room (excursions.retreat)."""
     path = ROBOTS / f"{robot}.yaml"
     limits = {"phi1": (-0.5, 0.5), "phi2": (-0.5, 0.5)}
     result = plan(load_robot(path), goal=goal, tol=1e-9, limits={**limits, **({"h1": (0, 0.3), "h2": (0, 0.3)}
@@ -303,7 +306,7 @@ def cli_on_a_steady_clock(monkeypatch, capsys, *args, readings_per_second=400):
 
 
 @pytest.mark.parametrize("robot, goal, option, value, reason", [
-    ("unicycle", {"y": 50}, "--max-moves", "40", "moves"),
+    ("unicycle", {"y": 50}, "--max-moves", "12", "moves"),
     ("car_trailer", {"theta": "pi", "theta1": "pi"}, "--time-limit", "0.3", "time limit")])
 def test_budgets_end_with_the_best_plan(tmp_path, monkeypatch, capsys, robot, goal, option, value, reason):
     path = ROBOTS / f"{robot}.yaml"
@@ -340,15 +343,16 @@ def test_a_time_limit_reached_at_a_limit_names_it(tmp_path, monkeypatch, capsys)
 
 def test_a_stop_at_a_higher_order_than_spans_says_so(tmp_path, monkeypatch, capsys):
     """The trailer at order 5 (4 spans) stalls on its degree-5 corrections: the hint names the order
-    that spans, and the best plan found replays to the error it reports."""
-    p = cli_on_a_steady_clock(monkeypatch, capsys, "plan", TRAILER, "--goal", "y=0.5", "--order", "5",
+    that spans, and the best plan found replays to the error it reports. (y = 0.5 now converges in
+    0.5 s: its moves are corrected by Newton's method on their amplitudes; y = 1 still stalls.)"""
+    p = cli_on_a_steady_clock(monkeypatch, capsys, "plan", TRAILER, "--goal", "y=1", "--order", "5",
                               "--time-limit", "0.5", "--out", tmp_path, "--no-plots")
     assert p.returncode == 1
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert "time limit" in summary["stopped"]["reason"]
     assert "a lower --order: 4 spans here" in summary["stopped"]["hint"] and "lower --order: 4" in p.stdout
-    _, err, _ = replayed_error(tmp_path, TRAILER, goal={"y": 0.5})
-    assert err == pytest.approx(summary["error"], abs=1e-9) and err < 0.5
+    _, err, _ = replayed_error(tmp_path, TRAILER, goal={"y": 1})
+    assert err == pytest.approx(summary["error"], abs=1e-9) and err < 1
 
 
 def test_fixed_segments_keep_the_papers_scheme():
@@ -448,11 +452,15 @@ def test_rank_loss_along_the_way_is_a_rejection_not_a_crash():
     assert result.converged and result.error < 1e-9
 
 
-def test_a_plan_whose_passes_run_out_says_so():
+def test_a_plan_whose_passes_run_out_says_so(monkeypatch):
     """Found by the random-goal test: the trailer to this goal ends 1.7e-7 away after the 10 passes at
     the segment's end, with exit 1 but no reason (summary.json's stopped was null). Now the reason
     and the hint are there, and the hint works: --iterations 30 reaches tol. (Since stop 24's
-    back-off on failing aims the default 10 passes reach tol there: 5 are given, which do not.)"""
+    back-off on failing aims the default 10 passes reach tol there: 5 are given, which do not. Since
+    stop 37 one pass does, its moves corrected: that is turned off here, to reach the end.)"""
+    from stratplan.planning import refinement
+
+    monkeypatch.setattr(refinement, "SHOT_RATIO", 0.0)
     path = ROBOTS / "car_trailer.yaml"  # the library's, with its steering limit
     robot = load_robot(path, cache=False)
     goal = {"x": -0.0625, "y": -1.2421875, "theta": -0.9296875, "theta1": -0.9296875}
@@ -931,7 +939,7 @@ def test_a_goal_from_a_singular_start_converges():
     assert assert_replays(result, path, goal={"x": 0.5}) <= 1e-9
 
 
-def test_a_plan_stopped_near_a_singular_start_says_so(tmp_path):
+def test_a_plan_stopped_near_a_singular_start_says_so(tmp_path, monkeypatch):
     """(stop 33) From the singular start of tests/robots/singular_start.yaml most goals off the
     singular set stall: x = 2, y = 1, psi = 1 ends "at this pace" at 2.41 of 2.45 (measured: at
     order 5, at order 3 on the passes off the start, and going to a nearby regular point first),
@@ -947,6 +955,11 @@ def test_a_plan_stopped_near_a_singular_start_says_so(tmp_path):
     write_outputs(result, tmp_path, plots=False)
     _, err, _ = replayed_error(tmp_path, path, goal=goal)
     assert err == pytest.approx(result.error, abs=1e-9) and err <= np.hypot(0.5, 0.3)
+    from stratplan.planning import refinement
+
+    # with its moves corrected (stop 37) this goal is reached in two passes of 237 moves: without,
+    # its passes are short enough for the budget to stop it well past half the way
+    monkeypatch.setattr(refinement, "SHOT_RATIO", 0.0)
     further = plan(load_robot(path, cache=False), goal={"x": 0.5, "psi": 0.5}, max_moves=900)
     assert not further.converged and further.error < 0.05  # stopped by the budget well past half the way
     assert "singular" not in further.stop["hint"], further.stop
@@ -976,6 +989,7 @@ def test_a_pass_whose_moves_outgrow_the_pass_it_corrects_is_not_replayed(monkeyp
 
     real = refinement.replay_moves
     monkeypatch.setattr(refinement, "replay_moves", spy)
+    monkeypatch.setattr(refinement, "SHOT_RATIO", 0.0)  # the aim correction's probes, not the moves' correction
     path = ROOT / "tests" / "robots" / "space_arm.yaml"
     result = plan(load_robot(path), "turn", switching="rapid:3", tol=1e-9)
     assert result.converged and len(replayed) >= 10

@@ -54,6 +54,10 @@ class Stratum:
         """The field of input number i at x."""
         return self._field_fns[i](x).ravel()
 
+    def field_values(self, i: int, X) -> np.ndarray:
+        """The field of input number i at the rows of X, shape (len(X), n)."""
+        return self._field_fns[i].many(X).reshape(len(X), -1)
+
     def combined_flow(self, u):
         """The flow of x' = G(x) u (several inputs at once, a polished row) when the sum of the
         fields is a cascade (:mod:`.flows`), as a :class:`FieldFlow` to run with input 1; else None

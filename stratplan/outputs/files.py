@@ -116,7 +116,7 @@ def summary(result) -> dict:
         "max_path_deviation": result.max_path_deviation(),
         "stopped": result.stop,
         "passes": [{"segment": p.segment, "iteration": p.iteration, "error": p.error, "moves": p.moves,
-                    "aimed": p.aimed} for p in result.passes],
+                    "aimed": p.aimed, "shot": p.shot} for p in result.passes],
         "rejected_passes": [{"segment": p.segment, "iteration": p.iteration, "error": p.error,
                              "reason": p.reason} for p in result.rejected],
         "trial_passes": result.trials,

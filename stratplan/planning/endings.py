@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["Stop", "WEAK_STEP", "shortfall", "out_of_time", "hint"]
+__all__ = ["Stop", "WEAK_STEP", "shortfall", "out_of_time", "hint", "check_pace"]
 
 #: a pass that does not contract at a step this short (a fraction of the path's length) is not cured by shorter ones
 WEAK_STEP = 0.01
@@ -80,3 +80,23 @@ def hint(reasons, weak, length) -> str:
                 "--segments or a nearer goal do not help; try a higher --order, or state coordinates in which "
                 "the fields are nearer to polynomial")
     return "try a higher --order, more --segments, or a nearer goal"
+
+
+def check_pace(walk, seg, step, moves, left_on_leg, reasons):
+    """(over, short) after a step of the walk (:class:`.refinement.Refinement`): ``over`` a Stop when
+    the steps have become so short that the rest of the path would take more moves than the budget
+    allows (a limit that blocks, a near-singular point), else None; ``short`` when the step is
+    shorter than WEAK_STEP of the path (where a detour may help). Neither depends on the clock, so a
+    plan does not change with the machine's load."""
+    walk.steps = getattr(walk, "steps", 0) + 1
+    short = 0 < step <= WEAK_STEP * walk.length
+    if walk.steps < 20 or step <= 0:
+        return None, short
+    left = left_on_leg + walk.length * (walk.segments - seg) / walk.segments
+    projected = len(walk.moves) + left / step * max(moves, 1)
+    if projected <= walk.opt.max_moves:
+        return None, short
+    why = f"; the steps are cut short by: {reasons[-1]}" if reasons else ""
+    return Stop(f"at this pace (steps of {step:.2g} along the path, {moves} moves each) the plan would "
+                f"need about {projected:.3g} moves, more than the budget of {walk.opt.max_moves}{why}",
+                walk._hint(reasons) if reasons else "raise --max-moves, or give a nearer goal"), short

@@ -20,7 +20,9 @@ from itertools import permutations
 
 import numpy as np
 
-__all__ = ["Guard", "guard_for", "excursion_weights", "order_blocks", "inside"]
+from .paths import StraightPath
+
+__all__ = ["Guard", "guard_for", "excursion_weights", "order_blocks", "inside", "retreat"]
 
 #: blocks are reordered only when that many more of the guarded quantity's bounds are kept
 BETTER = 1e-12
@@ -129,3 +131,30 @@ def inside(robot, x, target, limits, margin):
         elif min(x[k], target[k]) < low + margin:
             x[k], target[k] = max(x[k], low + margin), max(target[k], low + margin)
     return x, target
+
+
+def retreat(walk, x, target, e0, over, seg, it, step, contraction):
+    """For the walk (:class:`.refinement.Refinement`), from x near a bound that the target is near
+    too: a pass that moves only the limited coordinates nearer a bound than a margin to that far
+    inside, then a pass to the target with them as far inside (:func:`inside`), so that the last
+    approach has room for its excursions. The margin: twice the overshoot plus sqrt(e0) (the size of a degree-2 bracket's
+    moves for a distance e0). Both passes are kept when each lands within contraction of its
+    length; returns the state reached, or None."""
+    walk.retreated = e0
+    inner, landing = inside(walk.robot, x, target, walk.opt.limits, 2 * over + np.sqrt(e0))
+    if np.array_equal(inner, x):
+        return None
+    passes = []
+    for goal in (inner, landing):
+        start = passes[-1].final if passes else x
+        gamma = StraightPath(start, goal)
+        att = walk.attempt(start, gamma, goal, seg, it)
+        if att.limit is not None:
+            att = walk._other_side(att, start, gamma, goal, seg, it, step)
+        if att.failure is not None or att.error > contraction * float(np.linalg.norm(goal - start)):
+            walk.reject(att, goal, seg, it, step, f"a retreat from a bound: {att.failure or 'no contraction'}")
+            return None
+        passes.append(att)
+    for att, goal in zip(passes, (inner, landing)):
+        walk.keep(att, goal, seg, it, False, step)
+    return passes[-1].final

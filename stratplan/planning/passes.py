@@ -27,6 +27,7 @@ class PassRecord:
     reason: str = ""  # why a pass was thrown away
     aimed: bool = False  # its aim was corrected (Newton)
     step: float = 0.0  # the length of the arc it covered
+    shot: bool = False  # its moves' amplitudes were corrected (Newton on its end point, :mod:`.shooting`)
 
 
 @dataclass

@@ -11,6 +11,9 @@ that grows faster than the step for the others). Around it:
   :data:`AIM_RATIO` times its step) is planned again from the same state aimed at a corrected point:
   Newton's method on the map aim -> reached state (finite-difference Jacobian, then Broyden updates,
   with a line search). At a segment's end this also replaces a slowly converging iteration.
+* **Correction of the moves.** A pass that is still not kept (executable, inside the limits and the
+  tube, within :data:`SHOT_RATIO` times its step) has its moves' amplitudes corrected by Newton's
+  method on their end point (:mod:`.shooting`), a map that stays smooth where the aim map does not.
 * **A trust region on the step.** Each segment (``--segments`` of them at least) is walked in steps
   of at most the trust radius along its arc; a rejected step halves the radius, an accepted plain
   pass doubles it, and so does a pass kept on its carried aim that lands within :data:`LAND` of its
@@ -21,25 +24,27 @@ that grows faster than the step for the others). Around it:
   (:mod:`.detours`, :meth:`Refinement._detour`).
 * **A retreat from a bound.** A last approach that crosses a limit the target is on first moves the
   limited coordinates inside, then lands with them inside, so the next approach has room
-  (:meth:`Refinement._retreat`).
+  (:func:`.excursions.retreat`).
 * **Fixed segments** (``fixed_segments``, the paper's Figures 3-7): exactly the given segments, each
   iterated from the reached state (a pass that makes the error worse is not kept).
 """
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
 
 from ..errors import PlanningError
 from ..replay import integration_deadline, replay_moves
 from .aiming import correct_aim
-from .endings import WEAK_STEP, Stop, hint, out_of_time, shortfall
+from .endings import Stop, check_pace, hint, out_of_time, shortfall
 from .detours import best_detour
-from .excursions import guard_for, inside
+from .excursions import guard_for, retreat
 from .paths import PathPiece, ShiftedPath, StraightPath, arc_length, leg_fraction
 from .passes import DEFAULT_MAX_MOVES, DEFAULT_TIME_LIMIT, Attempt, Options, PassRecord, outgrown
 from .sampling import samples_needed
+from .shooting import correct_amplitudes
 
 __all__ = ["PassRecord", "Refinement", "Options", "CONTRACTION", "STRONG", "AIM_RATIO", "MIN_STEP", "AIM_GROW",
            "GROW_CAP", "AIM_STREAK", "AIM_BACKOFF", "DEFAULT_MAX_MOVES", "DEFAULT_TIME_LIMIT", "DEFAULT_TUBE_FRACTION"]
@@ -52,6 +57,8 @@ STRONG = 0.1
 AIM_RATIO = 3.0
 #: ... or this many, before any Jacobian is known (the first costs a pass per coordinate)
 AIM_FIRST = 3.0
+#: a pass's moves are corrected (:mod:`.shooting`) only when it lands within this many times its step
+SHOT_RATIO = 10.0
 #: a step's chord is at least this fraction of its arc (closed and winding paths are cut up)
 CHORD = 0.5
 #: an intermediate point is aimed at until the pass lands within this fraction of its step
@@ -89,6 +96,7 @@ class Refinement:
         self.jacobian = None
         self.aim_failures, self.aims_to_skip = 0, 0  # aims that failed in a row, chances to pass over
         self.correction = None  # (aim - target, step length) of the last corrected pass
+        self.unshot = (0, np.inf)  # (segment, step) of the last pass whose moves' correction failed
         self.guard = None  # the limited quantity the commutators keep their excursions from (.excursions)
         self.rejected_step = np.inf  # the length of the last step thrown away
         self.retreated = np.inf  # the distance to the target when the walk last retreated from a bound
@@ -107,9 +115,7 @@ class Refinement:
         """Plan a pass along gamma from x, replay it with every check; never raises for a pass
         that fails (its failure says why). ``guard``: a quantity to guard (default: the walk's);
         ``reference``: the pass whose aim this one corrects (:func:`.passes.outgrown`)."""
-        self.trials += 1
-        if time.perf_counter() - self.started > self.opt.time_limit:
-            raise out_of_time(self.opt.time_limit, segment, self.segments, self.passes)
+        self._count(segment)
         guard = self.guard if guard is None else guard
         tp = time.perf_counter()
         try:
@@ -122,6 +128,17 @@ class Refinement:
         too_large = outgrown(step, reference)
         if too_large:
             return Attempt(step, x, np.inf, too_large, moves)
+        return self.judge(step, moves, x, target, segment)
+
+    def _count(self, segment):
+        """One more trial pass; the plan stops here once past its time limit."""
+        self.trials += 1
+        if time.perf_counter() - self.started > self.opt.time_limit:
+            raise out_of_time(self.opt.time_limit, segment, self.segments, self.passes)
+
+    def judge(self, step, moves, x, target, segment) -> Attempt:
+        """Replay the moves of a pass from x with every check: the contacts, the limits at every
+        sample, the tube."""
         tr = time.perf_counter()
         try:
             rep = replay_moves(self.robot, x, moves, self.samples, check_contacts=True,
@@ -145,6 +162,21 @@ class Refinement:
                 failure = f"tube: {dev:.3g} from the path (tube {self.opt.tube.radius:.3g})"
                 return Attempt(step, rep.final, error, failure, moves, dev - self.opt.tube.radius)
         return Attempt(step, rep.final, error, failure, moves)
+
+    def shoot(self, x, att: Attempt, target, want, segment) -> Attempt | None:
+        """The pass ``att`` (executable, inside the limits and the tube) with its moves' amplitudes
+        corrected by Newton's method on its end point (:func:`.shooting.correct_amplitudes`) until it
+        lands within ``want`` of the target, checked again; None when that fails."""
+        def renamed(moves, amplitudes):
+            return [replace(m, amplitude=float(a)) for m, a in zip(moves, amplitudes)]
+
+        tr = time.perf_counter()
+        moves = correct_amplitudes(self.robot, x, att.moves, target, want, renamed, lambda: self._count(segment))
+        self.seconds["replay"] += time.perf_counter() - tr
+        if moves is None:
+            return None
+        shot = self.judge([(m.stratum, m.input, m.amplitude) for m in moves], moves, x, target, segment)
+        return shot if shot.failure is None and shot.error <= want else None
 
     def _samples_for(self, stratum, j) -> int:
         """Samples a move along input j of ``stratum`` needs for the checks: every one for a tube, else
@@ -181,6 +213,14 @@ class Refinement:
             return False
         return True
 
+    def _may_shoot(self, att: Attempt, e0, step, seg) -> bool:
+        """Whether to correct the moves of a pass not kept: it is executable and inside the limits and
+        the tube, lands within :data:`SHOT_RATIO` times its step, and its step is shorter than one
+        whose correction failed in this segment (after a pass kept, the walk lengthens its step
+        into the one that failed)."""
+        return (att.failure is None and att.error <= SHOT_RATIO * max(e0, step)
+                and (self.unshot[0] != seg or step < self.unshot[1]))
+
     def _other_side(self, att: Attempt, x, gamma, target, seg, it, step) -> Attempt:
         """A pass that left a limit, planned again with that quantity guarded (:mod:`.excursions`)
         unless it already was; the better of the two is returned, the other recorded as thrown away.
@@ -203,14 +243,14 @@ class Refinement:
         self.aims_to_skip = min(2 ** max(self.aim_failures - AIM_STREAK, 0) - 1, AIM_BACKOFF)
 
     # ---- keeping ---------------------------------------------------------------------------------
-    def keep(self, att: Attempt, target, segment, iteration, aimed, step_length):
+    def keep(self, att: Attempt, target, segment, iteration, aimed, step_length, shot=False):
         if len(self.moves) + len(att.moves) > self.opt.max_moves:  # the budget is a cap on the plan written
             raise Stop(f"the next pass ({len(att.moves)} moves) would take the plan past {self.opt.max_moves} moves "
                         f"(it has {len(self.moves)})", "raise --max-moves, or give more --segments or a lower --order")
         self.moves.extend(att.moves)
         self.x = att.final.copy()
         self.passes.append(PassRecord(segment, iteration, np.array(target, float), att.final.copy(), att.error,
-                                      len(att.moves), True, "", aimed, step_length))
+                                      len(att.moves), True, "", aimed, step_length, shot))
 
     def reject(self, att: Attempt, target, segment, iteration, step_length, reason):
         self.passes.append(PassRecord(segment, iteration, np.array(target, float), att.final.copy(), att.error,
@@ -308,20 +348,25 @@ class Refinement:
                 att = self._other_side(att, x, gamma, target, seg, it, step)
             good = att.failure is None and (att.error <= self.opt.tol or att.error <= CONTRACTION * e0)
             strong = good and (att.error <= self.opt.tol or att.error <= STRONG * e0)
-            kept, aimed = None, False
+            kept, aimed, shot = None, False, False
+            want = self.opt.tol if final else max(LAND * e0, self.opt.tol)
             if strong or (good and not final):
                 kept, aimed = att, a0 is not None
             elif (att.aimable() and att.error <= (AIM_RATIO if self.jacobian is not None else AIM_FIRST) * max(e0, step)
                   and self._may_aim()):
-                want = self.opt.tol if final else max(LAND * e0, self.opt.tol)
                 corrected = self.aim(x, sub, target, want, att, seg, it, a0)
                 self._aimed(corrected is not None)
                 if corrected is not None:
                     kept, aimed = corrected, True
                 elif good:
                     kept = att
+            if kept is None and self._may_shoot(att, e0, step, seg):
+                kept = self.shoot(x, att, target, want, seg)
+                shot = kept is not None
+                if not shot:
+                    self.unshot = (seg, step)
             if kept is None and final and att.limit is not None and e0 <= CONTRACTION * self.retreated:
-                back = self._retreat(x, target, e0, att.limit[1], seg, it, step)
+                back = retreat(self, x, target, e0, att.limit[1], seg, it, step, CONTRACTION)
                 if back is not None:
                     x = back
                     continue
@@ -337,17 +382,17 @@ class Refinement:
                 if radius < self.floor:
                     return self._detour(x, seg, piece, Stop(self._stalled(seg, x, reasons), self._hint(reasons)))
                 continue
-            self.keep(kept, target, seg, it, aimed, step)
+            self.keep(kept, target, seg, it, aimed, step, shot)
             x = kept.final
             if not final:
-                over, short = self._check_pace(seg, step, len(kept.moves), arc_length(PathPiece(base, t_f, t_b, x)),
+                over, short = check_pace(self, seg, step, len(kept.moves), arc_length(PathPiece(base, t_f, t_b, x)),
                                               reasons)
                 way = self._detour(x, seg, piece, over, step) if over is not None or short else None
                 if way is not None:
                     return way
-            if not final and not aimed:
+            if not final and not aimed and not shot:
                 radius = 2 * step
-            elif not final and kept is att and att.error <= LAND * e0:
+            elif not final and (kept is att or shot) and kept.error <= LAND * e0:
                 radius = min(AIM_GROW * step, max(step, GROW_CAP * self.rejected_step))
             if final:
                 traversed = True
@@ -355,32 +400,6 @@ class Refinement:
                 base, t_a, t_b = StraightPath(x, target_end), 0.0, 1.0
             elif np.array_equal(target, base.point(t_f)):  # the path's point at t_f was aimed at
                 t_a = t_f
-
-    def _retreat(self, x, target, e0, over, seg, it, step):
-        """From x near a bound that the target is near too: a pass that moves only the limited
-        coordinates nearer a bound than a margin to that far inside, then a pass to the target with
-        them as far inside (:func:`.excursions.inside`), so that the last approach has room for its
-        excursions. The margin: twice the overshoot plus sqrt(e0) (the size of a degree-2 bracket's
-        moves for a distance e0). Both passes are kept when each lands within CONTRACTION of its
-        length; returns the state reached, or None."""
-        self.retreated = e0
-        inner, landing = inside(self.robot, x, target, self.opt.limits, 2 * over + np.sqrt(e0))
-        if np.array_equal(inner, x):
-            return None
-        passes = []
-        for goal in (inner, landing):
-            start = passes[-1].final if passes else x
-            gamma = StraightPath(start, goal)
-            att = self.attempt(start, gamma, goal, seg, it)
-            if att.limit is not None:
-                att = self._other_side(att, start, gamma, goal, seg, it, step)
-            if att.failure is not None or att.error > CONTRACTION * float(np.linalg.norm(goal - start)):
-                self.reject(att, goal, seg, it, step, f"a retreat from a bound: {att.failure or 'no contraction'}")
-                return None
-            passes.append(att)
-        for att, goal in zip(passes, (inner, landing)):
-            self.keep(att, goal, seg, it, False, step)
-        return passes[-1].final
 
     def _detour(self, x, seg, piece, stop, step=np.inf):
         """Where the walk along segment ``seg`` stalled at x (``stop`` says why, or None when its steps
@@ -407,24 +426,6 @@ class Refinement:
         if stop is not None:
             raise stop
         return None
-
-    def _check_pace(self, seg, step, moves, left_on_leg, reasons):
-        """(over, short) after a step: ``over`` a Stop when the steps have become so short that the rest
-        of the path would take more moves than the budget allows (a limit that blocks, a near-singular
-        point), else None; ``short`` when the step is shorter than WEAK_STEP of the path (where a detour
-        may help). Neither depends on the clock, so a plan does not change with the machine's load."""
-        self.steps = getattr(self, "steps", 0) + 1
-        short = 0 < step <= WEAK_STEP * self.length
-        if self.steps < 20 or step <= 0:
-            return None, short
-        left = left_on_leg + self.length * (self.segments - seg) / self.segments
-        projected = len(self.moves) + left / step * max(moves, 1)
-        if projected <= self.opt.max_moves:
-            return None, short
-        why = f"; the steps are cut short by: {reasons[-1]}" if reasons else ""
-        return Stop(f"at this pace (steps of {step:.2g} along the path, {moves} moves each) the plan would "
-                    f"need about {projected:.3g} moves, more than the budget of {self.opt.max_moves}{why}",
-                    self._hint(reasons) if reasons else "raise --max-moves, or give a nearer goal"), short
 
     def _warm_aim(self, target, e0):
         """The aim of the last corrected pass, carried over (scaled by the step): consecutive steps

@@ -2,9 +2,10 @@
 # vector (2, 3, 4, 5, 6), so order 5 spans. At the start every bracket of degree 5 has an x component,
 # and fictitious inputs of minimum norm over all the fields drove it forward by brackets (a third of
 # the way by the drive, two thirds by two degree-5 brackets): `forward` ran out of moves, `reverse`
-# took 43,395. Graded inputs drive it by one move (tests/test_planning_extended.py). Most other goals
-# (theta2 = 0.2, a sideways step) still end "at this pace": a pass's error shrinks like its step to
-# the power 1.2 at order 5.
+# took 43,395. Graded inputs drive it by one move (tests/test_planning_extended.py). Other goals
+# (theta2 = 0.2, a sideways step of 0.05) ended "at this pace": a pass's error shrinks like its step
+# to the power 1.2 at order 5. Since stop 37 a pass that lands off is corrected by Newton's method on
+# its moves' amplitudes, and those two converge (tests/test_planning_shooting.py); y = 0.5 does not.
 name: car_two_trailers
 parameters: {L: 1, d1: 1, d2: 1}
 state: [x, y, theta, phi, theta1, theta2]

@@ -1,0 +1,173 @@
+"""Newton's method on the end-point map of a pass's moves (a shooting correction of their amplitudes).
+
+A pass is a word of moves: x_M = phi_M o ... o phi_1 (x_0), phi_k the flow of the field g_k (input
+j_k of its stratum) for time a_k (the move's amplitude, its input held for unit time). The end state
+is an analytic function of the amplitudes, and
+
+    d x_M / d a_k = D(phi_M o ... o phi_{k+1})(x_k) g_k(x_k),
+
+the field at the end of move k carried to the end by the variational equations of the moves after
+it. Solving x_M(a) = target by Newton's method from the amplitudes the P. Hall pass gave (minimum-norm
+steps, a line search on the true replay) corrects a pass that lands off its target where the aim
+correction (:mod:`.aiming`) cannot: the map from an aim to the state reached is only Hoelder near a
+short step (a bracket of degree d asks moves of size step^(1/d)), the map from amplitudes is smooth.
+On the car with two trailers (degree-5 brackets), a pass of 167 moves aimed at y = 0.05 lands 1.3
+from its target; six Newton steps on its amplitudes end 3e-15 from it.
+
+The variational equations are those of a fixed-step RK4 of each flow, differenced forward (every
+move along one field, and each with its n perturbed starts, in one evaluation of the field): a
+Jacobian good to a few digits, so the steps converge linearly at about that rate once close, while
+every miss is measured by the true replay.
+Moves that change a contact's value (lowering, lifting, a swing) keep their amplitudes: a foot must
+still land where the pass put it down.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import PlanningError
+from ..replay import replay_moves
+
+__all__ = ["correct_amplitudes", "end_point_jacobian", "SHOT_REPLAYS", "SHOT_PATIENCE", "RK4_STEP"]
+
+#: replays (trial passes) of one correction
+SHOT_REPLAYS = 12
+#: a correction gives up when it has not halved the miss after this many steps kept
+SHOT_PATIENCE = 3
+#: a correction gives up after this many steps thrown away in a row
+SHOT_REJECTS = 3
+#: a step earning less than this fraction of the reduction of the miss J predicted is thrown away ...
+POOR = 0.1
+#: ... and one earning more than this grows the trust region
+GOOD = 0.75
+#: the first trust radius: no move changed by more than this fraction of the largest (or of 1)
+SHOT_TRUST = 0.25
+#: the longest RK4 step of the variational equations, in the distance the state moves at its start
+RK4_STEP = 0.1
+#: ... in at most this many steps
+MAX_RK4_STEPS = 4000
+#: the relative size of the perturbations the variational equations are differenced with
+DIFFERENCE = 1e-7
+
+
+def _flow_jacobians(field_many, X0, times):
+    """The derivatives by the start of the flows of g for ``times[k]`` from the rows ``X0[k]``,
+    shape (K, n, n), by one RK4 of every start and its n perturbations at once."""
+    K, n = X0.shape
+    h = DIFFERENCE * np.maximum(1.0, np.abs(X0).max(axis=1))
+    X = np.repeat(X0[:, None, :], n + 1, axis=1)
+    X[:, 1:, :] += h[:, None, None] * np.eye(n)[None, :, :]
+    X = X.reshape(K * (n + 1), n)
+    # the longest way a move goes at its start's rate, in steps of RK4_STEP (of state, not of time)
+    way = float(np.nanmax(np.abs(times) * np.abs(field_many(X0)).max(axis=1), initial=0.0))
+    steps = int(min(max(2, np.ceil(way / RK4_STEP)), MAX_RK4_STEPS))
+    dt = np.repeat(times / steps, n + 1)[:, None]
+    for _ in range(steps):
+        k1 = field_many(X)
+        k2 = field_many(X + 0.5 * dt * k1)
+        k3 = field_many(X + 0.5 * dt * k2)
+        k4 = field_many(X + dt * k3)
+        X = X + (dt / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+    X = X.reshape(K, n + 1, n)
+    return np.transpose((X[:, 1:, :] - X[:, :1, :]) / h[:, None, None], (0, 2, 1))
+
+
+def end_point_jacobian(robot, states, moves, free):
+    """d x_M / d a_k for the moves k in ``free`` (columns in that order): ``states[k]`` is the state
+    before move k (``states[M]`` the end, the true replay's), each move of unit duration. The flows'
+    derivatives are found for all the moves along one field at once."""
+    n, M = robot.n, len(moves)
+    first = min(free)
+    groups = {}
+    for k in range(first + 1, M):
+        groups.setdefault((moves[k].stratum, moves[k].input), []).append(k)
+    fields = {}
+    for key in set(groups) | {(moves[k].stratum, moves[k].input) for k in free}:
+        s = robot.stratum(key[0])
+        fields[key] = (lambda X, s=s, i=s.inputs.index(key[1]): s.field_values(i, X))
+    D = np.empty((M, n, n))
+    with np.errstate(all="ignore"):
+        for key, ks in groups.items():
+            D[ks] = _flow_jacobians(fields[key], states[ks], np.array([float(moves[k].amplitude) for k in ks]))
+    P = np.eye(n)  # d x_M / d x_{k+1}
+    columns = {}
+    wanted = set(free)
+    for k in range(M - 1, first - 1, -1):
+        if k in wanted:
+            columns[k] = P @ fields[(moves[k].stratum, moves[k].input)](states[k + 1][None, :])[0]
+        if k > first:
+            P = P @ D[k]
+    return np.column_stack([columns[k] for k in free])
+
+
+def _free_moves(robot, states, moves):
+    """The moves whose amplitudes may change: one input each, no contact's value changed."""
+    if not robot.contacts:
+        return list(range(len(moves)))
+    values = [np.array(list(robot.contact_values(x).values())) for x in states]
+    scale = 1e-12 * max(1.0, float(np.abs(states).max()))
+    return [k for k in range(len(moves)) if np.abs(values[k + 1] - values[k]).max(initial=0.0) <= scale]
+
+
+def _replayed(robot, x, moves):
+    try:
+        return replay_moves(robot, x, moves).states
+    except PlanningError:
+        return None
+
+
+def correct_amplitudes(robot, x, moves, target, want: float, renamed, count=None):
+    """Gauss-Newton on the amplitudes of ``moves`` (PlannedMoves of unit duration, from x), in a
+    trust region, until their replay ends within ``want`` of ``target``. ``renamed(moves,
+    amplitudes)`` makes the moves with new amplitudes; ``count()`` is called before each replay (the
+    walk's trial passes). Each step is the least-norm solution of J d = -F cut to the radius; a step
+    whose replayed miss shrinks by less than :data:`POOR` of what J predicted is thrown away and the
+    radius quartered, one that earns over :data:`GOOD` of it doubles the radius. Returns the
+    corrected moves, or None when :data:`SHOT_REPLAYS` replays do not get there, the miss has not
+    halved after :data:`SHOT_PATIENCE` steps kept, :data:`SHOT_REJECTS` steps in a row were thrown
+    away (a replay that fails is one), or a Jacobian is not finite (the
+    caller checks the limits and the tube on the moves it gets)."""
+    states = _replayed(robot, x, moves)
+    if states is None or not moves:
+        return None
+    free = _free_moves(robot, states, moves)
+    if not free:
+        return None
+    amplitudes = np.array([float(m.amplitude) for m in moves])
+    F = states[-1] - target
+    start = miss = float(np.linalg.norm(F))
+    radius = SHOT_TRUST * max(1.0, float(np.abs(amplitudes).max()))
+    J, kept, rejected = None, 0, 0
+    for _ in range(SHOT_REPLAYS):
+        if miss <= want:
+            return moves
+        if kept == SHOT_PATIENCE and miss > 0.5 * start:
+            return None
+        if J is None:
+            J = end_point_jacobian(robot, states, moves, free)
+            if not (np.all(np.isfinite(J)) and np.all(np.isfinite(F))):
+                return None
+            newton = np.linalg.lstsq(J, -F, rcond=1e-10)[0]
+        d = newton if np.abs(newton).max() <= radius else newton * (radius / np.abs(newton).max())
+        predicted = miss - float(np.linalg.norm(F + J @ d))
+        trial = amplitudes.copy()
+        trial[free] += d
+        trial_moves = renamed(moves, trial)
+        if count is not None:
+            count()
+        trial_states = _replayed(robot, x, trial_moves)
+        with np.errstate(all="ignore"):
+            F_new = trial_states[-1] - target if trial_states is not None else None
+            new = float(np.linalg.norm(F_new)) if F_new is not None and np.all(np.isfinite(F_new)) else np.inf
+        gain = (miss - new) / predicted if predicted > 0 else -1.0
+        if not new < miss or gain < POOR:
+            radius = np.abs(d).max() / 4
+            rejected += 1
+            if rejected == SHOT_REJECTS:
+                return None
+            continue
+        rejected = 0
+        if gain > GOOD and np.abs(d).max() >= 0.99 * radius:
+            radius *= 2
+        amplitudes, moves, states, F, miss, J, kept = trial, trial_moves, trial_states, F_new, new, None, kept + 1
+    return moves if miss <= want else None

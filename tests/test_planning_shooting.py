@@ -1,0 +1,119 @@
+"""Newton's method on the amplitudes of a pass's moves (stratplan.planning.shooting): the end-point
+map's Jacobian against differences of the true replay, corrections that end within what they were
+asked or give up, and plans that reach goals the P. Hall iteration alone did not, each replayed by
+the independent replay (tests/independent_replay.py)."""
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import assert_replays
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from independent_replay import replay_pieces
+
+from stratplan import load_robot, plan
+from stratplan.planning.planner import PlannedMove
+from stratplan.planning.shooting import _free_moves, correct_amplitudes, end_point_jacobian
+from stratplan.replay import replay_moves
+
+ROOT = Path(__file__).resolve().parents[1]
+TRAILER = ROOT / "tests" / "robots" / "car_trailer_plain.yaml"
+TWO_TRAILERS = ROOT / "tests" / "robots" / "car_two_trailers.yaml"
+
+
+@pytest.fixture(scope="module")
+def trailer():
+    return load_robot(TRAILER)
+
+
+def _moves(amplitudes, inputs=("drive", "steer")):
+    """Moves alternating along the inputs, of unit duration."""
+    return [PlannedMove(1, 1, "smooth", inputs[k % len(inputs)], float(a)) for k, a in enumerate(amplitudes)]
+
+
+def _renamed(moves, amplitudes):
+    return [replace(m, amplitude=float(a)) for m, a in zip(moves, amplitudes)]
+
+
+def _independent_end(path, x0, moves):
+    pieces = [(m.stratum, m.duration, {m.input: m.amplitude}, {m.input: m.amplitude}) for m in moves]
+    return replay_pieces(Path(path).read_text(), x0, pieces)[0]
+
+
+@given(st.lists(st.floats(-1.5, 1.5), min_size=3, max_size=8), st.floats(-0.5, 0.5))
+@settings(max_examples=8, deadline=None)
+def test_the_end_point_jacobian_matches_differences_of_the_replay(trailer, amplitudes, phi):
+    """d x_M / d a_k (RK4 variational equations, differenced) against central differences of the true
+    replay, column by column: a few digits, which is what the Newton steps need."""
+    x0 = np.array([0.1, -0.2, 0.3, phi, -0.1])
+    moves = _moves(amplitudes)
+    states = replay_moves(trailer, x0, moves).states
+    free = list(range(len(moves)))
+    J = end_point_jacobian(trailer, states, moves, free)
+    h = 1e-6
+    for k in free:
+        up, down = (np.array(amplitudes, float) for _ in range(2))
+        up[k] += h
+        down[k] -= h
+        column = (replay_moves(trailer, x0, _renamed(moves, up)).final
+                  - replay_moves(trailer, x0, _renamed(moves, down)).final) / (2 * h)
+        assert np.linalg.norm(J[:, k] - column) <= 1e-4 * (1 + np.linalg.norm(column)), k
+
+
+@given(st.lists(st.floats(-1.2, 1.2), min_size=6, max_size=10), st.lists(st.floats(-0.2, 0.2), min_size=5, max_size=5))
+@settings(max_examples=10, deadline=None)
+def test_a_correction_lands_within_what_it_was_asked_or_gives_up(trailer, amplitudes, offset):
+    """Moves aimed at a point moved off their end: the correction either gives up (None) or returns
+    moves, the same in number, inputs and order, whose independent replay ends within ``want``."""
+    x0 = np.zeros(5)
+    moves = _moves(amplitudes)
+    target = replay_moves(trailer, x0, moves).final + np.array(offset)
+    want = 1e-9
+    replays = []
+    out = correct_amplitudes(trailer, x0, moves, target, want, _renamed, lambda: replays.append(1))
+    if out is None:
+        return
+    assert [(m.stratum, m.input) for m in out] == [(m.stratum, m.input) for m in moves]
+    assert np.linalg.norm(_independent_end(TRAILER, x0, out) - target) <= want + 1e-11
+    assert len(replays) <= 12
+
+
+def test_a_correction_of_moves_that_reach_their_target_changes_nothing(trailer):
+    moves = _moves([0.7, -0.4, 0.9, 0.3])
+    end = replay_moves(trailer, np.zeros(5), moves).final
+    assert correct_amplitudes(trailer, np.zeros(5), moves, end, 1e-12, _renamed) == moves
+
+
+def test_moves_that_lift_or_lower_a_foot_keep_their_amplitudes():
+    """On the hexapod the moves that change a contact's value are not corrected: a foot must land
+    where the pass put it down (the moves on a stratum keep its contacts; the others are fixed)."""
+    path = ROOT / "robots" / "hexapod.yaml"
+    robot = load_robot(path)
+    result = plan(robot, goal={"x": 0.3}, tol=1e-9)
+    moves = result.moves
+    states = replay_moves(robot, result.problem.start, moves).states
+    free = _free_moves(robot, states, moves)
+    changing = [k for k in range(len(moves)) if k not in free]
+    assert changing and free
+    for k in changing:  # each of them moves a contact
+        before, after = (np.array(list(robot.contact_values(states[i]).values())) for i in (k, k + 1))
+        assert np.abs(after - before).max() > 1e-9
+    target = states[-1] + 0.01 * np.eye(robot.n)[robot.state.index("y")]
+    out = correct_amplitudes(robot, result.problem.start, moves, target, 1e-9, _renamed)
+    assert out is not None
+    assert all(out[k].amplitude == moves[k].amplitude for k in changing)
+    assert np.linalg.norm(replay_moves(robot, result.problem.start, out, check_contacts=True).final - target) <= 1e-9
+
+
+def test_the_car_with_two_trailers_reaches_a_goal_it_did_not():
+    """tests/robots/car_two_trailers.yaml: theta2 = 0.2 ended "at this pace" (a pass's error shrinks
+    like its step to the power 1.2 at order 5, 3,340 moves in 17 s, 0.196 away). A pass whose moves are
+    corrected lands on its target: converged, replayed independently."""
+    robot = load_robot(TWO_TRAILERS)
+    goal = {"theta2": 0.2}
+    result = plan(robot, goal=goal, tol=1e-8)
+    assert result.converged and any(p.shot for p in result.passes)
+    assert assert_replays(result, TWO_TRAILERS, goal=goal) <= 1e-8
