@@ -154,6 +154,8 @@ class FieldFlow:
         self.block_rates = dict(zip(structure.blocks, block_rates))
         self.block_jacobians = dict(zip(structure.blocks, block_jacobians))
         self._straight = structure.depth == 0 and not structure.blocks  # constant along its own flow
+        #: the field is constant along its own flow: its flow for time a is x + a g(x), exactly
+        self.straight = self._straight
         self._cascade = structure.is_cascade
 
     def flow(self, x0, u: float, duration: float, ts):

@@ -215,11 +215,11 @@ class Refinement:
 
     def _may_shoot(self, att: Attempt, e0, step, seg) -> bool:
         """Whether to correct the moves of a pass not kept: it is executable and inside the limits and
-        the tube, lands within :data:`SHOT_RATIO` times its step, and its step is shorter than one
-        whose correction failed in this segment (after a pass kept, the walk lengthens its step
-        into the one that failed)."""
+        the tube, lands within :data:`SHOT_RATIO` times its step, and its step is shorter than half
+        of one whose correction failed in this segment (the walk halves a step thrown away, and
+        lengthens it again after a pass kept)."""
         return (att.failure is None and att.error <= SHOT_RATIO * max(e0, step)
-                and (self.unshot[0] != seg or step < self.unshot[1]))
+                and (self.unshot[0] != seg or step < 0.5 * self.unshot[1]))
 
     def _other_side(self, att: Attempt, x, gamma, target, seg, it, step) -> Attempt:
         """A pass that left a limit, planned again with that quantity guarded (:mod:`.excursions`)

@@ -50,14 +50,18 @@ MAX_RK4_STEPS = 4000
 DIFFERENCE = 1e-7
 
 
-def _flow_jacobians(field_many, X0, times):
+def _flow_jacobians(field_many, X0, times, straight=False):
     """The derivatives by the start of the flows of g for ``times[k]`` from the rows ``X0[k]``,
-    shape (K, n, n), by one RK4 of every start and its n perturbations at once."""
+    shape (K, n, n), by one RK4 of every start and its n perturbations at once (``straight``: g is
+    constant along its flow, whose derivative is then I + a Dg, differenced in one evaluation)."""
     K, n = X0.shape
     h = DIFFERENCE * np.maximum(1.0, np.abs(X0).max(axis=1))
     X = np.repeat(X0[:, None, :], n + 1, axis=1)
     X[:, 1:, :] += h[:, None, None] * np.eye(n)[None, :, :]
     X = X.reshape(K * (n + 1), n)
+    if straight:
+        X = (X + np.repeat(times, n + 1)[:, None] * field_many(X)).reshape(K, n + 1, n)
+        return np.transpose((X[:, 1:, :] - X[:, :1, :]) / h[:, None, None], (0, 2, 1))
     # the longest way a move goes at its start's rate, in steps of RK4_STEP (of state, not of time)
     way = float(np.nanmax(np.abs(times) * np.abs(field_many(X0)).max(axis=1), initial=0.0))
     steps = int(min(max(2, np.ceil(way / RK4_STEP)), MAX_RK4_STEPS))
@@ -81,14 +85,16 @@ def end_point_jacobian(robot, states, moves, free):
     groups = {}
     for k in range(first + 1, M):
         groups.setdefault((moves[k].stratum, moves[k].input), []).append(k)
-    fields = {}
+    fields, straight = {}, {}
     for key in set(groups) | {(moves[k].stratum, moves[k].input) for k in free}:
-        s = robot.stratum(key[0])
-        fields[key] = (lambda X, s=s, i=s.inputs.index(key[1]): s.field_values(i, X))
+        s, i = robot.stratum(key[0]), robot.stratum(key[0]).inputs.index(key[1])
+        fields[key] = (lambda X, s=s, i=i: s.field_values(i, X))
+        straight[key] = s.straight_field(i)
     D = np.empty((M, n, n))
     with np.errstate(all="ignore"):
         for key, ks in groups.items():
-            D[ks] = _flow_jacobians(fields[key], states[ks], np.array([float(moves[k].amplitude) for k in ks]))
+            D[ks] = _flow_jacobians(fields[key], states[ks], np.array([float(moves[k].amplitude) for k in ks]),
+                                    straight[key])
     P = np.eye(n)  # d x_M / d x_{k+1}
     columns = {}
     wanted = set(free)
