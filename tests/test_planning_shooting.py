@@ -117,3 +117,19 @@ def test_the_car_with_two_trailers_reaches_a_goal_it_did_not():
     result = plan(robot, goal=goal, tol=1e-8)
     assert result.converged and any(p.shot for p in result.passes)
     assert assert_replays(result, TWO_TRAILERS, goal=goal) <= 1e-8
+
+
+def test_the_jacobian_stops_at_the_plans_deadline(trailer):
+    """The variational equations read the deadline of the plan's integrations (a pass of thousands
+    of moves on a fast field takes thousands of RK4 steps): past it, no Jacobian, so the walk's next
+    trial stops the plan at its time limit."""
+    import time
+
+    from stratplan.replay import integration_deadline
+
+    moves = _moves([2.5, 0.5, 2.5])
+    states = replay_moves(trailer, np.zeros(5), moves).states
+    assert end_point_jacobian(trailer, states, moves, [0, 1, 2]) is not None
+    with integration_deadline(time.perf_counter() - 1.0):
+        assert end_point_jacobian(trailer, states, moves, [0, 1, 2]) is None
+        assert correct_amplitudes(trailer, np.zeros(5), moves, states[-1] + 0.1, 1e-9, _renamed) is None

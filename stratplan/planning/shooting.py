@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import PlanningError
-from ..replay import replay_moves
+from ..replay import past_deadline, replay_moves
 
 __all__ = ["correct_amplitudes", "end_point_jacobian", "SHOT_REPLAYS", "SHOT_PATIENCE", "RK4_STEP"]
 
@@ -66,7 +66,9 @@ def _flow_jacobians(field_many, X0, times, straight=False):
     way = float(np.nanmax(np.abs(times) * np.abs(field_many(X0)).max(axis=1), initial=0.0))
     steps = int(min(max(2, np.ceil(way / RK4_STEP)), MAX_RK4_STEPS))
     dt = np.repeat(times / steps, n + 1)[:, None]
-    for _ in range(steps):
+    for step in range(steps):
+        if step % 16 == 15 and past_deadline():
+            return None
         k1 = field_many(X)
         k2 = field_many(X + 0.5 * dt * k1)
         k3 = field_many(X + 0.5 * dt * k2)
@@ -79,7 +81,8 @@ def _flow_jacobians(field_many, X0, times, straight=False):
 def end_point_jacobian(robot, states, moves, free):
     """d x_M / d a_k for the moves k in ``free`` (columns in that order): ``states[k]`` is the state
     before move k (``states[M]`` the end, the true replay's), each move of unit duration. The flows'
-    derivatives are found for all the moves along one field at once."""
+    derivatives are found for all the moves along one field at once. None once the deadline of the
+    replay's integrations (:func:`.replay.integration_deadline`) has passed."""
     n, M = robot.n, len(moves)
     first = min(free)
     groups = {}
@@ -93,8 +96,11 @@ def end_point_jacobian(robot, states, moves, free):
     D = np.empty((M, n, n))
     with np.errstate(all="ignore"):
         for key, ks in groups.items():
-            D[ks] = _flow_jacobians(fields[key], states[ks], np.array([float(moves[k].amplitude) for k in ks]),
-                                    straight[key])
+            Dk = _flow_jacobians(fields[key], states[ks], np.array([float(moves[k].amplitude) for k in ks]),
+                                 straight[key])
+            if Dk is None:
+                return None
+            D[ks] = Dk
     P = np.eye(n)  # d x_M / d x_{k+1}
     columns = {}
     wanted = set(free)
@@ -151,7 +157,7 @@ def correct_amplitudes(robot, x, moves, target, want: float, renamed, count=None
             return None
         if J is None:
             J = end_point_jacobian(robot, states, moves, free)
-            if not (np.all(np.isfinite(J)) and np.all(np.isfinite(F))):
+            if J is None or not (np.all(np.isfinite(J)) and np.all(np.isfinite(F))):
                 return None
             newton = np.linalg.lstsq(J, -F, rcond=1e-10)[0]
         d = newton if np.abs(newton).max() <= radius else newton * (radius / np.abs(newton).max())
