@@ -58,10 +58,6 @@ class Stratum:
         """The field of input number i at the rows of X, shape (len(X), n)."""
         return self._field_fns[i].many(X).reshape(len(X), -1)
 
-    def straight_field(self, i: int) -> bool:
-        """Whether the field of input number i is constant along its own flow (x + a g(x) exactly)."""
-        return self.flows[i] is not None and self.flows[i].straight
-
     def combined_flow(self, u):
         """The flow of x' = G(x) u (several inputs at once, a polished row) when the sum of the
         fields is a cascade (:mod:`.flows`), as a :class:`FieldFlow` to run with input 1; else None

@@ -92,7 +92,7 @@ def end_point_jacobian(robot, states, moves, free):
     for key in set(groups) | {(moves[k].stratum, moves[k].input) for k in free}:
         s, i = robot.stratum(key[0]), robot.stratum(key[0]).inputs.index(key[1])
         fields[key] = (lambda X, s=s, i=i: s.field_values(i, X))
-        straight[key] = s.straight_field(i)
+        straight[key] = s.flows[i] is not None and s.flows[i].straight  # constant along its own flow
     D = np.empty((M, n, n))
     with np.errstate(all="ignore"):
         for key, ks in groups.items():
