@@ -11,8 +11,8 @@ it. Solving x_M(a) = target by Newton's method from the amplitudes the P. Hall p
 steps, a line search on the true replay) corrects a pass that lands off its target where the aim
 correction (:mod:`.aiming`) cannot: the map from an aim to the state reached is only Hoelder near a
 short step (a bracket of degree d asks moves of size step^(1/d)), the map from amplitudes is smooth.
-On the car with two trailers (degree-5 brackets), a pass of 167 moves aimed at y = 0.05 lands 1.3
-from its target; six Newton steps on its amplitudes end 3e-15 from it.
+The car with two trailers (degree-5 brackets) to theta2 = 0.2 ended "at this pace" 0.196 away
+after 3,340 moves; with its passes corrected it converges in 553 (docs/method.md, rule 2b).
 
 The variational equations are those of a fixed-step RK4 of each flow, differenced forward (every
 move along one field, and each with its n perturbed starts, in one evaluation of the field): a
