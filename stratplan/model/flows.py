@@ -153,9 +153,8 @@ class FieldFlow:
         self.rows = rows
         self.block_rates = dict(zip(structure.blocks, block_rates))
         self.block_jacobians = dict(zip(structure.blocks, block_jacobians))
-        self._straight = structure.depth == 0 and not structure.blocks  # constant along its own flow
         #: the field is constant along its own flow: its flow for time a is x + a g(x), exactly
-        self.straight = self._straight
+        self.straight = structure.depth == 0 and not structure.blocks
         self._cascade = structure.is_cascade
 
     def flow(self, x0, u: float, duration: float, ts):
@@ -163,7 +162,7 @@ class FieldFlow:
         when the flow cannot be resolved (the replay then integrates adaptively)."""
         x0 = np.asarray(x0, dtype=float)
         ts = np.asarray(ts, dtype=float)
-        if self._straight:
+        if self.straight:
             g = self.field(x0[None, :])[0].ravel()
             return x0[None, :] + (u * ts)[:, None] * g[None, :]
         if duration <= 0:

@@ -137,9 +137,9 @@ def retreat(walk, x, target, e0, over, seg, it, step, contraction):
     """For the walk (:class:`.refinement.Refinement`), from x near a bound that the target is near
     too: a pass that moves only the limited coordinates nearer a bound than a margin to that far
     inside, then a pass to the target with them as far inside (:func:`inside`), so that the last
-    approach has room for its excursions. The margin: twice the overshoot plus sqrt(e0) (the size of a degree-2 bracket's
-    moves for a distance e0). Both passes are kept when each lands within contraction of its
-    length; returns the state reached, or None."""
+    approach has room for its excursions. The margin: twice the overshoot plus sqrt(e0) (the size
+    of a degree-2 bracket's moves for a distance e0). Both passes are kept when each lands within
+    contraction of its length; returns the state reached, or None."""
     walk.retreated = e0
     inner, landing = inside(walk.robot, x, target, walk.opt.limits, 2 * over + np.sqrt(e0))
     if np.array_equal(inner, x):

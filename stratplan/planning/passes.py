@@ -53,6 +53,7 @@ class Attempt:
     moves: list = field(default_factory=list)
     outside: float = 0.0  # how far beyond the tube it went
     limit: tuple | None = None  # (the quantity, how far past its bound) of a pass that left a limit
+    ends: np.ndarray | None = None  # the replayed states at its start and at each move's end
 
     def aimable(self) -> bool:
         """Whether correcting the aim can make the pass good: it is executable and inside the limits,

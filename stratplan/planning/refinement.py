@@ -161,7 +161,8 @@ class Refinement:
             if dev > self.opt.tube.radius:
                 failure = f"tube: {dev:.3g} from the path (tube {self.opt.tube.radius:.3g})"
                 return Attempt(step, rep.final, error, failure, moves, dev - self.opt.tube.radius)
-        return Attempt(step, rep.final, error, failure, moves)
+        ends = rep.states[np.flatnonzero(np.diff(rep.move_index, append=-1)) if self.samples else slice(None)]
+        return Attempt(step, rep.final, error, failure, moves, ends=np.vstack([x, ends]) if self.samples else ends)
 
     def shoot(self, x, att: Attempt, target, want, segment) -> Attempt | None:
         """The pass ``att`` (executable, inside the limits and the tube) with its moves' amplitudes
@@ -171,7 +172,8 @@ class Refinement:
             return [replace(m, amplitude=float(a)) for m, a in zip(moves, amplitudes)]
 
         tr = time.perf_counter()
-        moves = correct_amplitudes(self.robot, x, att.moves, target, want, renamed, lambda: self._count(segment))
+        moves = correct_amplitudes(self.robot, x, att.moves, target, want, renamed, lambda: self._count(segment),
+                                   att.ends)
         self.seconds["replay"] += time.perf_counter() - tr
         if moves is None:
             return None

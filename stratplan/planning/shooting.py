@@ -90,7 +90,8 @@ def end_point_jacobian(robot, states, moves, free):
         groups.setdefault((moves[k].stratum, moves[k].input), []).append(k)
     fields, straight = {}, {}
     for key in set(groups) | {(moves[k].stratum, moves[k].input) for k in free}:
-        s, i = robot.stratum(key[0]), robot.stratum(key[0]).inputs.index(key[1])
+        s = robot.stratum(key[0])
+        i = s.inputs.index(key[1])
         fields[key] = (lambda X, s=s, i=i: s.field_values(i, X))
         straight[key] = s.flows[i] is not None and s.flows[i].straight  # constant along its own flow
     D = np.empty((M, n, n))
@@ -128,7 +129,7 @@ def _replayed(robot, x, moves):
         return None
 
 
-def correct_amplitudes(robot, x, moves, target, want: float, renamed, count=None):
+def correct_amplitudes(robot, x, moves, target, want: float, renamed, count=None, states=None):
     """Gauss-Newton on the amplitudes of ``moves`` (PlannedMoves of unit duration, from x), in a
     trust region, until their replay ends within ``want`` of ``target``. ``renamed(moves,
     amplitudes)`` makes the moves with new amplitudes; ``count()`` is called before each replay (the
@@ -138,8 +139,9 @@ def correct_amplitudes(robot, x, moves, target, want: float, renamed, count=None
     corrected moves, or None when :data:`SHOT_REPLAYS` replays do not get there, the miss has not
     halved after :data:`SHOT_PATIENCE` steps kept, :data:`SHOT_REJECTS` steps in a row were thrown
     away (a replay that fails is one), or a Jacobian is not finite (the
-    caller checks the limits and the tube on the moves it gets)."""
-    states = _replayed(robot, x, moves)
+    caller checks the limits and the tube on the moves it gets). ``states``: the replayed states at
+    the start and at each move's end, when the caller has them."""
+    states = _replayed(robot, x, moves) if states is None else states
     if states is None or not moves:
         return None
     free = _free_moves(robot, states, moves)
