@@ -38,9 +38,12 @@ def _renamed(moves, amplitudes):
     return [replace(m, amplitude=float(a)) for m, a in zip(moves, amplitudes)]
 
 
-def _independent_end(path, x0, moves):
+def _independent_end(path, x0, moves, contact=False):
+    """The independent replay's end of the moves (and the largest |contact| of a move's stratum
+    where it begins)."""
     pieces = [(m.stratum, m.duration, {m.input: m.amplitude}, {m.input: m.amplitude}) for m in moves]
-    return replay_pieces(Path(path).read_text(), x0, pieces)[0]
+    end, worst = replay_pieces(Path(path).read_text(), x0, pieces)
+    return (end, worst) if contact else end
 
 
 @given(st.lists(st.floats(-1.5, 1.5), min_size=3, max_size=8), st.floats(-0.5, 0.5))
@@ -105,7 +108,8 @@ def test_moves_that_lift_or_lower_a_foot_keep_their_amplitudes():
     out = correct_amplitudes(robot, result.problem.start, moves, target, 1e-9, _renamed)
     assert out is not None
     assert all(out[k].amplitude == moves[k].amplitude for k in changing)
-    assert np.linalg.norm(replay_moves(robot, result.problem.start, out, check_contacts=True).final - target) <= 1e-9
+    end, contact = _independent_end(path, result.problem.start, out, contact=True)
+    assert np.linalg.norm(end - target) <= 1e-9 and contact <= 1e-9  # every move begins with its feet down
 
 
 def test_the_car_with_two_trailers_reaches_a_goal_it_did_not():
