@@ -431,3 +431,53 @@ def test_a_robot_whose_inputs_all_share_other_units_gets_the_same_plan(tmp_path,
     ref = np.array([m.amplitude for m in plans[1.0].moves])
     got = np.array([m.amplitude for m in plans[k].moves]) * k
     assert got.shape == ref.shape and np.allclose(got, ref, rtol=1e-9, atol=1e-12)
+
+
+def test_a_retreat_moves_the_limited_legs_in_by_the_bracket_moves_size():
+    """(stop 38) excursions.retreat: the margin it leaves at a bound is twice the overshoot plus
+    sqrt(e0), the size of the degree-2 bracket moves that a correction of e0 asks; with only e0 the
+    last approach's commutators cross the bound again. The retreat's two passes (the legs in, then
+    the target with them in) are kept only when both contract; the feet's heights (a contact: lifting
+    a foot leaves the stratum) and ranges narrower than four margins are left alone."""
+    from types import SimpleNamespace
+
+    from stratplan.planning.excursions import retreat
+
+    robot = load_robot(Path(__file__).resolve().parents[1] / "robots/hexapod.yaml")
+    k, h = robot.state.index("phi1"), robot.state.index("h1")
+    limits = {"phi1": (-0.5, 0.5), "h1": (0.0, 0.3), "phi2": (0.49, 0.51)}
+
+    def walk_landing(error):
+        asked, kept = [], []
+
+        def attempt(start, gamma, goal, *rest):
+            asked.append(goal.copy())
+            return SimpleNamespace(limit=None, failure=None, error=error * np.linalg.norm(goal - start),
+                                   final=goal.copy())
+
+        walk = SimpleNamespace(robot=robot, opt=SimpleNamespace(limits=limits), attempt=attempt,
+                               keep=lambda att, goal, *rest: kept.append(goal.copy()),
+                               reject=lambda *rest: None)
+        return walk, asked, kept
+
+    x, target = np.zeros(robot.n), np.zeros(robot.n)
+    x[k], target[k], target[0] = 0.499, 0.5, 1e-3
+    x[robot.state.index("phi2")] = target[robot.state.index("phi2")] = 0.5
+    e0, over = 1e-4, 1e-3
+    walk, asked, kept = walk_landing(0.0)
+    reached = retreat(walk, x, target, e0, over, 0, 0, 0.1, 0.5)
+    margin = 2 * over + np.sqrt(e0)
+    inner, landing = asked
+    assert inner[k] == pytest.approx(0.5 - margin) and landing[k] == pytest.approx(0.5 - margin)
+    np.testing.assert_array_equal(np.delete(inner, k), np.delete(x, k))  # only the leg moves in
+    np.testing.assert_array_equal(np.delete(landing, k), np.delete(target, k))
+    assert inner[h] == 0.0 and inner[robot.state.index("phi2")] == 0.5
+    assert [list(g) for g in kept] == [list(inner), list(landing)] and np.array_equal(reached, landing)
+    assert walk.retreated == e0
+    # a pass that does not contract: neither is kept, and the walk goes on from where it was
+    walk, asked, kept = walk_landing(0.9)
+    assert retreat(walk, x, target, e0, over, 0, 0, 0.1, 0.5) is None and kept == [] and len(asked) == 1
+    # nothing near a bound: no retreat
+    x[k], target[k] = 0.3, 0.3
+    walk, asked, kept = walk_landing(0.0)
+    assert retreat(walk, x, target, e0, over, 0, 0, 0.1, 0.5) is None and asked == []
