@@ -510,10 +510,14 @@ def test_distances_to_a_polyline_by_blocks_are_those_to_every_segment(seed, d, K
     assert np.array_equal(polyline_distances(X, A, B), every)
 
 
-def test_passes_that_do_not_contract_even_when_short_say_so(tmp_path):
+def test_passes_that_do_not_contract_even_when_short_say_so(tmp_path, monkeypatch):
     """A car with two trailers (order 5): even steps of 5e-4 end farther from their targets than they
     began (a pass's error grows like step^1.2 here, with a large constant). The hint used to suggest
-    more --segments or a nearer goal, which do not help; it now says why they do not."""
+    more --segments or a nearer goal, which do not help; it now says why they do not. The moves'
+    correction is off: with it this goal converges (since stop 38's wider gate, in under 5,000 moves)."""
+    from stratplan.planning import refinement
+
+    monkeypatch.setattr(refinement, "SHOT_RATIO", 0.0)
     robot_file = tmp_path / "two_trailers.yaml"
     robot_file.write_text("""
 name: car_two_trailers

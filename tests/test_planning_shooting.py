@@ -123,6 +123,22 @@ def test_the_car_with_two_trailers_reaches_a_goal_it_did_not():
     assert assert_replays(result, TWO_TRAILERS, goal=goal) <= 1e-8
 
 
+def test_after_a_corrected_pass_the_walk_lengthens_its_steps_past_those_rejected_before():
+    """(stop 38) Two trailers to y = 0.05: every pass misses by 10 to 30 times its step, so with the
+    gate at SHOT_RATIO alone the walk was pinned at the steps that miss by just under 10 (0.0047, 12
+    passes, 2,664 moves). Once a corrected pass is kept the gate is SHOT_RATIO_AFTER and the steps
+    rejected before are forgotten: the steps double to 0.025, past the 0.0063 and 0.0125 rejected
+    before (5 passes, 1,075 moves), and the plan replays independently to its goal."""
+    robot = load_robot(TWO_TRAILERS)
+    goal = {"y": 0.05}
+    result = plan(robot, goal=goal, tol=1e-8)
+    assert result.converged and all(p.shot for p in result.passes), [p.shot for p in result.passes]
+    early = [p.step for p in result.rejected if p.reason.startswith("no contraction")]
+    assert max(p.step for p in result.passes) > 1.5 * min(early), (early, [p.step for p in result.passes])
+    assert len(result.moves) < 2000, len(result.moves)
+    assert assert_replays(result, TWO_TRAILERS, goal=goal) <= 1e-8
+
+
 def test_the_jacobian_stops_at_the_plans_deadline(trailer):
     """The variational equations read the deadline of the plan's integrations (a pass of thousands
     of moves on a fast field takes thousands of RK4 steps): past it, no Jacobian, so the walk's next

@@ -44,7 +44,7 @@ from .excursions import guard_for, retreat
 from .paths import PathPiece, ShiftedPath, StraightPath, arc_length, leg_fraction
 from .passes import DEFAULT_MAX_MOVES, DEFAULT_TIME_LIMIT, Attempt, Options, PassRecord, outgrown
 from .sampling import samples_needed
-from .shooting import correct_amplitudes
+from .shooting import SHOT_RATIO, SHOT_RATIO_AFTER, correct_amplitudes
 
 __all__ = ["PassRecord", "Refinement", "Options", "CONTRACTION", "STRONG", "AIM_RATIO", "MIN_STEP", "AIM_GROW",
            "GROW_CAP", "AIM_STREAK", "AIM_BACKOFF", "DEFAULT_MAX_MOVES", "DEFAULT_TIME_LIMIT", "DEFAULT_TUBE_FRACTION"]
@@ -57,8 +57,6 @@ STRONG = 0.1
 AIM_RATIO = 3.0
 #: ... or this many, before any Jacobian is known (the first costs a pass per coordinate)
 AIM_FIRST = 3.0
-#: a pass's moves are corrected (:mod:`.shooting`) only when it lands within this many times its step
-SHOT_RATIO = 10.0
 #: a step's chord is at least this fraction of its arc (closed and winding paths are cut up)
 CHORD = 0.5
 #: an intermediate point is aimed at until the pass lands within this fraction of its step
@@ -97,6 +95,7 @@ class Refinement:
         self.aim_failures, self.aims_to_skip = 0, 0  # aims that failed in a row, chances to pass over
         self.correction = None  # (aim - target, step length) of the last corrected pass
         self.unshot = (0, np.inf)  # (segment, step) of the last pass whose moves' correction failed
+        self.shooting = None  # the segment, when the last pass kept was one whose moves were corrected
         self.guard = None  # the limited quantity the commutators keep their excursions from (.excursions)
         self.rejected_step = np.inf  # the length of the last step thrown away
         self.retreated = np.inf  # the distance to the target when the walk last retreated from a bound
@@ -217,10 +216,12 @@ class Refinement:
 
     def _may_shoot(self, att: Attempt, e0, step, seg) -> bool:
         """Whether to correct the moves of a pass not kept: it is executable and inside the limits and
-        the tube, lands within :data:`SHOT_RATIO` times its step, and its step is shorter than half
-        of one whose correction failed in this segment (the walk halves a step thrown away, and
-        lengthens it again after a pass kept)."""
-        return (att.failure is None and att.error <= SHOT_RATIO * max(e0, step)
+        the tube, lands within :data:`SHOT_RATIO` times its step (:data:`SHOT_RATIO_AFTER` right after
+        a corrected pass kept in the segment), and its step is shorter than half of one whose
+        correction failed in this segment (the walk halves a step thrown away, and lengthens it again
+        after a pass kept)."""
+        ratio = SHOT_RATIO_AFTER if self.shooting == seg else SHOT_RATIO
+        return (att.failure is None and att.error <= ratio * max(e0, step)
                 and (self.unshot[0] != seg or step < 0.5 * self.unshot[1]))
 
     def _other_side(self, att: Attempt, x, gamma, target, seg, it, step) -> Attempt:
@@ -253,6 +254,9 @@ class Refinement:
         self.x = att.final.copy()
         self.passes.append(PassRecord(segment, iteration, np.array(target, float), att.final.copy(), att.error,
                                       len(att.moves), True, "", aimed, step_length, shot))
+        if shot and self.shooting != segment:  # the steps rejected before were judged by the narrower gate
+            self.rejected_step = np.inf
+        self.shooting = segment if shot else None
 
     def reject(self, att: Attempt, target, segment, iteration, step_length, reason):
         self.passes.append(PassRecord(segment, iteration, np.array(target, float), att.final.copy(), att.error,

@@ -28,7 +28,15 @@ import numpy as np
 from ..errors import PlanningError
 from ..replay import past_deadline, replay_moves
 
-__all__ = ["correct_amplitudes", "end_point_jacobian", "SHOT_REPLAYS", "SHOT_PATIENCE", "RK4_STEP"]
+__all__ = ["correct_amplitudes", "end_point_jacobian", "SHOT_RATIO", "SHOT_RATIO_AFTER", "SHOT_REPLAYS",
+           "SHOT_PATIENCE", "RK4_STEP"]
+
+#: the walk (:mod:`.refinement`) corrects a pass's moves only when it lands within this many times its
+#: step of its target ...
+SHOT_RATIO = 10.0
+#: ... or this many when the last pass it kept in the segment was corrected so (the first such pass
+#: also forgets the steps rejected before it: they were judged by the narrower gate)
+SHOT_RATIO_AFTER = 30.0
 
 #: replays (trial passes) of one correction
 SHOT_REPLAYS = 12

@@ -5,7 +5,9 @@
 # took 43,395. Graded inputs drive it by one move (tests/test_planning_extended.py). Other goals
 # (theta2 = 0.2, a sideways step of 0.05) ended "at this pace": a pass's error shrinks like its step
 # to the power 1.2 at order 5. Since stop 37 a pass that lands off is corrected by Newton's method on
-# its moves' amplitudes, and those two converge (tests/test_planning_shooting.py); y = 0.5 does not.
+# its moves' amplitudes, and those two converge (tests/test_planning_shooting.py). y = 0.5 did not
+# until stop 38, when the gate for that correction widened after a corrected pass (docs/method.md,
+# rule 2b): 4,710 moves in about 9 s.
 name: car_two_trailers
 parameters: {L: 1, d1: 1, d2: 1}
 state: [x, y, theta, phi, theta1, theta2]
