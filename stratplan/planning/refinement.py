@@ -95,7 +95,7 @@ class Refinement:
         self.aim_failures, self.aims_to_skip = 0, 0  # aims that failed in a row, chances to pass over
         self.correction = None  # (aim - target, step length) of the last corrected pass
         self.unshot = (0, np.inf)  # (segment, step) of the last pass whose moves' correction failed
-        self.shooting = None  # the segment, when the last pass kept was one whose moves were corrected
+        self.shooting = None  # the segment, when the last pass kept there was corrected from near SHOT_RATIO
         self.guard = None  # the limited quantity the commutators keep their excursions from (.excursions)
         self.rejected_step = np.inf  # the length of the last step thrown away
         self.retreated = np.inf  # the distance to the target when the walk last retreated from a bound
@@ -216,10 +216,9 @@ class Refinement:
 
     def _may_shoot(self, att: Attempt, e0, step, seg) -> bool:
         """Whether to correct the moves of a pass not kept: it is executable and inside the limits and
-        the tube, lands within :data:`SHOT_RATIO` times its step (:data:`SHOT_RATIO_AFTER` right after
-        a corrected pass kept in the segment), and its step is shorter than half of one whose
-        correction failed in this segment (the walk halves a step thrown away, and lengthens it again
-        after a pass kept)."""
+        the tube, lands within :data:`SHOT_RATIO` times its step (:data:`SHOT_RATIO_AFTER` after a pass
+        kept in the segment that was corrected from over half of SHOT_RATIO), and its step is shorter
+        than half of one whose correction failed in this segment (the walk halves a step thrown away)."""
         ratio = SHOT_RATIO_AFTER if self.shooting == seg else SHOT_RATIO
         return (att.failure is None and att.error <= ratio * max(e0, step)
                 and (self.unshot[0] != seg or step < 0.5 * self.unshot[1]))
@@ -254,9 +253,6 @@ class Refinement:
         self.x = att.final.copy()
         self.passes.append(PassRecord(segment, iteration, np.array(target, float), att.final.copy(), att.error,
                                       len(att.moves), True, "", aimed, step_length, shot))
-        if shot and self.shooting != segment:  # the steps rejected before were judged by the narrower gate
-            self.rejected_step = np.inf
-        self.shooting = segment if shot else None
 
     def reject(self, att: Attempt, target, segment, iteration, step_length, reason):
         self.passes.append(PassRecord(segment, iteration, np.array(target, float), att.final.copy(), att.error,
@@ -389,6 +385,10 @@ class Refinement:
                     return self._detour(x, seg, piece, Stop(self._stalled(seg, x, reasons), self._hint(reasons)))
                 continue
             self.keep(kept, target, seg, it, aimed, step, shot)
+            wide = shot and att.error >= 0.5 * SHOT_RATIO * max(e0, step)  # corrected near the gate's edge
+            if wide and self.shooting != seg:
+                self.rejected_step = np.inf  # the steps rejected before were judged by the narrower gate
+            self.shooting = seg if wide else None
             x = kept.final
             if not final:
                 over, short = check_pace(self, seg, step, len(kept.moves), arc_length(PathPiece(base, t_f, t_b, x)),

@@ -34,8 +34,9 @@ __all__ = ["correct_amplitudes", "end_point_jacobian", "SHOT_RATIO", "SHOT_RATIO
 #: the walk (:mod:`.refinement`) corrects a pass's moves only when it lands within this many times its
 #: step of its target ...
 SHOT_RATIO = 10.0
-#: ... or this many when the last pass it kept in the segment was corrected so (the first such pass
-#: also forgets the steps rejected before it: they were judged by the narrower gate)
+#: ... or this many when the last pass it kept in the segment was corrected from a miss of over half
+#: SHOT_RATIO times its step (the first such pass also forgets the steps rejected before it: they
+#: were judged by the narrower gate)
 SHOT_RATIO_AFTER = 30.0
 
 #: replays (trial passes) of one correction
