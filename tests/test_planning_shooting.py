@@ -153,3 +153,59 @@ def test_the_jacobian_stops_at_the_plans_deadline(trailer):
     with integration_deadline(time.perf_counter() - 1.0):
         assert end_point_jacobian(trailer, states, moves, [0, 1, 2]) is None
         assert correct_amplitudes(trailer, np.zeros(5), moves, states[-1] + 0.1, 1e-9, _renamed) is None
+
+
+def test_the_moves_correction_takes_the_same_steps_whatever_the_inputs_units(trailer):
+    """(stop 39) Steps are taken in the moves' distances (amplitude times the field's length at the
+    move's start), not in amplitudes: with the drive in units 1000 times smaller (its field 1000
+    times longer), the correction returns the same moves, each amplitude 1000 times smaller. In
+    amplitudes the least-norm step put the correction on the other input and the trust radius read
+    1000 times wider."""
+    x0 = np.zeros(5)
+    amplitudes = [0.9, 0.5, -0.7, -0.45, 0.3, 0.2]
+    moves = _moves(amplitudes)
+    target = replay_moves(trailer, x0, _moves(np.add(amplitudes, [0.05, -0.03, 0.04, 0.02, -0.05, 0.03]))).final
+    out = correct_amplitudes(trailer, x0, moves, target, 1e-10, _renamed)
+    assert out is not None
+    text = TRAILER.read_text().replace("drive: [cos(theta), sin(theta), tan(phi)/L, 0, sin(theta - theta1)/d]",
+                                       "drive: [1000*cos(theta), 1000*sin(theta), 1000*tan(phi)/L, 0, "
+                                       "1000*sin(theta - theta1)/d]")
+    assert text != TRAILER.read_text()
+    fast = load_robot(_written(text))
+    scaled = [replace(m, amplitude=m.amplitude / 1000 if m.input == "drive" else m.amplitude) for m in moves]
+    out_fast = correct_amplitudes(fast, x0, scaled, target, 1e-10, _renamed)
+    assert out_fast is not None
+    back = [m.amplitude * (1000 if m.input == "drive" else 1) for m in out_fast]
+    assert np.allclose(back, [m.amplitude for m in out], rtol=1e-7, atol=1e-12)
+
+
+def _written(text):
+    import tempfile
+
+    folder = Path(tempfile.mkdtemp(prefix="stratplan-units-"))
+    (folder / "fast.yaml").write_text(text)
+    return folder / "fast.yaml"
+
+
+def test_the_last_pass_of_a_plan_with_no_aim_known_has_its_moves_corrected_first():
+    """(stop 39) The unicycle parallel parking lands 0.49 from its goal a distance 1 away. An aim
+    correction from no Jacobian takes a pass per coordinate and then six Newton steps (10 trial
+    passes); no later pass reuses those differences, so the moves are corrected first: the pass is
+    kept shot, not aimed, in at most 5 trial passes, and replays independently to 1e-12."""
+    path = ROOT / "robots" / "unicycle.yaml"
+    result = plan(load_robot(path), "parallel_park", tol=1e-12)
+    assert result.converged and [(p.shot, p.aimed) for p in result.passes] == [(True, False)]
+    assert result.trials <= 5, result.trials
+    assert assert_replays(result, path, task="parallel_park") <= 1e-12
+
+
+def test_a_plan_in_segments_still_corrects_its_aim_and_carries_it():
+    """Only the plan's last pass is corrected by its moves first: the unicycle to y = 10 in 20
+    segments aims its passes and carries the aim and its Jacobian from segment to segment (about
+    1.3 trial passes a segment; shooting each segment first took 80), and replays to its goal."""
+    path = ROOT / "robots" / "unicycle.yaml"
+    result = plan(load_robot(path), "sideways_far")
+    assert result.converged and any(p.aimed for p in result.passes)
+    assert not any(p.shot for p in result.passes if p.segment < 20)
+    assert result.trials <= 40, result.trials
+    assert assert_replays(result, path, task="sideways_far") <= result.problem.tol

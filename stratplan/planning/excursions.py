@@ -22,7 +22,7 @@ import numpy as np
 
 from .paths import StraightPath
 
-__all__ = ["Guard", "guard_for", "excursion_weights", "order_blocks", "inside", "retreat"]
+__all__ = ["Guard", "guard_for", "excursion_weights", "order_blocks", "inside", "other_side", "retreat"]
 
 #: blocks are reordered only when that many more of the guarded quantity's bounds are kept
 BETTER = 1e-12
@@ -133,6 +133,24 @@ def inside(robot, x, target, limits, margin):
     return x, target
 
 
+def other_side(walk, att, x, gamma, target, seg, it, step):
+    """For the walk (:class:`.refinement.Refinement`): a pass ``att`` that left a limit, planned again
+    with that quantity guarded unless it already was; the better of the two is returned, the other
+    recorded as thrown away. A guard that helped is kept for the passes after it."""
+    guard = att.limit[0]
+    if guard == walk.guard:
+        return att
+    other = walk.attempt(x, gamma, target, seg, it, guard)
+    if other.failure is None or (other.limit is not None and other.limit[1] < att.limit[1]):
+        walk.reject(att, target, seg, it, step, f"{att.failure}; planned again with its commutators turned "
+                                                f"to keep {guard[0]} from that bound")
+        walk.guard = guard
+        return other
+    walk.reject(other, target, seg, it, step, f"{other.failure or 'no better'} with its commutators turned to "
+                                              f"keep {guard[0]} from that bound")
+    return att
+
+
 def retreat(walk, x, target, e0, over, seg, it, step, contraction):
     """For the walk (:class:`.refinement.Refinement`), from x near a bound that the target is near
     too: a pass that moves only the limited coordinates nearer a bound than a margin to that far
@@ -150,7 +168,7 @@ def retreat(walk, x, target, e0, over, seg, it, step, contraction):
         gamma = StraightPath(start, goal)
         att = walk.attempt(start, gamma, goal, seg, it)
         if att.limit is not None:
-            att = walk._other_side(att, start, gamma, goal, seg, it, step)
+            att = other_side(walk, att, start, gamma, goal, seg, it, step)
         if att.failure is not None or att.error > contraction * float(np.linalg.norm(goal - start)):
             walk.reject(att, goal, seg, it, step, f"a retreat from a bound: {att.failure or 'no contraction'}")
             return None

@@ -14,6 +14,8 @@ that grows faster than the step for the others). Around it:
 * **Correction of the moves.** A pass that is still not kept (executable, inside the limits and the
   tube, within :data:`SHOT_RATIO` times its step) has its moves' amplitudes corrected by Newton's
   method on their end point (:mod:`.shooting`), a map that stays smooth where the aim map does not.
+  The plan's last pass is corrected so first, before its aim, when no aim Jacobian is known
+  (:meth:`Refinement._shoot_first`).
 * **A trust region on the step.** Each segment (``--segments`` of them at least) is walked in steps
   of at most the trust radius along its arc; a rejected step halves the radius, an accepted plain
   pass doubles it, and so does a pass kept on its carried aim that lands within :data:`LAND` of its
@@ -40,7 +42,7 @@ from ..replay import integration_deadline, replay_moves
 from .aiming import correct_aim
 from .endings import Stop, check_pace, hint, out_of_time, shortfall
 from .detours import best_detour
-from .excursions import guard_for, retreat
+from .excursions import guard_for, other_side, retreat
 from .paths import PathPiece, ShiftedPath, StraightPath, arc_length, leg_fraction
 from .passes import DEFAULT_MAX_MOVES, DEFAULT_TIME_LIMIT, Attempt, Options, PassRecord, outgrown
 from .sampling import samples_needed
@@ -163,10 +165,11 @@ class Refinement:
         ends = rep.states[np.flatnonzero(np.diff(rep.move_index, append=-1)) if self.samples else slice(None)]
         return Attempt(step, rep.final, error, failure, moves, ends=np.vstack([x, ends]) if self.samples else ends)
 
-    def shoot(self, x, att: Attempt, target, want, segment) -> Attempt | None:
+    def shoot(self, x, att: Attempt, target, want, segment, step) -> Attempt | None:
         """The pass ``att`` (executable, inside the limits and the tube) with its moves' amplitudes
         corrected by Newton's method on its end point (:func:`.shooting.correct_amplitudes`) until it
-        lands within ``want`` of the target, checked again; None when that fails."""
+        lands within ``want`` of the target, checked again; None when that fails (and the step is
+        remembered: :meth:`_may_shoot`)."""
         def renamed(moves, amplitudes):
             return [replace(m, amplitude=float(a)) for m, a in zip(moves, amplitudes)]
 
@@ -174,10 +177,12 @@ class Refinement:
         moves = correct_amplitudes(self.robot, x, att.moves, target, want, renamed, lambda: self._count(segment),
                                    att.ends)
         self.seconds["replay"] += time.perf_counter() - tr
-        if moves is None:
+        shot = None if moves is None else self.judge([(m.stratum, m.input, m.amplitude) for m in moves], moves, x,
+                                                     target, segment)
+        if shot is None or shot.failure is not None or shot.error > want:
+            self.unshot = (segment, step)
             return None
-        shot = self.judge([(m.stratum, m.input, m.amplitude) for m in moves], moves, x, target, segment)
-        return shot if shot.failure is None and shot.error <= want else None
+        return shot
 
     def _samples_for(self, stratum, j) -> int:
         """Samples a move along input j of ``stratum`` needs for the checks: every one for a tube, else
@@ -223,22 +228,13 @@ class Refinement:
         return (att.failure is None and att.error <= ratio * max(e0, step)
                 and (self.unshot[0] != seg or step < 0.5 * self.unshot[1]))
 
-    def _other_side(self, att: Attempt, x, gamma, target, seg, it, step) -> Attempt:
-        """A pass that left a limit, planned again with that quantity guarded (:mod:`.excursions`)
-        unless it already was; the better of the two is returned, the other recorded as thrown away.
-        A guard that helped is kept for the passes after it."""
-        guard = att.limit[0]
-        if guard == self.guard:
-            return att
-        other = self.attempt(x, gamma, target, seg, it, guard)
-        if other.failure is None or (other.limit is not None and other.limit[1] < att.limit[1]):
-            self.reject(att, target, seg, it, step, f"{att.failure}; planned again with its commutators turned "
-                                                    f"to keep {guard[0]} from that bound")
-            self.guard = guard
-            return other
-        self.reject(other, target, seg, it, step, f"{other.failure or 'no better'} with its commutators turned to "
-                                                  f"keep {guard[0]} from that bound")
-        return att
+    def _shoot_first(self, att: Attempt, e0, step, seg, final, a0) -> bool:
+        """Whether to correct the moves of a pass before its aim: it is the plan's last (the final
+        step of the last segment), no aim is carried and no Jacobian known (an aim correction would
+        begin with a pass per coordinate, differences that no later pass reuses), and it may be shot
+        (:meth:`_may_shoot`)."""
+        return final and seg == self.segments and a0 is None and self.jacobian is None and self._may_shoot(
+            att, e0, step, seg)
 
     def _aimed(self, success: bool):
         self.aim_failures = 0 if success else self.aim_failures + 1
@@ -347,13 +343,16 @@ class Refinement:
             gamma = sub if a0 is None else ShiftedPath(sub, x, a0)
             att = self.attempt(x, gamma, target, seg, it)
             if att.limit is not None:
-                att = self._other_side(att, x, gamma, target, seg, it, step)
+                att = other_side(self, att, x, gamma, target, seg, it, step)
             good = att.failure is None and (att.error <= self.opt.tol or att.error <= CONTRACTION * e0)
             strong = good and (att.error <= self.opt.tol or att.error <= STRONG * e0)
             kept, aimed, shot = None, False, False
             want = self.opt.tol if final else max(LAND * e0, self.opt.tol)
             if strong or (good and not final):
                 kept, aimed = att, a0 is not None
+            elif self._shoot_first(att, e0, step, seg, final, a0) and (
+                    first := self.shoot(x, att, target, want, seg, step)) is not None:
+                kept, shot = first, True
             elif (att.aimable() and att.error <= (AIM_RATIO if self.jacobian is not None else AIM_FIRST) * max(e0, step)
                   and self._may_aim()):
                 corrected = self.aim(x, sub, target, want, att, seg, it, a0)
@@ -363,10 +362,8 @@ class Refinement:
                 elif good:
                     kept = att
             if kept is None and self._may_shoot(att, e0, step, seg):
-                kept = self.shoot(x, att, target, want, seg)
+                kept = self.shoot(x, att, target, want, seg, step)
                 shot = kept is not None
-                if not shot:
-                    self.unshot = (seg, step)
             if kept is None and final and att.limit is not None and e0 <= CONTRACTION * self.retreated:
                 back = retreat(self, x, target, e0, att.limit[1], seg, it, step, CONTRACTION)
                 if back is not None:

@@ -131,6 +131,23 @@ def _free_moves(robot, states, moves):
     return [k for k in range(len(moves)) if np.abs(values[k + 1] - values[k]).max(initial=0.0) <= scale]
 
 
+def _field_lengths(robot, states, moves, free):
+    """|g_k(x_k)| for the moves k in ``free``: each amplitude times its field's length at its start
+    is the distance the move goes, in the state's units, whatever the units of its input (1 where
+    a field vanishes: its move goes nowhere, and its column of the Jacobian is 0)."""
+    lengths = np.ones(len(free))
+    groups = {}
+    for j, k in enumerate(free):
+        groups.setdefault((moves[k].stratum, moves[k].input), []).append(j)
+    with np.errstate(all="ignore"):
+        for (stratum, name), js in groups.items():
+            s = robot.stratum(stratum)
+            g = s.field_values(s.inputs.index(name), states[[free[j] for j in js]])
+            norms = np.linalg.norm(g, axis=1)
+            lengths[js] = np.where(np.isfinite(norms) & (norms > 0), norms, 1.0)
+    return lengths
+
+
 def _replayed(robot, x, moves):
     try:
         return replay_moves(robot, x, moves).states
@@ -142,7 +159,9 @@ def correct_amplitudes(robot, x, moves, target, want: float, renamed, count=None
     """Gauss-Newton on the amplitudes of ``moves`` (PlannedMoves of unit duration, from x), in a
     trust region, until their replay ends within ``want`` of ``target``. ``renamed(moves,
     amplitudes)`` makes the moves with new amplitudes; ``count()`` is called before each replay (the
-    walk's trial passes). Each step is the least-norm solution of J d = -F cut to the radius; a step
+    walk's trial passes). Each step is the least-norm solution of J d = -F cut to the radius, d the
+    changes of the moves' distances (amplitude times the field's length at the move's start: the
+    same steps whatever the units of the inputs, :func:`_field_lengths`); a step
     whose replayed miss shrinks by less than :data:`POOR` of what J predicted is thrown away and the
     radius quartered, one that earns over :data:`GOOD` of it doubles the radius. Returns the
     corrected moves, or None when :data:`SHOT_REPLAYS` replays do not get there, the miss has not
@@ -157,9 +176,10 @@ def correct_amplitudes(robot, x, moves, target, want: float, renamed, count=None
     if not free:
         return None
     amplitudes = np.array([float(m.amplitude) for m in moves])
+    lengths = _field_lengths(robot, states, moves, free)  # steps are taken in the moves' distances
     F = states[-1] - target
     start = miss = float(np.linalg.norm(F))
-    radius = SHOT_TRUST * max(1.0, float(np.abs(amplitudes).max()))
+    radius = SHOT_TRUST * max(1.0, float(np.abs(amplitudes[free] * lengths).max()))
     J, kept, rejected = None, 0, 0
     for _ in range(SHOT_REPLAYS):
         if miss <= want:
@@ -170,11 +190,11 @@ def correct_amplitudes(robot, x, moves, target, want: float, renamed, count=None
             J = end_point_jacobian(robot, states, moves, free)
             if J is None or not (np.all(np.isfinite(J)) and np.all(np.isfinite(F))):
                 return None
-            newton = np.linalg.lstsq(J, -F, rcond=1e-10)[0]
+            newton = np.linalg.lstsq(J / lengths, -F, rcond=1e-10)[0]  # in distances: least-norm
         d = newton if np.abs(newton).max() <= radius else newton * (radius / np.abs(newton).max())
-        predicted = miss - float(np.linalg.norm(F + J @ d))
+        predicted = miss - float(np.linalg.norm(F + J @ (d / lengths)))
         trial = amplitudes.copy()
-        trial[free] += d
+        trial[free] += d / lengths
         trial_moves = renamed(moves, trial)
         if count is not None:
             count()
