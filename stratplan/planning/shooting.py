@@ -179,7 +179,8 @@ def correct_amplitudes(robot, x, moves, target, want: float, renamed, count=None
     lengths = _field_lengths(robot, states, moves, free)  # steps are taken in the moves' distances
     F = states[-1] - target
     start = miss = float(np.linalg.norm(F))
-    radius = SHOT_TRUST * max(1.0, float(np.abs(amplitudes[free] * lengths).max()))
+    with np.errstate(over="ignore"):  # a field of length 1e300: a radius of inf, not numpy's warning
+        radius = SHOT_TRUST * max(1.0, float(np.abs(amplitudes[free] * lengths).max()))
     J, kept, rejected = None, 0, 0
     for _ in range(SHOT_REPLAYS):
         if miss <= want:
