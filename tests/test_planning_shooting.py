@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import assert_replays
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from independent_replay import replay_pieces
 
@@ -155,36 +155,41 @@ def test_the_jacobian_stops_at_the_plans_deadline(trailer):
         assert correct_amplitudes(trailer, np.zeros(5), moves, states[-1] + 0.1, 1e-9, _renamed) is None
 
 
-def test_the_moves_correction_takes_the_same_steps_whatever_the_inputs_units(trailer):
+@given(st.integers(-6, 6), st.sampled_from(["drive", "steer"]),
+       st.lists(st.floats(-0.05, 0.05), min_size=6, max_size=6))
+@example(3, "drive", [0.05, -0.03, 0.04, 0.02, -0.05, 0.03])
+@settings(max_examples=8, deadline=None)
+def test_the_moves_correction_takes_the_same_steps_whatever_the_inputs_units(trailer, tmp_path_factory, power,
+                                                                               scaled_input, change):
     """(stop 39) Steps are taken in the moves' distances (amplitude times the field's length at the
-    move's start), not in amplitudes: with the drive in units 1000 times smaller (its field 1000
-    times longer), the correction returns the same moves, each amplitude 1000 times smaller. In
-    amplitudes the least-norm step put the correction on the other input and the trust radius read
-    1000 times wider."""
+    move's start), not in amplitudes: with one input's field 10^power times longer (its input in
+    units 10^power times smaller), the correction returns the same moves, that input's amplitudes
+    10^power times smaller. In amplitudes the least-norm step leaned on the input whose amplitudes
+    are small and the trust radius read 10^power times wider."""
     x0 = np.zeros(5)
     amplitudes = [0.9, 0.5, -0.7, -0.45, 0.3, 0.2]
     moves = _moves(amplitudes)
-    target = replay_moves(trailer, x0, _moves(np.add(amplitudes, [0.05, -0.03, 0.04, 0.02, -0.05, 0.03]))).final
+    target = replay_moves(trailer, x0, _moves(np.add(amplitudes, change))).final
     out = correct_amplitudes(trailer, x0, moves, target, 1e-10, _renamed)
-    assert out is not None
-    text = TRAILER.read_text().replace("drive: [cos(theta), sin(theta), tan(phi)/L, 0, sin(theta - theta1)/d]",
-                                       "drive: [1000*cos(theta), 1000*sin(theta), 1000*tan(phi)/L, 0, "
-                                       "1000*sin(theta - theta1)/d]")
-    assert text != TRAILER.read_text()
-    fast = load_robot(_written(text))
-    scaled = [replace(m, amplitude=m.amplitude / 1000 if m.input == "drive" else m.amplitude) for m in moves]
+    k = 10.0 ** power
+    fields = {"drive": "drive: [cos(theta), sin(theta), tan(phi)/L, 0, sin(theta - theta1)/d]",
+              "steer": "steer: [0, 0, 0, 1, 0]"}
+    longer = {"drive": f"drive: [{k!r}*cos(theta), {k!r}*sin(theta), {k!r}*tan(phi)/L, 0, {k!r}*sin(theta - theta1)/d]",
+              "steer": f"steer: [0, 0, 0, {k!r}, 0]"}
+    text = TRAILER.read_text()
+    assert fields[scaled_input] in text
+    written = tmp_path_factory.mktemp("units") / "longer.yaml"
+    written.write_text(text.replace(fields[scaled_input], longer[scaled_input]))
+    fast = load_robot(written)
+    factor = {name: (1 / k if name == scaled_input else 1.0) for name in fields}
+    scaled = [replace(m, amplitude=m.amplitude * factor[m.input]) for m in moves]
     out_fast = correct_amplitudes(fast, x0, scaled, target, 1e-10, _renamed)
-    assert out_fast is not None
-    back = [m.amplitude * (1000 if m.input == "drive" else 1) for m in out_fast]
+    assert (out is None) == (out_fast is None)
+    if out is None:
+        return
+    back = [m.amplitude / factor[m.input] for m in out_fast]
     assert np.allclose(back, [m.amplitude for m in out], rtol=1e-7, atol=1e-12)
-
-
-def _written(text):
-    import tempfile
-
-    folder = Path(tempfile.mkdtemp(prefix="stratplan-units-"))
-    (folder / "fast.yaml").write_text(text)
-    return folder / "fast.yaml"
+    assert np.linalg.norm(_independent_end(TRAILER, x0, out) - target) <= 1e-10 + 1e-11
 
 
 def test_the_last_pass_of_a_plan_with_no_aim_known_has_its_moves_corrected_first():
