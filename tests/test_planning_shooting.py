@@ -214,3 +214,39 @@ def test_a_plan_in_segments_still_corrects_its_aim_and_carries_it():
     assert not any(p.shot for p in result.passes if p.segment < 20)
     assert result.trials <= 40, result.trials
     assert assert_replays(result, path, task="sideways_far") <= result.problem.tol
+
+
+def test_a_failed_correction_of_the_moves_first_is_not_followed_by_an_aim_from_cold(monkeypatch):
+    """(stop 39) When the moves of a plan's last pass could not be corrected, its aim is not
+    corrected either: on the library's tasks and the benchmark's far goals no such aim landed (18
+    of 18 failed, 6 to 10 trial passes each). The unicycle to y = 50 has such passes; the walk halves
+    the step instead, converges, and replays independently."""
+    from stratplan.planning import refinement
+
+    events = []
+    first, shoot, aim = refinement.Refinement._shoot_first, refinement.Refinement.shoot, refinement.Refinement.aim
+
+    def spy_first(self, *args):
+        answer = first(self, *args)
+        events.append("first" if answer else "not first")
+        return answer
+
+    def spy_shoot(self, *args):
+        out = shoot(self, *args)
+        events.append("shot" if out is not None else "unshot")
+        return out
+
+    def spy_aim(self, *args, **kw):
+        events.append("aim")
+        return aim(self, *args, **kw)
+
+    monkeypatch.setattr(refinement.Refinement, "_shoot_first", spy_first)
+    monkeypatch.setattr(refinement.Refinement, "shoot", spy_shoot)
+    monkeypatch.setattr(refinement.Refinement, "aim", spy_aim)
+    path = ROOT / "robots" / "unicycle.yaml"
+    goal = {"y": 50}
+    result = plan(load_robot(path), goal=goal, tol=1e-9)
+    failed = [k for k in range(len(events) - 1) if events[k:k + 2] == ["first", "unshot"]]
+    assert failed, events
+    assert all(events[k + 2:k + 3] != ["aim"] for k in failed), events
+    assert result.converged and assert_replays(result, path, goal=goal) <= 1e-9

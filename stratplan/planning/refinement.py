@@ -232,7 +232,8 @@ class Refinement:
         """Whether to correct the moves of a pass before its aim: it is the plan's last (the final
         step of the last segment), no aim is carried and no Jacobian known (an aim correction would
         begin with a pass per coordinate, differences that no later pass reuses), and it may be shot
-        (:meth:`_may_shoot`)."""
+        (:meth:`_may_shoot`). When that correction fails the aim is not corrected from cold either
+        (none of 18 such aims landed on the library's tasks and the far goals)."""
         return final and seg == self.segments and a0 is None and self.jacobian is None and self._may_shoot(
             att, e0, step, seg)
 
@@ -350,9 +351,9 @@ class Refinement:
             want = self.opt.tol if final else max(LAND * e0, self.opt.tol)
             if strong or (good and not final):
                 kept, aimed = att, a0 is not None
-            elif self._shoot_first(att, e0, step, seg, final, a0) and (
-                    first := self.shoot(x, att, target, want, seg, step)) is not None:
-                kept, shot = first, True
+            elif self._shoot_first(att, e0, step, seg, final, a0):  # and if that fails, no aim from cold
+                shot = (kept := self.shoot(x, att, target, want, seg, step)) is not None
+                kept = att if not shot and good else kept
             elif (att.aimable() and att.error <= (AIM_RATIO if self.jacobian is not None else AIM_FIRST) * max(e0, step)
                   and self._may_aim()):
                 corrected = self.aim(x, sub, target, want, att, seg, it, a0)
