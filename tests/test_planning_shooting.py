@@ -161,8 +161,8 @@ def test_the_jacobian_stops_at_the_plans_deadline(trailer):
 @settings(max_examples=8, deadline=None)
 def test_the_moves_correction_takes_the_same_steps_whatever_the_inputs_units(trailer, tmp_path_factory, power,
                                                                                scaled_input, change):
-    """(stop 39) Steps are taken in the moves' distances (amplitude times the field's length at the
-    move's start), not in amplitudes: with one input's field 10^power times longer (its input in
+    """(stop 39) Steps are taken in the moves' distances (amplitude times its input's field's
+    length where the first move along it starts), not in amplitudes: with one input's field 10^power times longer (its input in
     units 10^power times smaller), the correction returns the same moves, that input's amplitudes
     10^power times smaller. In amplitudes the least-norm step leaned on the input whose amplitudes
     are small and the trust radius read 10^power times wider."""

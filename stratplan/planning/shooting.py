@@ -132,9 +132,10 @@ def _free_moves(robot, states, moves):
 
 
 def _field_lengths(robot, states, moves, free):
-    """|g_k(x_k)| for the moves k in ``free``: each amplitude times its field's length at its start
-    is the distance the move goes, in the state's units, whatever the units of its input (1 where
-    a field vanishes: its move goes nowhere, and its column of the Jacobian is 0)."""
+    """For the moves k in ``free``, the length of their input's field where the first move along
+    it starts: an amplitude times it is the distance the move goes, in the state's units, whatever
+    the units of the input (the convention of the fictitious inputs, :meth:`.ExtendedSystem.column_scales`).
+    1 where a field vanishes (its moves go nowhere, and their columns of the Jacobian are 0)."""
     lengths = np.ones(len(free))
     groups = {}
     for j, k in enumerate(free):
@@ -142,9 +143,8 @@ def _field_lengths(robot, states, moves, free):
     with np.errstate(all="ignore"):
         for (stratum, name), js in groups.items():
             s = robot.stratum(stratum)
-            g = s.field_values(s.inputs.index(name), states[[free[j] for j in js]])
-            norms = np.linalg.norm(g, axis=1)
-            lengths[js] = np.where(np.isfinite(norms) & (norms > 0), norms, 1.0)
+            norm = float(np.linalg.norm(s.field_values(s.inputs.index(name), states[free[js[0]]][None, :])))
+            lengths[js] = norm if np.isfinite(norm) and norm > 0 else 1.0
     return lengths
 
 
@@ -160,8 +160,8 @@ def correct_amplitudes(robot, x, moves, target, want: float, renamed, count=None
     trust region, until their replay ends within ``want`` of ``target``. ``renamed(moves,
     amplitudes)`` makes the moves with new amplitudes; ``count()`` is called before each replay (the
     walk's trial passes). Each step is the least-norm solution of J d = -F cut to the radius, d the
-    changes of the moves' distances (amplitude times the field's length at the move's start: the
-    same steps whatever the units of the inputs, :func:`_field_lengths`); a step
+    changes of the moves' distances (amplitude times its field's length where the first move along
+    it starts: the same steps whatever the units of the inputs, :func:`_field_lengths`); a step
     whose replayed miss shrinks by less than :data:`POOR` of what J predicted is thrown away and the
     radius quartered, one that earns over :data:`GOOD` of it doubles the radius. Returns the
     corrected moves, or None when :data:`SHOT_REPLAYS` replays do not get there, the miss has not
