@@ -162,9 +162,9 @@ def test_the_jacobian_stops_at_the_plans_deadline(trailer):
 def test_the_moves_correction_takes_the_same_steps_whatever_the_inputs_units(trailer, tmp_path_factory, power,
                                                                                scaled_input, change):
     """(stop 39) Steps are taken in the moves' distances (amplitude times its input's field's
-    length where the first move along it starts), not in amplitudes: with one input's field 10^power times longer (its input in
-    units 10^power times smaller), the correction returns the same moves, that input's amplitudes
-    10^power times smaller. In amplitudes the least-norm step leaned on the input whose amplitudes
+    length where the first move along it starts), not in amplitudes: with one input's field
+    10^power times longer (its input in units 10^power times smaller), the correction returns the
+    same moves, that input's amplitudes 10^power times smaller. In amplitudes the least-norm step leaned on the input whose amplitudes
     are small and the trust radius read 10^power times wider."""
     x0 = np.zeros(5)
     amplitudes = [0.9, 0.5, -0.7, -0.45, 0.3, 0.2]

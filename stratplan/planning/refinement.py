@@ -352,8 +352,10 @@ class Refinement:
             if strong or (good and not final):
                 kept, aimed = att, a0 is not None
             elif self._shoot_first(att, e0, step, seg, final, a0):  # and if that fails, no aim from cold
-                shot = (kept := self.shoot(x, att, target, want, seg, step)) is not None
-                kept = att if not shot and good else kept
+                kept = self.shoot(x, att, target, want, seg, step)
+                shot = kept is not None
+                if not shot and good:
+                    kept = att
             elif (att.aimable() and att.error <= (AIM_RATIO if self.jacobian is not None else AIM_FIRST) * max(e0, step)
                   and self._may_aim()):
                 corrected = self.aim(x, sub, target, want, att, seg, it, a0)

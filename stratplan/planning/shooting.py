@@ -134,18 +134,18 @@ def _free_moves(robot, states, moves):
 def _field_lengths(robot, states, moves, free):
     """For the moves k in ``free``, the length of their input's field where the first move along
     it starts: an amplitude times it is the distance the move goes, in the state's units, whatever
-    the units of the input (the convention of the fictitious inputs, :meth:`.ExtendedSystem.column_scales`).
-    1 where a field vanishes (its moves go nowhere, and their columns of the Jacobian are 0)."""
-    lengths = np.ones(len(free))
-    groups = {}
-    for j, k in enumerate(free):
-        groups.setdefault((moves[k].stratum, moves[k].input), []).append(j)
+    the units of the input (the convention of the fictitious inputs,
+    :meth:`.ExtendedSystem.column_scales`). 1 where a field vanishes (its moves go nowhere, and
+    their columns of the Jacobian are 0)."""
+    norms = {}
     with np.errstate(all="ignore"):
-        for (stratum, name), js in groups.items():
-            s = robot.stratum(stratum)
-            norm = float(np.linalg.norm(s.field_values(s.inputs.index(name), states[free[js[0]]][None, :])))
-            lengths[js] = norm if np.isfinite(norm) and norm > 0 else 1.0
-    return lengths
+        for k in free:
+            key = (moves[k].stratum, moves[k].input)
+            if key not in norms:
+                s = robot.stratum(key[0])
+                norm = float(np.linalg.norm(s.field_values(s.inputs.index(key[1]), states[k][None, :])))
+                norms[key] = norm if np.isfinite(norm) and norm > 0 else 1.0
+    return np.array([norms[(moves[k].stratum, moves[k].input)] for k in free])
 
 
 def _replayed(robot, x, moves):
