@@ -79,3 +79,63 @@ def test_batched_field_evaluation_broadcasts_constants():
     f = compile_vector(sympy.Matrix([[1, x], [sympy.cos(y), 0]]), [x, y])
     X = np.array([[0.5, 0.0], [2.0, np.pi]])
     np.testing.assert_allclose(f.many(X), np.array([f(p) for p in X]))
+
+
+def _counting_rates(flow, block):
+    """Wrap a block's compiled rates to count their evaluations; returns the counter (a list)."""
+    used, rates = flow.block_rates[block]
+    calls = [0]
+
+    def counted(*rows):
+        calls[0] += 1
+        return rates(*rows)
+
+    flow.block_rates[block] = (used, counted)
+    return calls
+
+
+def test_a_block_of_one_coordinate_is_solved_by_newton_in_a_few_evaluations(monkeypatch):
+    """The trailer's theta1' = sin(theta - theta1) (a block of one): Newton's method with its linear
+    steps solved by the integrating factor takes at most five evaluations of the rate per move (Picard
+    took 8 to 17 on turning round's moves), and lands on the fixed point the Picard sweeps find."""
+    from stratplan.model import flows
+
+    robot = load_robot(ROBOTS / "car_trailer.yaml")
+    drive = robot.strata[0].flows[robot.strata[0].inputs.index("drive")]
+    assert drive.structure.blocks == ((4,),)
+    calls, solves = _counting_rates(drive, (4,)), [0]
+    solve = drive._scalar_block
+
+    def counted_solve(*args):
+        solves[0] += 1
+        return solve(*args)
+
+    monkeypatch.setattr(drive, "_scalar_block", counted_solve)
+    rng = np.random.default_rng(7)
+    starts = [(rng.uniform(-1, 1, 5), rng.uniform(-1.2, 1.2)) for _ in range(20)]
+    newton = []
+    for x0, u in starts:
+        newton.append(drive.flow(x0, u, 1.0, [0.5, 1.0]))
+    assert calls[0] <= 5 * solves[0], (calls, solves)  # per solve (a move not resolved on 17 nodes takes 33)
+    monkeypatch.undo()
+    monkeypatch.setattr(flows, "SCALAR_NEWTON_STEPS", 0)  # straight to the Picard sweeps
+    calls[0] = 0
+    for (x0, u), got in zip(starts, newton):
+        np.testing.assert_allclose(got, drive.flow(x0, u, 1.0, [0.5, 1.0]), rtol=0, atol=1e-14)
+    assert calls[0] >= 8 * len(starts)  # the sweeps ran, and took longer
+
+
+def test_a_block_of_one_with_a_constant_derivative_and_one_that_is_declined():
+    """y' = x - y with x' = 1 (the rate's derivative by y is the constant -1): the closed form,
+    y(t) = x0 + t - 1 + (y0 - x0 + 1) e^-t; and x' = x^2 past its pole (Newton's residual grows, the
+    Picard sweeps and the halvings fail too): declined, not a wrong state."""
+    text = "name: lag\nstate: [x, y]\nstrata:\n  - name: s\n    fields:\n      f: [1, x - y]\n      g: [0, 1]\n"
+    flow = build_robot(parse_spec(text, "lag.yaml")).stratum("s").flows[0]
+    assert flow.structure.blocks == ((1,),)
+    ts = np.linspace(0.0, 3.0, 7)
+    got = flow.flow([0.3, -0.4], 1.0, 3.0, ts)
+    np.testing.assert_allclose(got[:, 1], 0.3 + ts - 1 + (-0.4 - 0.3 + 1) * np.exp(-ts), rtol=0, atol=1e-13)
+    text = "name: pole\nstate: [x, y]\nstrata:\n  - name: s\n    fields:\n      up: [x**2, 0]\n      side: [0, 1]\n"
+    up = build_robot(parse_spec(text, "pole.yaml")).stratum("s").flows[0]
+    assert up.structure.blocks == ((0,),)
+    assert up.flow([1.0, 0.0], 1.0, 1.5, [1.5]) is None

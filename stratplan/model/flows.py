@@ -7,7 +7,9 @@ a component depends on no other moving coordinate), give the flow's structure:
 * a component of one coordinate that does not depend on itself is a *quadrature*: once the levels
   below it are known along the move, x_i = x_i(0) + int u g_i (a turning angle, then x' = cos(theta));
 * a *block* (a cycle: x' = -y, y' = x, or the trailer's theta1' = sin(theta - theta1)) is solved by
-  spectral collocation and Newton's method on its own coordinates, the levels below it known.
+  spectral collocation on its own coordinates, the levels below it known: a block of one coordinate
+  by Newton's method in function space (each linear step solved by its integrating factor), a larger
+  one by Picard sweeps, then Newton's method on the collocation equations if they are slow.
 
 Everything is done on Chebyshev-Lobatto nodes of the move (:mod:`stratplan.chebyshev`), with the
 resolution of the rates checked (a cascade takes depth + 1 sweeps of the whole field on 17, 33, ...
@@ -37,8 +39,15 @@ PIECE_NODES = (17, 33, 65)
 MAX_HALVINGS = 10
 NEWTON_STEPS = 12
 PICARD_SWEEPS = 30
+#: Newton steps on a block of one coordinate (:meth:`FieldFlow._scalar_block`) before its Picard sweeps
+SCALAR_NEWTON_STEPS = 8
 #: the largest entry with axis None (NaN if any is): ndarray.max without its Python wrapper, for the inner loops
 _largest = np.maximum.reduce
+
+
+def _row(v, N):
+    """A value of a compiled row function at N nodes as an array (a constant is returned as a number)."""
+    return v if getattr(v, "shape", None) == (N,) else np.full(N, float(v))
 
 
 def profile_time(profile: str, s, T: float):
@@ -145,7 +154,8 @@ class FieldFlow:
     and ``rows`` the same at the columns of a transposed one (``compile_vector(...).rows``: a list of
     values per component); for each block (in the order of ``structure.blocks``), ``block_rates``
     gives (the coordinates its rates use, a function of those rows: ``compile_rows``) and
-    ``block_jacobians`` the rates' derivatives by the block's own coordinates, shape (rows, d, d)."""
+    ``block_jacobians`` the rates' derivatives by the block's own coordinates, a function of the same
+    rows giving the d x d entries row by row (``compile_rows``)."""
 
     def __init__(self, structure: FlowStructure, field, rows, block_rates=(), block_jacobians=()):
         self.structure = structure
@@ -241,6 +251,8 @@ class FieldFlow:
         Picard sweeps, which converge for any move (the integral operator is of Volterra type: the
         error after k sweeps is like (L |u| T)^k / k!), then Newton's method if they are slow."""
         used, rates = self.block_rates[block]
+        if len(block) == 1 and self._scalar_block(XT, x0[block[0]], QT, N, block[0]):
+            return True
         args = [XT[i] for i in used]  # rows of XT (views): the levels below are final
         own = [(used.index(c), a) for a, c in enumerate(block)]
         y0 = x0[list(block)][:, None]
@@ -271,6 +283,37 @@ class FieldFlow:
                 return False
         return self._newton(XT, x0, QT, N, block, Y)
 
+    def _scalar_block(self, XT, y0, QT, N, c):
+        """A block of one coordinate, y' = s g(t, y), in place in XT: Newton's method in function space
+        from y = y0. With P = y0 + Q(s g(Y)) (a Picard sweep) and R = P - Y, the next iterate is
+        P + w where w' = s D (w + R), w(0) = 0, D = dg/dy along Y: solved exactly by its integrating
+        factor, w = E Q(s D R / E) with E = exp(Q(s D)). Two to four evaluations where Picard takes 8
+        to 17 (the trailer's moves), and the same fixed point: it stops on the same test of the Picard
+        residual. False (XT untouched) when the residual does not shrink: the Picard sweeps follow."""
+        used, rates = self.block_rates[(c,)]
+        jac = self.block_jacobians[(c,)]
+        args = [XT[i] for i in used]
+        p = used.index(c)
+        Y, limit, before = XT[c], None, np.inf
+        for _ in range(SCALAR_NEWTON_STEPS):
+            args[p] = Y
+            P = _row(rates(*args)[0], N) @ QT
+            P += y0
+            R = P - Y
+            size = _largest(np.abs(R), None)
+            if limit is None:
+                limit = 2e-15 * (1.0 + _largest(np.abs(P), None))
+            if size <= limit:
+                XT[c] = P
+                return True
+            if not size < before:  # NaN fails too
+                return False
+            before = size
+            D = _row(jac(*args)[0], N)
+            E = np.exp(D @ QT)
+            Y = P + E * ((D * R / E) @ QT)
+        return False
+
     def _newton(self, XT, x0, QT, N, block, Y):
         """Newton's method on the collocation equations of a block, from Y (d x nodes), in place."""
         cols = list(block)
@@ -285,7 +328,10 @@ class FieldFlow:
             for a, v in enumerate(rates(*[XT[i] for i in used])):
                 G[a] = v
             residual = (Y - y0 - G @ QT).T  # (N, d)
-            D = jac(XT.T).reshape(N, d, d)
+            D = np.empty((d * d, N))
+            for k, v in enumerate(jac(*[XT[i] for i in used])):
+                D[k] = v
+            D = D.T.reshape(N, d, d)
             J = eye - np.einsum("ij,jab->iajb", Q, D).reshape(N * d, N * d)
             if not np.all(np.isfinite(J)) or not np.all(np.isfinite(residual)):
                 return False

@@ -144,7 +144,8 @@ class Robot:
             rows = sympy.Matrix([g[i] for i in block])
             used = tuple(i for i in range(self.n) if rows.has(self.x[i]))
             rates.append((used, compile_rows(list(rows), [self.x[i] for i in used])))
-            jacobians.append(compile_vector(jacobian(list(rows), [self.x[i] for i in block]), self.x).many)
+            entries = list(jacobian(list(rows), [self.x[i] for i in block]))  # row by row
+            jacobians.append(compile_rows(entries, [self.x[i] for i in used]))
         return FieldFlow(structure, fn.many, fn.rows, rates, jacobians)
 
     def _template_stratum(self, down):
