@@ -204,6 +204,20 @@ def test_the_last_pass_of_a_plan_with_no_aim_known_has_its_moves_corrected_first
     assert assert_replays(result, path, task="parallel_park") <= 1e-12
 
 
+
+def test_the_last_pass_is_corrected_by_its_moves_even_with_an_aim_jacobian_known():
+    """(stop 40) Trailer turning round aims its passes on the way (an aim Jacobian is known, updated
+    by Broyden's rule) and its last pass landed 0.02 from the goal: its aim then crawled in 8 trial
+    passes to 7e-10. The last pass's moves are corrected first whatever the aim knows (their
+    Jacobian is the variational equations'): it is kept shot, in 114 trial passes (119 before), and
+    replays independently to within tol."""
+    result = plan(load_robot(TRAILER), goal={"theta": "pi", "theta1": "pi"}, tol=1e-9)
+    kept = [p for p in result.passes if p.accepted]
+    assert result.converged and any(p.aimed for p in kept[:-1])
+    assert kept[-1].shot and not kept[-1].aimed
+    assert result.trials <= 116, result.trials
+    assert assert_replays(result, TRAILER, goal={"theta": "pi", "theta1": "pi"}) <= 1e-9
+
 def test_a_plan_in_segments_still_corrects_its_aim_and_carries_it():
     """Only the plan's last pass is corrected by its moves first: the unicycle to y = 10 in 20
     segments aims its passes and carries the aim and its Jacobian from segment to segment (about

@@ -14,8 +14,7 @@ that grows faster than the step for the others). Around it:
 * **Correction of the moves.** A pass that is still not kept (executable, inside the limits and the
   tube, within :data:`SHOT_RATIO` times its step) has its moves' amplitudes corrected by Newton's
   method on their end point (:mod:`.shooting`), a map that stays smooth where the aim map does not.
-  The plan's last pass is corrected so first, before its aim, when no aim Jacobian is known
-  (:meth:`Refinement._shoot_first`).
+  The plan's last pass is corrected so first, before its aim (:meth:`Refinement._shoot_first`).
 * **A trust region on the step.** Each segment (``--segments`` of them at least) is walked in steps
   of at most the trust radius along its arc; a rejected step halves the radius, an accepted plain
   pass doubles it, and so does a pass kept on its carried aim that lands within :data:`LAND` of its
@@ -228,14 +227,14 @@ class Refinement:
         return (att.failure is None and att.error <= ratio * max(e0, step)
                 and (self.unshot[0] != seg or step < 0.5 * self.unshot[1]))
 
-    def _shoot_first(self, att: Attempt, e0, step, seg, final, a0) -> bool:
+    def _shoot_first(self, att: Attempt, e0, step, seg, final) -> bool:
         """Whether to correct the moves of a pass before its aim: it is the plan's last (the final
-        step of the last segment), no aim is carried and no Jacobian known (an aim correction would
-        begin with a pass per coordinate, differences that no later pass reuses), and it may be shot
-        (:meth:`_may_shoot`). When that correction fails the aim is not corrected from cold either
-        (none of 18 such aims landed on the library's tasks and the far goals)."""
-        return final and seg == self.segments and a0 is None and self.jacobian is None and self._may_shoot(
-            att, e0, step, seg)
+        step of the last segment; no later pass reuses an aim's Jacobian or offset: from cold an aim
+        begins with a pass per coordinate, and with a Broyden Jacobian it converges linearly, where
+        the moves' Jacobian is the variational equations') and it may be shot (:meth:`_may_shoot`).
+        When that correction fails the aim is not corrected either (none of 18 such aims from cold
+        landed on the library's tasks and the far goals)."""
+        return final and seg == self.segments and self._may_shoot(att, e0, step, seg)
 
     def _aimed(self, success: bool):
         self.aim_failures = 0 if success else self.aim_failures + 1
@@ -351,7 +350,7 @@ class Refinement:
             want = self.opt.tol if final else max(LAND * e0, self.opt.tol)
             if strong or (good and not final):
                 kept, aimed = att, a0 is not None
-            elif self._shoot_first(att, e0, step, seg, final, a0):  # and if that fails, no aim from cold
+            elif self._shoot_first(att, e0, step, seg, final):  # and if that fails, no aim
                 kept = self.shoot(x, att, target, want, seg, step)
                 shot = kept is not None
                 if not shot and good:
