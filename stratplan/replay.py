@@ -137,6 +137,8 @@ def replay_moves(robot, start, moves, samples_per_move: int = 0, t0: float = 0.0
     strata = {}
     with np.errstate(all="ignore"):  # a non-finite state is caught below, with the move named
         for k, mv in enumerate(moves):
+            if past_deadline():  # a plan's time limit (:func:`integration_deadline`) holds inside a long pass
+                raise PlanningError(f"the time limit ran out while replaying move {k + 1}")
             stratum = strata.get(mv.stratum)
             if stratum is None:
                 stratum = strata[mv.stratum] = robot.stratum(mv.stratum)

@@ -296,9 +296,13 @@ def cli_on_a_steady_clock(monkeypatch, capsys, *args, readings_per_second=400):
         now[0] += 1.0 / readings_per_second
         return now[0]
 
-    now[0] = time.perf_counter()  # the deadlines of the preparation and of integrations read the real one
+    from stratplan import replay
+
+    now[0] = time.perf_counter()  # the preparation's deadlines read the real one
     monkeypatch.setattr(refinement, "time", types.SimpleNamespace(perf_counter=perf_counter))
     monkeypatch.setattr(planner, "time", types.SimpleNamespace(perf_counter=perf_counter))  # the plan's start
+    # the replay reads the plan's deadline before every move: on the same clock, without advancing it
+    monkeypatch.setattr(replay, "time", types.SimpleNamespace(perf_counter=lambda: now[0]))
     with pytest.raises(SystemExit) as stop:
         main([str(a) for a in args])
     out = capsys.readouterr()
@@ -344,9 +348,11 @@ def test_a_time_limit_reached_at_a_limit_names_it(tmp_path, monkeypatch, capsys)
 def test_a_stop_at_a_higher_order_than_spans_says_so(tmp_path, monkeypatch, capsys):
     """The trailer at order 5 (4 spans) stalls on its degree-5 corrections: the hint names the order
     that spans, and the best plan found replays to the error it reports. (y = 0.5 now converges in
-    0.5 s: its moves are corrected by Newton's method on their amplitudes; y = 1 still stalls.)"""
+    0.5 s: its moves are corrected by Newton's method on their amplitudes; y = 1 stalls, though on
+    the steady clock with the replays reading it too (stop 40) it converges in 0.5 s of its 400
+    readings a second, so the limit is 0.2 s: 0.1 to 0.3 stop with the same hint.)"""
     p = cli_on_a_steady_clock(monkeypatch, capsys, "plan", TRAILER, "--goal", "y=1", "--order", "5",
-                              "--time-limit", "0.5", "--out", tmp_path, "--no-plots")
+                              "--time-limit", "0.2", "--out", tmp_path, "--no-plots")
     assert p.returncode == 1
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert "time limit" in summary["stopped"]["reason"]
@@ -827,6 +833,7 @@ def test_the_time_limit_counts_the_symbolic_preparation(monkeypatch):
     import types
 
     import stratplan.planning.planner as planner
+    from stratplan import replay
     from stratplan.planning import refinement
 
     now = [0.0]
@@ -847,6 +854,7 @@ def test_the_time_limit_counts_the_symbolic_preparation(monkeypatch):
     clock = types.SimpleNamespace(perf_counter=perf_counter)
     monkeypatch.setattr(refinement, "time", clock)
     monkeypatch.setattr(planner, "time", clock)
+    monkeypatch.setattr(replay, "time", types.SimpleNamespace(perf_counter=lambda: now[0]))  # read, not advanced
     path = TRAILER
     robot = load_robot(path)
     trials = {}
@@ -1019,3 +1027,29 @@ def test_a_probe_with_no_pass_ends_the_aim_correction():
 
     assert aiming.correct_aim(run, target, 1.0, run(target.copy()), 1e-9) is None
     assert len(calls) == 2  # the first pass and the probe with no pass
+
+
+def test_the_time_limit_holds_inside_a_long_replay(monkeypatch):
+    """(stop 40) The walk read its time limit before each trial pass only, so a plan could run past
+    it by one whole replay: the car with two trailers asked for 0.2 s took 0.31 s. The replay reads
+    the limit before every move now, and a pass it cuts stops the plan (the reason says the time
+    limit, the pass is not kept). Each drive move of the trailer is slowed by 30 ms here, so a pass
+    (about 35 drive moves) replays in over 1 s: the plan asked for 0.3 s ends well before that."""
+    robot = load_robot(TRAILER)
+    plan(robot, goal={"y": 0.01})  # prepared: the limit is the walk's
+    for stratum in robot.strata:
+        for flow in stratum.flows:
+            if flow is not None and not flow.straight:
+                real = flow.flow
+
+                def slow(*args, real=real):
+                    time.sleep(0.03)
+                    return real(*args)
+
+                monkeypatch.setattr(flow, "flow", slow)
+    started = time.perf_counter()
+    result = plan(robot, goal=TURN_ROUND, time_limit=0.3)
+    took = time.perf_counter() - started
+    assert not result.converged and "time limit of 0.3 s ran out" in result.stop["reason"], result.stop
+    assert took < 0.6, took
+    assert not result.moves or assert_replays(result, TRAILER, goal=TURN_ROUND) == pytest.approx(result.error)

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["correct_aim", "AIM_ITERATIONS", "AIM_PATIENCE", "LINE_SEARCH", "ROUGH"]
+__all__ = ["correct_aim", "warm_aim", "AIM_ITERATIONS", "AIM_PATIENCE", "LINE_SEARCH", "ROUGH"]
 
 #: Newton iterations of one aim correction
 AIM_ITERATIONS = 10
@@ -97,3 +97,13 @@ def correct_aim(run, target, step: float, first, want: float, a0=None, jacobian=
         if best.error <= want:
             return best, J, a
     return result()
+
+
+def warm_aim(correction, target, e0):
+    """The aim of the last corrected pass carried over, scaled by the step: consecutive steps along a
+    path need nearly the same correction. ``correction``: (aim - target, the step it was found at),
+    or None (then None)."""
+    if correction is None or e0 <= 0:
+        return None
+    offset, length = correction
+    return target + offset * min(1.0, e0 / max(length, 1e-300))

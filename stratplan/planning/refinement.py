@@ -38,7 +38,7 @@ import numpy as np
 
 from ..errors import PlanningError
 from ..replay import integration_deadline, replay_moves
-from .aiming import correct_aim
+from .aiming import correct_aim, warm_aim
 from .endings import Stop, check_pace, hint, out_of_time, shortfall
 from .detours import best_detour
 from .excursions import guard_for, other_side, retreat
@@ -133,6 +133,9 @@ class Refinement:
     def _count(self, segment):
         """One more trial pass; the plan stops here once past its time limit."""
         self.trials += 1
+        self._in_time(segment)
+
+    def _in_time(self, segment):
         if time.perf_counter() - self.started > self.opt.time_limit:
             raise out_of_time(self.opt.time_limit, segment, self.segments, self.passes)
 
@@ -145,6 +148,7 @@ class Refinement:
                                samples_for=self._samples_for if self.samples else None)
         except PlanningError as exc:
             self.seconds["replay"] += time.perf_counter() - tr
+            self._in_time(segment)  # a replay cut at the time limit (:func:`.replay.replay_moves`) stops the plan
             return Attempt(step, x, np.inf, f"replay: {exc.message}", moves)
         self.seconds["replay"] += time.perf_counter() - tr
         with np.errstate(over="ignore"):  # a pass thrown 1e200 away: error inf, not numpy's warning on screen
@@ -339,7 +343,7 @@ class Refinement:
             target = sub.point(1.0) if not final else target_end
             e0 = float(np.linalg.norm(x - target))
             it = refinements + 1
-            a0 = self._warm_aim(target, e0)
+            a0 = warm_aim(self.correction, target, e0)
             gamma = sub if a0 is None else ShiftedPath(sub, x, a0)
             att = self.attempt(x, gamma, target, seg, it)
             if att.limit is not None:
@@ -431,14 +435,6 @@ class Refinement:
         if stop is not None:
             raise stop
         return None
-
-    def _warm_aim(self, target, e0):
-        """The aim of the last corrected pass, carried over (scaled by the step): consecutive steps
-        along a path need nearly the same correction; None when there is none to carry."""
-        if self.correction is None or e0 <= 0:
-            return None
-        offset, length = self.correction
-        return target + offset * min(1.0, e0 / max(length, 1e-300))
 
     # ---- an honest end (:mod:`.endings`) ---------------------------------------------------------
     def _stalled(self, seg, x, reasons) -> str:
