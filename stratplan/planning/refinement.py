@@ -177,11 +177,15 @@ class Refinement:
             return [replace(m, amplitude=float(a)) for m, a in zip(moves, amplitudes)]
 
         tr = time.perf_counter()
-        moves = correct_amplitudes(self.robot, x, att.moves, target, want, renamed, lambda: self._count(segment),
-                                   att.ends)
+        found = correct_amplitudes(self.robot, x, att.moves, target, want, renamed, lambda: self._count(segment),
+                                   att.ends, full_output=True)
         self.seconds["replay"] += time.perf_counter() - tr
-        shot = None if moves is None else self.judge([(m.stratum, m.input, m.amplitude) for m in moves], moves, x,
-                                                     target, segment)
+        shot = None
+        if found is not None:  # with nothing to check but the end (no limits, contacts, tube), as replayed
+            moves, ends = found
+            planned = [(m.stratum, m.input, m.amplitude) for m in moves]
+            shot = self.judge(planned, moves, x, target, segment) if self.samples else Attempt(
+                planned, ends[-1].copy(), float(np.linalg.norm(ends[-1] - target)), None, moves, ends=ends)
         if shot is None or shot.failure is not None or shot.error > want:
             self.unshot = (segment, step)
             return None

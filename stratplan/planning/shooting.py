@@ -155,7 +155,7 @@ def _replayed(robot, x, moves):
         return None
 
 
-def correct_amplitudes(robot, x, moves, target, want: float, renamed, count=None, states=None):
+def correct_amplitudes(robot, x, moves, target, want: float, renamed, count=None, states=None, full_output=False):
     """Gauss-Newton on the amplitudes of ``moves`` (PlannedMoves of unit duration, from x), in a
     trust region, until their replay ends within ``want`` of ``target``. ``renamed(moves,
     amplitudes)`` makes the moves with new amplitudes; ``count()`` is called before each replay (the
@@ -168,7 +168,8 @@ def correct_amplitudes(robot, x, moves, target, want: float, renamed, count=None
     halved after :data:`SHOT_PATIENCE` steps kept, :data:`SHOT_REJECTS` steps in a row were thrown
     away (a replay that fails is one), or a Jacobian is not finite (the
     caller checks the limits and the tube on the moves it gets). ``states``: the replayed states at
-    the start and at each move's end, when the caller has them."""
+    the start and at each move's end, when the caller has them; ``full_output``: return (the moves,
+    those states of their replay) instead of the moves."""
     states = _replayed(robot, x, moves) if states is None else states
     if states is None or not moves:
         return None
@@ -184,7 +185,7 @@ def correct_amplitudes(robot, x, moves, target, want: float, renamed, count=None
     J, kept, rejected = None, 0, 0
     for _ in range(SHOT_REPLAYS):
         if miss <= want:
-            return moves
+            return (moves, states) if full_output else moves
         if kept == SHOT_PATIENCE and miss > 0.5 * start:
             return None
         if J is None:
@@ -214,4 +215,6 @@ def correct_amplitudes(robot, x, moves, target, want: float, renamed, count=None
         if gain > GOOD and np.abs(d).max() >= 0.99 * radius:
             radius *= 2
         amplitudes, moves, states, F, miss, J, kept = trial, trial_moves, trial_states, F_new, new, None, kept + 1
-    return moves if miss <= want else None
+    if miss > want:
+        return None
+    return (moves, states) if full_output else moves
