@@ -858,14 +858,15 @@ def test_the_time_limit_counts_the_symbolic_preparation(monkeypatch):
     path = TRAILER
     robot = load_robot(path)
     trials = {}
+    far = {"x": 1.07, "y": 0.56, "theta": -2.65, "theta1": -3.31}  # 140 trial passes (turning round now takes 15)
     for prep[0] in (0.0, 0.3, 1.0):
         now[0] = time.perf_counter()  # the preparation's own deadline reads the real clock
-        result = plan(robot, goal=TURN_ROUND, time_limit=0.6)
+        result = plan(robot, goal=far, time_limit=0.6)
         assert not result.converged and "time limit of 0.6 s ran out" in result.stop["reason"]
         assert ("the symbolic preparation took" in result.stop["hint"]) == (prep[0] > 0.25 * 0.6)
         trials[prep[0]] = result.trials
     assert trials[1.0] == 1 < trials[0.3] < trials[0.0]  # out of time before the first pass; half
-    assert assert_replays(result, path, goal=TURN_ROUND) == pytest.approx(result.error)
+    assert assert_replays(result, path, goal=far) == pytest.approx(result.error)
 
 
 def test_a_field_that_overflows_nearby_ends_without_a_numpy_warning(tmp_path):

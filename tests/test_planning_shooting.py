@@ -81,7 +81,34 @@ def test_a_correction_lands_within_what_it_was_asked_or_gives_up(trailer, amplit
         return
     assert [(m.stratum, m.input) for m in out] == [(m.stratum, m.input) for m in moves]
     assert np.linalg.norm(_independent_end(TRAILER, x0, out) - target) <= want + 1e-11
-    assert len(replays) <= 12
+    assert len(replays) <= 20  # SHOT_REPLAYS, or SHOT_REPLAYS_CONVERGING while it converges
+
+
+@pytest.mark.parametrize("ratio, replays, found", [(0.7, 12, False), (0.2, 18, True)])
+def test_a_correction_goes_past_its_budget_only_while_it_converges(trailer, monkeypatch, ratio, replays, found):
+    """(stop 40) The budget of replays: 12 for a correction whose kept steps cut the miss less than 4
+    times (here 0.7 a step: it gives up at the 12th), up to 20 while the last one kept cut it 4 times
+    (0.2 a step reaches 1e-12 of a miss of 1 at the 18th). The replay is replaced by one whose miss
+    shrinks by ``ratio`` at each step, whatever the amplitudes: only the budget's rule is measured."""
+    from stratplan.planning import shooting
+
+    x0 = np.zeros(5)
+    moves = _moves([0.7, -0.4, 0.9, 0.3, -0.6, 0.5])
+    states = replay_moves(trailer, x0, moves).states
+    direction = np.ones(5) / np.sqrt(5)
+    target = states[-1] - direction  # a miss of 1
+    misses = [1.0]
+
+    def fake_replay(robot, x, trial_moves):
+        misses.append(misses[-1] * ratio)
+        out = states.copy()
+        out[-1] = target + misses[-1] * direction
+        return out
+
+    monkeypatch.setattr(shooting, "_replayed", fake_replay)
+    calls = []
+    out = correct_amplitudes(trailer, x0, moves, target, 1e-12, _renamed, lambda: calls.append(1), states)
+    assert (out is not None) == found and len(calls) == replays, (len(calls), misses[-1])
 
 
 def test_a_correction_of_moves_that_reach_their_target_changes_nothing(trailer):
@@ -206,17 +233,33 @@ def test_the_last_pass_of_a_plan_with_no_aim_known_has_its_moves_corrected_first
 
 
 def test_the_last_pass_is_corrected_by_its_moves_even_with_an_aim_jacobian_known():
-    """(stop 40) Trailer turning round aims its passes on the way (an aim Jacobian is known, updated
-    by Broyden's rule) and its last pass landed 0.02 from the goal: its aim then crawled in 8 trial
-    passes to 7e-10. The last pass's moves are corrected first whatever the aim knows (their
-    Jacobian is the variational equations'): it is kept shot, in 114 trial passes (119 before), and
+    """(stop 40) The car to x = -1.485, y = 0.9927, theta = -2.677 (a random goal of the campaign) aims
+    its second pass, so an aim Jacobian is known (Broyden-updated) when the last pass lands off its
+    target; its aim converged only linearly. The last pass's moves are corrected first whatever the
+    aim knows: it is kept shot, in at most 32 trial passes (41 with the last pass aimed), and
     replays independently to within tol."""
-    result = plan(load_robot(TRAILER), goal={"theta": "pi", "theta1": "pi"}, tol=1e-9)
+    path = ROOT / "robots" / "car.yaml"
+    goal = {"x": -1.485, "y": 0.9927, "theta": -2.677}
+    result = plan(load_robot(path), goal=goal, tol=1e-9)
     kept = [p for p in result.passes if p.accepted]
     assert result.converged and any(p.aimed for p in kept[:-1])
     assert kept[-1].shot and not kept[-1].aimed
-    assert result.trials <= 116, result.trials
-    assert assert_replays(result, TRAILER, goal={"theta": "pi", "theta1": "pi"}) <= 1e-9
+    assert result.trials <= 32, result.trials
+    assert assert_replays(result, path, goal=goal) <= 1e-9
+
+
+def test_a_correction_that_is_converging_is_not_cut_off():
+    """(stop 40) Trailer turning round's first pass (the whole leg) lands 11 from the goal; its
+    correction converged (..., 0.84, 0.33, 0.037) and was thrown away at its 12th replay, so the walk
+    took 114 trial passes and 2,164 moves. It goes on while its last step cut the miss 4 times: the
+    plan is that one pass, corrected, replayed independently to within tol."""
+    goal = {"theta": "pi", "theta1": "pi"}
+    result = plan(load_robot(TRAILER), goal=goal, tol=1e-9)
+    kept = [p for p in result.passes if p.accepted]
+    assert result.converged and len(kept) == 1 and kept[0].shot
+    assert result.trials <= 20 and len(result.moves) <= 100, (result.trials, len(result.moves))
+    assert assert_replays(result, TRAILER, goal=goal) <= 1e-9
+
 
 def test_a_plan_in_segments_still_corrects_its_aim_and_carries_it():
     """Only the plan's last pass is corrected by its moves first: the unicycle to y = 10 in 20

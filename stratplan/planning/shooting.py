@@ -28,7 +28,7 @@ import numpy as np
 from ..errors import PlanningError
 from ..replay import past_deadline, replay_moves
 
-__all__ = ["correct_amplitudes", "end_point_jacobian", "SHOT_RATIO", "SHOT_RATIO_AFTER", "SHOT_REPLAYS",
+__all__ = ["correct_amplitudes", "end_point_jacobian", "SHOT_RATIO", "SHOT_RATIO_AFTER", "SHOT_REPLAYS", "SHOT_REPLAYS_CONVERGING",
            "SHOT_PATIENCE", "RK4_STEP"]
 
 #: the walk (:mod:`.refinement`) corrects a pass's moves only when it lands within this many times its
@@ -39,8 +39,11 @@ SHOT_RATIO = 10.0
 #: were judged by the narrower gate)
 SHOT_RATIO_AFTER = 30.0
 
-#: replays (trial passes) of one correction
+#: replays (trial passes) of one correction ...
 SHOT_REPLAYS = 12
+#: ... and up to this many while its last step kept cut the miss at least :data:`CONVERGING` times
+SHOT_REPLAYS_CONVERGING = 20
+CONVERGING = 4.0
 #: a correction gives up when it has not halved the miss after this many steps kept
 SHOT_PATIENCE = 3
 #: a correction gives up after this many steps thrown away in a row
@@ -164,7 +167,9 @@ def correct_amplitudes(robot, x, moves, target, want: float, renamed, count=None
     it starts: the same steps whatever the units of the inputs, :func:`_field_lengths`); a step
     whose replayed miss shrinks by less than :data:`POOR` of what J predicted is thrown away and the
     radius quartered, one that earns over :data:`GOOD` of it doubles the radius. Returns the
-    corrected moves, or None when :data:`SHOT_REPLAYS` replays do not get there, the miss has not
+    corrected moves, or None when :data:`SHOT_REPLAYS` replays do not get there (up to
+    :data:`SHOT_REPLAYS_CONVERGING` while the last step kept cut the miss :data:`CONVERGING` times: a
+    correction one replay short of Newton's quadratic end is not thrown away), the miss has not
     halved after :data:`SHOT_PATIENCE` steps kept, :data:`SHOT_REJECTS` steps in a row were thrown
     away (a replay that fails is one), or a Jacobian is not finite (the
     caller checks the limits and the tube on the moves it gets). ``states``: the replayed states at
@@ -182,8 +187,8 @@ def correct_amplitudes(robot, x, moves, target, want: float, renamed, count=None
     start = miss = float(np.linalg.norm(F))
     with np.errstate(over="ignore"):  # a field of length 1e300: a radius of inf, not numpy's warning
         radius = SHOT_TRUST * max(1.0, float(np.abs(amplitudes[free] * lengths).max()))
-    J, kept, rejected = None, 0, 0
-    for _ in range(SHOT_REPLAYS):
+    J, kept, rejected, replays, converging = None, 0, 0, 0, False
+    while replays < (SHOT_REPLAYS_CONVERGING if converging else SHOT_REPLAYS):
         if miss <= want:
             return (moves, states) if full_output else moves
         if kept == SHOT_PATIENCE and miss > 0.5 * start:
@@ -200,11 +205,13 @@ def correct_amplitudes(robot, x, moves, target, want: float, renamed, count=None
         trial_moves = renamed(moves, trial)
         if count is not None:
             count()
+        replays += 1
         trial_states = _replayed(robot, x, trial_moves)
         with np.errstate(all="ignore"):
             F_new = trial_states[-1] - target if trial_states is not None else None
             new = float(np.linalg.norm(F_new)) if F_new is not None and np.all(np.isfinite(F_new)) else np.inf
         gain = (miss - new) / predicted if predicted > 0 else -1.0
+        converging = new * CONVERGING <= miss  # NaN: not
         if not new < miss or gain < POOR:
             radius = np.abs(d).max() / 4
             rejected += 1
