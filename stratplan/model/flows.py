@@ -46,7 +46,7 @@ _largest = np.maximum.reduce
 
 
 def _row(v, N):
-    """A value of a compiled row function at N nodes as an array (a constant is returned as a number)."""
+    """A compiled row function's value at N nodes as an array (it returns a number for a constant)."""
     return v if getattr(v, "shape", None) == (N,) else np.full(N, float(v))
 
 

@@ -136,6 +136,7 @@ class Refinement:
         self._in_time(segment)
 
     def _in_time(self, segment):
+        """Raises the plan's stop once past its time limit."""
         if time.perf_counter() - self.started > self.opt.time_limit:
             raise out_of_time(self.opt.time_limit, segment, self.segments, self.passes)
 
@@ -171,8 +172,8 @@ class Refinement:
     def shoot(self, x, att: Attempt, target, want, segment, step) -> Attempt | None:
         """The pass ``att`` (executable, inside the limits and the tube) with its moves' amplitudes
         corrected by Newton's method on its end point (:func:`.shooting.correct_amplitudes`) until it
-        lands within ``want`` of the target, checked again; None when that fails (and the step is
-        remembered: :meth:`_may_shoot`)."""
+        lands within ``want`` of the target, checked again (with no limits, contacts or tube: its end
+        as the correction replayed it); None when that fails (the step is kept for :meth:`_may_shoot`)."""
         def renamed(moves, amplitudes):
             return [replace(m, amplitude=float(a)) for m, a in zip(moves, amplitudes)]
 
@@ -181,7 +182,7 @@ class Refinement:
                                    att.ends, full_output=True)
         self.seconds["replay"] += time.perf_counter() - tr
         shot = None
-        if found is not None:  # with nothing to check but the end (no limits, contacts, tube), as replayed
+        if found is not None:
             moves, ends = found
             planned = [(m.stratum, m.input, m.amplitude) for m in moves]
             shot = self.judge(planned, moves, x, target, segment) if self.samples else Attempt(

@@ -28,8 +28,8 @@ import numpy as np
 from ..errors import PlanningError
 from ..replay import past_deadline, replay_moves
 
-__all__ = ["correct_amplitudes", "end_point_jacobian", "SHOT_RATIO", "SHOT_RATIO_AFTER", "SHOT_REPLAYS", "SHOT_REPLAYS_CONVERGING",
-           "SHOT_PATIENCE", "RK4_STEP"]
+__all__ = ["correct_amplitudes", "end_point_jacobian", "SHOT_RATIO", "SHOT_RATIO_AFTER", "SHOT_REPLAYS",
+           "SHOT_REPLAYS_CONVERGING", "CONVERGING", "SHOT_PATIENCE", "RK4_STEP"]
 
 #: the walk (:mod:`.refinement`) corrects a pass's moves only when it lands within this many times its
 #: step of its target ...
@@ -43,6 +43,7 @@ SHOT_RATIO_AFTER = 30.0
 SHOT_REPLAYS = 12
 #: ... and up to this many while its last step kept cut the miss at least :data:`CONVERGING` times
 SHOT_REPLAYS_CONVERGING = 20
+#: (the factor by which a step kept cut the miss, for SHOT_REPLAYS_CONVERGING)
 CONVERGING = 4.0
 #: a correction gives up when it has not halved the miss after this many steps kept
 SHOT_PATIENCE = 3
