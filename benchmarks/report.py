@@ -7,11 +7,12 @@ from pathlib import Path
 from command import SECTION as COMMAND_SECTION
 from limits import SECTION as LIMITS_SECTION
 from profiles import SECTION as PROFILES_SECTION
+from replay_rate import SECTION as REPLAY_SECTION
 from scaling import growth_exponent
 
 
 #: sections that command.py, profiles.py and limits.py write into REPORT.md, kept when run.py rewrites it
-KEPT_SECTIONS = (COMMAND_SECTION, PROFILES_SECTION, LIMITS_SECTION)
+KEPT_SECTIONS = (COMMAND_SECTION, PROFILES_SECTION, LIMITS_SECTION, REPLAY_SECTION)
 
 
 def _s(x, digits=3):
@@ -326,8 +327,8 @@ def write(results, path: Path):
              "python-control formulations), `benchmarks/scaling.py` (the studies), `benchmarks/report.py` "
              "(this file). `python benchmarks/command.py` (about five minutes) measures whole commands and "
              "`python benchmarks/profiles.py` the smooth profile on every library task, `python benchmarks/limits.py` "
-             "goals at a steering limit or a leg's; each rewrites only its "
-             "own section, which a run of run.py keeps.\n")
+             "goals at a steering limit or a leg's, `python benchmarks/replay_rate.py` the replay's moves per "
+             "second on long plans; each rewrites only its own section, which a run of run.py keeps.\n")
     path.write_text(keep_sections("\n".join(L) + "\n", path.read_text() if path.exists() else ""))
 
 

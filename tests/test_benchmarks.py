@@ -90,17 +90,18 @@ def test_casadi_peer_solves_the_unicycle():
 
 
 def test_the_report_keeps_the_sections_measured_by_other_scripts(tmp_path):
-    """run.py rewrites REPORT.md; the sections of command.py and profiles.py survive it unchanged,
-    and each script replaces only its own."""
+    """run.py rewrites REPORT.md; the sections of command.py, profiles.py, limits.py and
+    replay_rate.py survive it unchanged, and each script replaces only its own."""
     import command
     import report
 
     old = ("# stratplan benchmark report\n\nold body\n\n" + command.SECTION + "\n\n| a | 1 |\n\n"
-           "## Smooth profiles on every library task\n\n| b | 2 |\n\n## Goals at a limit\n\n| c | 4 |\n")
+           "## Smooth profiles on every library task\n\n| b | 2 |\n\n## Goals at a limit\n\n| c | 4 |\n\n"
+           "## Replay speed\n\n| d | 5 |\n")
     new = report.keep_sections("# stratplan benchmark report\n\nnew body\n", old)
     assert "new body" in new and "old body" not in new
     assert new.endswith(command.SECTION + "\n\n| a | 1 |\n\n## Smooth profiles on every library task\n\n| b | 2 |\n"
-                        "\n## Goals at a limit\n\n| c | 4 |\n")
+                        "\n## Goals at a limit\n\n| c | 4 |\n\n## Replay speed\n\n| d | 5 |\n")
     path = tmp_path / "REPORT.md"
     path.write_text(new)
     command.update_report(command.SECTION + "\n\n| a | 3 |\n", path)
