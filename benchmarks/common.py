@@ -78,15 +78,15 @@ def pieces_from_moves(robot, moves):
     return out
 
 
-def replay(robot, x0, pieces):
+def replay(robot, x0, pieces, rtol=1e-13):
     """(final state, largest contact value at the start of a piece on its stratum), by the
-    independent replay of the robot file."""
+    independent replay of the robot file (DOP853 at ``rtol``, atol a tenth of it)."""
     named = []
     for p in pieces:
         inputs = robot.stratum(p.stratum).inputs
         named.append((p.stratum, p.duration, dict(zip(inputs, map(float, p.u0))), dict(zip(inputs, map(float, p.u1)))))
     params = {k: float(v) for k, v in robot.parameters.items()}
-    return replay_pieces(Path(robot.source).read_text(), x0, named, params)
+    return replay_pieces(Path(robot.source).read_text(), x0, named, params, rtol)
 
 
 def effort(pieces) -> float:

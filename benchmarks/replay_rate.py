@@ -5,10 +5,10 @@ trailer at 1e-12).
     python benchmarks/replay_rate.py --print    # only print the table
 
 Each plan is made once; *moves/s* is its moves over the CPU time of one `replay_moves` of them to
-their end states (the replay a trial pass costs), the median of five. *Against DOP853* is the
-largest difference of the end states from scipy's DOP853 at rtol 1e-13, atol 1e-14, move by move on
-the same compiled fields (a reference, not the independent replay: it does not read the robot
-file), and its own spread (the same at rtol 3e-14). Target: the trailers at 10,000 moves/s or more,
+their end states (the replay a trial pass costs), the least of seven. *Against DOP853* is the
+largest difference of the end states from the independent replay (tests/independent_replay.py:
+the robot file's fields, DOP853 at rtol 1e-13, atol 1e-14), and its own spread (the same at rtol
+3e-14). Target: the trailers at 10,000 moves/s or more,
 within 1e-12 of that reference, or of twice its spread where it does not resolve 1e-12.
 """
 from __future__ import annotations
@@ -17,10 +17,9 @@ import sys
 import time
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
+import common
 from command import section_main
-from common import ROBOTS
 
 from stratplan import load_robot, plan
 from stratplan.replay import replay_moves
@@ -29,22 +28,12 @@ SECTION = "## Replay speed"
 RATE = 10_000
 AGREE = 1e-12
 #: (case, robot file, plan arguments, whether the rate target applies)
-CASES = [("trailer turn_round (steering limit 1.2)", ROBOTS / "car_trailer.yaml", {"task": "turn_round"}, True),
-         ("trailer far_sideways (steering limit 1.2)", ROBOTS / "car_trailer.yaml", {"task": "far_sideways"}, True),
-         ("two trailers to theta2 = 0.2", ROBOTS.parent / "tests/robots/car_two_trailers.yaml",
+TRAILER = common.ROBOTS / "car_trailer.yaml"
+CASES = [("trailer turn_round (steering limit 1.2)", TRAILER, {"task": "turn_round"}, True),
+         ("trailer far_sideways (steering limit 1.2)", TRAILER, {"task": "far_sideways"}, True),
+         ("two trailers to theta2 = 0.2", common.ROBOTS.parent / "tests/robots/car_two_trailers.yaml",
           {"goal": {"theta2": 0.2}, "tol": 1e-9}, True),
-         ("hexapod ellipse (cascades)", ROBOTS / "hexapod.yaml", {"task": "ellipse"}, False)]
-
-
-def _dop853(robot, x0, moves, rtol=1e-13):
-    x = np.array(x0, float)
-    for mv in moves:
-        stratum = robot.stratum(mv.stratum)
-        j, u = stratum.inputs.index(mv.input), float(mv.amplitude)
-        sol = solve_ivp(lambda _t, y: u * stratum.field_vector(j, y), (0.0, float(mv.duration)), x,
-                        method="DOP853", rtol=rtol, atol=rtol / 10)
-        x = sol.y[:, -1]
-    return x
+         ("hexapod ellipse (cascades)", common.ROBOTS / "hexapod.yaml", {"task": "ellipse"}, False)]
 
 
 def measure():
@@ -54,14 +43,15 @@ def measure():
         result = plan(robot, **kw)
         x0, moves = result.problem.start, result.moves
         times = []
-        for _ in range(5):
+        for _ in range(7):
             t = time.process_time()
             end = replay_moves(robot, x0, moves).final
             times.append(time.process_time() - t)
-        seconds = float(np.median(times))
-        reference = _dop853(robot, x0, moves)
+        seconds = min(times)  # the least: this machine's noise only ever adds
+        pieces = common.pieces_from_moves(robot, moves)
+        reference = common.replay(robot, x0, pieces)[0]
         gap = float(np.abs(end - reference).max())
-        spread = float(np.abs(_dop853(robot, x0, moves, rtol=3e-14) - reference).max())  # the reference's own
+        spread = float(np.abs(common.replay(robot, x0, pieces, rtol=3e-14)[0] - reference).max())  # its own
         rate = len(moves) / seconds
         rows.append({"case": case, "moves": len(moves), "seconds": seconds, "rate": rate, "gap": gap,
                      "spread": spread, "rated": rated,
@@ -76,8 +66,8 @@ def section(rows) -> str:
     lines = [f"{SECTION}\n",
              f"Written by `python benchmarks/replay_rate.py` ({time.strftime('%Y-%m-%d')}). Each plan made once; "
              "*moves/s* is its moves over the CPU time of one replay to their end states (what a trial pass "
-             "costs), the median of five; *against DOP853* the largest difference of the end states from "
-             "scipy's DOP853 at rtol 1e-13, atol 1e-14, move by move on the same compiled fields. Target "
+             "costs), the least of seven; *against DOP853* the largest difference of the end states from "
+             "the independent replay (the robot file's fields, DOP853 at rtol 1e-13, atol 1e-14). Target "
              f"(issue 12): the trailers at {RATE:,} moves/s or more, within {AGREE:g} of it (or of twice its "
              "own spread, *DOP853 spread*: the same at rtol 3e-14 against 1e-13, where a long plan's "
              f"reference does not resolve {AGREE:g}): **{met} of {len(rated)} met**. The trailers' fields have "

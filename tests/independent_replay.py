@@ -256,10 +256,10 @@ def requested_problem(robot_text: str, params=None, task=None, start=None, goal=
     return state, x0, x1
 
 
-def replay_pieces(robot_text: str, x0, pieces, params=None):
+def replay_pieces(robot_text: str, x0, pieces, params=None, rtol=1e-13):
     """Controls of other planners: pieces (stratum, duration, u0, u1), the inputs {name: value}
     varying linearly from u0 to u1 over the piece. Returns (final state, the largest |contact| of a
-    piece's stratum when it begins)."""
+    piece's stratum when it begins). ``rtol``: DOP853's (atol a tenth of it)."""
     _, fields = true_fields(robot_text, params)
     owned = stratum_contacts(robot_text)
     contacts = contact_function(robot_text, params)
@@ -281,6 +281,6 @@ def replay_pieces(robot_text: str, x0, pieces, params=None):
                 out += (a + (u1.get(k, 0.0) - a) * t / T) * f[k](y)
             return out
 
-        sol = solve_ivp(rhs, (0.0, duration), x, method="DOP853", rtol=1e-13, atol=1e-14)
+        sol = solve_ivp(rhs, (0.0, duration), x, method="DOP853", rtol=rtol, atol=rtol / 10)
         x = sol.y[:, -1] if sol.success else np.full_like(x, np.nan)
     return x, worst

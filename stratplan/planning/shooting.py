@@ -189,9 +189,7 @@ def correct_amplitudes(robot, x, moves, target, want: float, renamed, count=None
     with np.errstate(over="ignore"):  # a field of length 1e300: a radius of inf, not numpy's warning
         radius = SHOT_TRUST * max(1.0, float(np.abs(amplitudes[free] * lengths).max()))
     J, kept, rejected, replays, converging = None, 0, 0, 0, False
-    while replays < (SHOT_REPLAYS_CONVERGING if converging else SHOT_REPLAYS):
-        if miss <= want:
-            return (moves, states) if full_output else moves
+    while not miss <= want and replays < (SHOT_REPLAYS_CONVERGING if converging else SHOT_REPLAYS):  # NaN: on
         if kept == SHOT_PATIENCE and miss > 0.5 * start:
             return None
         if J is None:
@@ -223,6 +221,6 @@ def correct_amplitudes(robot, x, moves, target, want: float, renamed, count=None
         if gain > GOOD and np.abs(d).max() >= 0.99 * radius:
             radius *= 2
         amplitudes, moves, states, F, miss, J, kept = trial, trial_moves, trial_states, F_new, new, None, kept + 1
-    if miss > want:
+    if not miss <= want:
         return None
     return (moves, states) if full_output else moves
