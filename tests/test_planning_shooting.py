@@ -48,9 +48,12 @@ def _independent_end(path, x0, moves, contact=False):
 
 @given(st.lists(st.floats(-1.5, 1.5), min_size=3, max_size=8), st.floats(-0.5, 0.5))
 @settings(max_examples=8, deadline=None)
+@example(amplitudes=[0.0, 1.5, 0.625, 0.0, -0.625], phi=0.0)  # CI at stop 40: forward differences, 1.5e-3 off
 def test_the_end_point_jacobian_matches_differences_of_the_replay(trailer, amplitudes, phi):
     """d x_M / d a_k (RK4 variational equations, differenced) against central differences of the true
-    replay, column by column: a few digits, which is what the Newton steps need."""
+    replay, column by column: a few digits, which is what the Newton steps need. The example steers
+    to 1.5 rad, where tan'' is 5,600: forward differences of the variational equations were 1.5e-3
+    off there (found by a random seed of CI); they are central now."""
     x0 = np.array([0.1, -0.2, 0.3, phi, -0.1])
     moves = _moves(amplitudes)
     states = replay_moves(trailer, x0, moves).states

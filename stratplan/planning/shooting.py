@@ -14,9 +14,9 @@ short step (a bracket of degree d asks moves of size step^(1/d)), the map from a
 The car with two trailers (degree-5 brackets) to theta2 = 0.2 ended "at this pace" 0.196 away
 after 3,340 moves; with its passes corrected it converges in 553 (docs/method.md, rule 2b).
 
-The variational equations are those of a fixed-step RK4 of each flow, differenced forward (every
-move along one field, and each with its n perturbed starts, in one evaluation of the field): a
-Jacobian good to a few digits, so the steps converge linearly at about that rate once close, while
+The variational equations are those of a fixed-step RK4 of each flow, differenced centrally (every
+move along one field, and each with its 2n perturbed starts, in one evaluation of the field): a
+Jacobian good to several digits, so the steps converge linearly at about that rate once close, while
 every miss is measured by the true replay.
 Moves that change a contact's value (lowering, lifting, a swing) keep their amplitudes: a foot must
 still land where the pass put it down.
@@ -65,20 +65,24 @@ DIFFERENCE = 1e-7
 
 def _flow_jacobians(field_many, X0, times, straight=False):
     """The derivatives by the start of the flows of g for ``times[k]`` from the rows ``X0[k]``,
-    shape (K, n, n), by one RK4 of every start and its n perturbations at once (``straight``: g is
-    constant along its flow, whose derivative is then I + a Dg, differenced in one evaluation)."""
+    shape (K, n, n), by one RK4 of every start's 2n perturbations at once, differenced centrally
+    (``straight``: g is constant along its flow, whose derivative is then I + a Dg, differenced in
+    one evaluation). Forward differences were off by h |g''| / 2: 1.5e-3 of a column after a
+    steering of 1.5 rad, where tan'' is 5,600."""
     K, n = X0.shape
     h = DIFFERENCE * np.maximum(1.0, np.abs(X0).max(axis=1))
-    X = np.repeat(X0[:, None, :], n + 1, axis=1)
-    X[:, 1:, :] += h[:, None, None] * np.eye(n)[None, :, :]
-    X = X.reshape(K * (n + 1), n)
+    X = np.repeat(X0[:, None, :], 2 * n, axis=1)
+    offsets = h[:, None, None] * np.eye(n)[None, :, :]
+    X[:, :n, :] += offsets
+    X[:, n:, :] -= offsets
+    X = X.reshape(K * 2 * n, n)
     if straight:
-        X = (X + np.repeat(times, n + 1)[:, None] * field_many(X)).reshape(K, n + 1, n)
-        return np.transpose((X[:, 1:, :] - X[:, :1, :]) / h[:, None, None], (0, 2, 1))
+        X = (X + np.repeat(times, 2 * n)[:, None] * field_many(X)).reshape(K, 2 * n, n)
+        return np.transpose((X[:, :n, :] - X[:, n:, :]) / (2 * h[:, None, None]), (0, 2, 1))
     # the longest way a move goes at its start's rate, in steps of RK4_STEP (of state, not of time)
     way = float(np.nanmax(np.abs(times) * np.abs(field_many(X0)).max(axis=1), initial=0.0))
     steps = int(min(max(2, np.ceil(way / RK4_STEP)), MAX_RK4_STEPS))
-    dt = np.repeat(times / steps, n + 1)[:, None]
+    dt = np.repeat(times / steps, 2 * n)[:, None]
     for step in range(steps):
         if step % 16 == 15 and past_deadline():
             return None
@@ -87,8 +91,8 @@ def _flow_jacobians(field_many, X0, times, straight=False):
         k3 = field_many(X + 0.5 * dt * k2)
         k4 = field_many(X + dt * k3)
         X = X + (dt / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
-    X = X.reshape(K, n + 1, n)
-    return np.transpose((X[:, 1:, :] - X[:, :1, :]) / h[:, None, None], (0, 2, 1))
+    X = X.reshape(K, 2 * n, n)
+    return np.transpose((X[:, :n, :] - X[:, n:, :]) / (2 * h[:, None, None]), (0, 2, 1))
 
 
 def end_point_jacobian(robot, states, moves, free):
