@@ -565,3 +565,36 @@ def test_a_goal_on_no_stratum_is_named_with_its_contacts():
         plan(robot, start={"h2": 0.05}, goal={"x": 0.3, "h1": 0.1})
     with pytest.raises(UsageError, match=r"touching at the start \(none; F1=0\.1, F2=0\.05\); [^(]*$"):
         plan(robot, start={"h1": 0.1, "h2": 0.05}, goal={"x": 0.3, "h1": 0.0, "h2": 0.0})
+
+
+BALL = HERE / "robots" / "rolling_ball.yaml"
+
+
+def test_p_hall_coordinates_across_a_pole_of_a_field_fail_within_their_budget(monkeypatch):
+    """(stop 41) A path across beta = pi/2 of the rolling ball, where tan(beta) and 1/cos(beta) have
+    poles: no piece of the path about the pole is resolved, and DOP853 there took all it was given
+    (200,000 evaluations, or the plan's whole time limit). It now gives up after
+    PIECE_EVALUATIONS on that piece, with a reason naming the piece."""
+    from stratplan.planning import coordinates
+
+    robot = load_robot(BALL)
+    ext = extended_system(robot, robot.strata, {"rolling": 3})
+    calls = []
+    real = ext.fictitious_inputs
+    monkeypatch.setattr(ext, "fictitious_inputs", lambda *a, **k: calls.append(1) or real(*a, **k))
+    gamma = StraightPath(np.zeros(5), np.array([1.5, -1.0, 1.077, 1.673, 1.502]))  # an aim the ball's plan tried
+    with pytest.raises(PlanningError, match=r"more than 1000 evaluations on t in \[0\.9\d*, 0\.9\d*\]"):
+        backward_coordinates(ext, gamma, 3)
+    assert len(calls) <= 2 * coordinates.PIECE_EVALUATIONS  # the pieces before it took a few tens each
+    # a path that stays off the pole is solved as before
+    near = backward_coordinates(ext, StraightPath(np.zeros(5), np.array([0.5, -0.3, 0.2, 0.4, 0.3])), 3)
+    assert all(np.all(np.isfinite(h)) for h in near)
+
+
+def test_the_rolling_ball_reaches_a_far_goal_whose_aims_cross_a_pole():
+    """(stop 41) The goal of 3.74 away ran out its 30 s having kept nothing; it converges, replayed
+    independently, with the coordinates' budget on a pole (above)."""
+    robot = load_robot(BALL)
+    result = plan(robot, "roll_far", time_limit=60)
+    assert result.converged
+    assert assert_replays(result, BALL, task="roll_far") <= result.problem.tol

@@ -27,6 +27,10 @@ COORD_ATOL = 1e-13
 PIECE_NODES = NODE_COUNTS[:3]
 #: at most this many halvings of the path (pieces of 1/64) before DOP853 takes a piece
 MAX_HALVINGS = 6
+#: field evaluations DOP853 may take on such a piece (1/64 of the path): a kink of the inputs takes
+#: a few tens (26 on the ball's pieces), a pole of a field on the piece takes as many as it is given
+#: (a plan of the rolling ball spent its 30 s on one)
+PIECE_EVALUATIONS = 1000
 OUT_OF_TIME = ("the time limit ran out while integrating the P. Hall coordinates: the fictitious inputs are stiff "
                "along this path. Try more --segments or another path")
 
@@ -74,7 +78,7 @@ def _pieces(ext, gamma, degree, scale, lengths, a, b, H0, halvings):
         H = _spectral_piece(ext, gamma, degree, scale, lengths, lo, hi, H0, PIECE_NODES)
         if H is None:
             H = (_pieces(ext, gamma, degree, scale, lengths, lo, hi, H0, halvings + 1) if halvings < MAX_HALVINGS
-                 else _ode_coordinates(ext, gamma, degree, scale, lengths, lo, hi, H0))
+                 else _ode_coordinates(ext, gamma, degree, scale, lengths, lo, hi, H0, PIECE_EVALUATIONS))
         H0 = H
     return H0
 
@@ -110,8 +114,9 @@ def _spectral_piece(ext, gamma, degree, scale, lengths, a, b, H0, counts):
     return None
 
 
-def _ode_coordinates(ext: ExtendedSystem, gamma, degree, scale, lengths, a=0.0, b=1.0, H0=None):
-    """h(b) from h(a) = H0 (None: 0) by DOP853."""
+def _ode_coordinates(ext: ExtendedSystem, gamma, degree, scale, lengths, a=0.0, b=1.0, H0=None, budget=None):
+    """h(b) from h(a) = H0 (None: 0) by DOP853, in at most ``budget`` evaluations of the rates
+    (default :data:`.replay.MAX_EVALUATIONS`)."""
     dims = ext.block_dims
     offsets = np.cumsum([0] + dims)
     algebras = ext.algebras
@@ -123,7 +128,7 @@ def _ode_coordinates(ext: ExtendedSystem, gamma, degree, scale, lengths, a=0.0, 
 
     try:
         start = np.zeros(offsets[-1]) if H0 is None else np.concatenate(H0)
-        sol = _solve_ivp()(_counted(rates), (a, b), start, method="DOP853",
+        sol = _solve_ivp()(_counted(rates, budget), (a, b), start, method="DOP853",
                         rtol=COORD_RTOL, atol=COORD_ATOL / np.concatenate(lengths))
     except _OutOfTime:
         raise PlanningError(OUT_OF_TIME) from None
@@ -131,8 +136,10 @@ def _ode_coordinates(ext: ExtendedSystem, gamma, degree, scale, lengths, a=0.0, 
         raise PlanningError("the P. Hall coordinates' rates are NaN or infinite on this path: the fictitious inputs "
                             "are not defined there. Try more --segments or another path") from None
     except _Budget:
-        raise PlanningError(f"integrating the P. Hall coordinates needs more than {MAX_EVALUATIONS} steps: the "
-                            "fictitious inputs are stiff along this path. Try more --segments or another path") from None
+        raise PlanningError(f"integrating the P. Hall coordinates needs more than {budget or MAX_EVALUATIONS} "
+                            f"evaluations{' on t in [%.4g, %.4g]' % (a, b) if budget else ''}: the fictitious inputs "
+                            "are stiff along this path (a field's pole or a rank lost near it). Try more --segments "
+                            "or another path") from None
     if not sol.success:
         raise PlanningError(f"integrating the P. Hall coordinates failed: {sol.message}")
     H = sol.y[:, -1]
