@@ -253,7 +253,7 @@ def test_coordinates_not_resolved_on_the_whole_path_are_solved_on_pieces_of_it(m
     reference = backward_coordinates(ext, gamma, 2, method="ode")
     calls = []
     real = coordinates._ode_coordinates
-    monkeypatch.setattr(coordinates, "_ode_coordinates", lambda *a, **k: calls.append(a[5:]) or real(*a, **k))
+    monkeypatch.setattr(coordinates, "_ode_coordinates", lambda *a, **k: calls.append(a[5:8]) or real(*a, **k))
     assert coordinates._spectral_piece(ext, gamma, 2, None, ext.basis_lengths(None), 0.0, 1.0, None,
                                        coordinates.NODE_COUNTS) is None  # not on the whole path
     for a, b in zip(backward_coordinates(ext, gamma, 2), reference):
