@@ -1,4 +1,5 @@
 """Symbolic Lie brackets: antisymmetry, Jacobi, and the paper's hexapod brackets."""
+import pytest
 import sympy
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -233,3 +234,33 @@ def test_the_brackets_timer_gives_back_a_timer_set_before_it():
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
+
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+def test_a_deadline_alarm_that_python_drops_in_a_finalizer_fires_again():
+    """(stop 41) An exception raised by the alarm while the main thread runs a finalizer (here a
+    ``__del__``) is printed and dropped by Python, and the interrupted work went on: once in a soak
+    of the suite, the test of an interrupted bracket failed so. The alarm now repeats every
+    ALARM_REPEAT s until the block ends, so the next one interrupts the work."""
+    import threading
+    import time
+
+    from stratplan.lie import brackets
+
+    if threading.current_thread() is not threading.main_thread():
+        pytest.skip("signals are delivered to the main thread only")
+
+    class SlowToDelete:
+        def __del__(self):
+            until = time.perf_counter() + 0.3
+            while time.perf_counter() < until:
+                pass
+
+    started = time.perf_counter()
+    with pytest.raises(brackets._PastDeadline):
+        with brackets._interrupted_at(started + 0.05):
+            SlowToDelete()  # deleted at once: the first alarms fire inside its __del__
+            while time.perf_counter() - started < 5.0:
+                pass
+    assert time.perf_counter() - started < 1.5

@@ -33,6 +33,8 @@ MAX_BRACKET_NODES = 5000
 BRACKET_BUDGET_SECONDS = 300.0
 #: perf_counter() time after which no further bracket is computed (:func:`bracket_deadline`)
 _DEADLINE = contextvars.ContextVar("stratplan_bracket_deadline", default=math.inf)
+#: seconds between the deadline's alarms after the first (:func:`_interrupted_at`)
+ALARM_REPEAT = 0.1
 
 
 class _PastDeadline(BaseException):
@@ -45,22 +47,29 @@ def _interrupted_at(deadline: float):
     """Within the block, a SIGALRM timer raises _PastDeadline once ``deadline`` (perf_counter) passes:
     one sympy call on a bracket of sqrt and log fields took 25 s, so a check between brackets alone
     overshot a plan's limit by that much. Sympy's caches keep only finished results. Only in the main
-    thread (signals are delivered there) and where the platform has timers; else nothing."""
+    thread (signals are delivered there) and where the platform has timers; else nothing. The timer
+    fires again every :data:`ALARM_REPEAT` s until the block ends: an exception raised while the main
+    thread runs a finalizer (a ``__del__``, a weakref callback) is printed and dropped by Python, and
+    the interrupted sympy call went on (seen once in a soak of the test suite on a loaded machine)."""
     left = deadline - time.perf_counter()
     if not math.isfinite(left) or threading.current_thread() is not threading.main_thread() \
             or not hasattr(signal, "setitimer"):
         yield
         return
 
+    active = [True]
+
     def stop(signum, frame):
-        raise _PastDeadline
+        if active[0]:
+            raise _PastDeadline
 
     previous = signal.signal(signal.SIGALRM, stop)
     started = time.perf_counter()
-    timer = signal.setitimer(signal.ITIMER_REAL, max(left, 1e-3))
+    timer = signal.setitimer(signal.ITIMER_REAL, max(left, 1e-3), ALARM_REPEAT)
     try:
         yield
     finally:
+        active[0] = False
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
         if timer[0] > 0:  # someone else's timer: set again (what it had left, less this block's time)
