@@ -350,6 +350,13 @@ MUTANTS = [
      "k = min(used / SQUEEZE_TO, SQUEEZE_MAX, WIDEN_MAX ** ((d - m) / m))", "k = min(used / SQUEEZE_TO, SQUEEZE_MAX)"),
     ("endings: a time limit at a bound not named", "stratplan/planning/endings.py",
      'if recent and recent[-1].startswith(("limit", "tube")):', "if False:"),
+    ("coordinates: DOP853 on a piece without its budget", "stratplan/planning/coordinates.py",
+     "lo, hi, H0, PIECE_EVALUATIONS))", "lo, hi, H0))"),
+    ("lie: the deadline's alarm fires once", "stratplan/lie/brackets.py",
+     "max(left, 1e-3), ALARM_REPEAT)", "max(left, 1e-3))"),
+    ("aiming: aims beyond reach tried", "stratplan/planning/aiming.py",
+     "            if np.linalg.norm(a + lam * d - target) > AIM_REACH * scale:\n                continue",
+     "            if False:\n                continue"),
 ]
 
 
