@@ -354,9 +354,6 @@ MUTANTS = [
      "lo, hi, H0, PIECE_EVALUATIONS))", "lo, hi, H0))"),
     ("lie: the deadline's alarm fires once", "stratplan/lie/brackets.py",
      "max(left, 1e-3), ALARM_REPEAT)", "max(left, 1e-3))"),
-    ("aiming: aims beyond reach tried", "stratplan/planning/aiming.py",
-     "            if np.linalg.norm(a + lam * d - target) > AIM_REACH * scale:\n                continue",
-     "            if False:\n                continue"),
 ]
 
 

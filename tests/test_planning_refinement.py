@@ -1054,30 +1054,3 @@ def test_the_time_limit_holds_inside_a_long_replay(monkeypatch):
     assert not result.converged and "time limit of 0.3 s ran out" in result.stop["reason"], result.stop
     assert took < 0.6, took
     assert not result.moves or assert_replays(result, TRAILER, goal=TURN_ROUND) == pytest.approx(result.error)
-
-
-def test_an_aim_correction_tries_no_aim_beyond_its_reach():
-    """(stop 41) Every aim correction that landed (the library, the far goals, random goals of the
-    trailer) kept its aims within 0.86 steps of the target; those that wandered farther all failed,
-    one of the rolling ball's to 6.4 steps, across a pole of its fields, where a pass took a second.
-    A map that moves the reached point a tenth as far as the aim asks Newton for an aim 30 steps
-    off: none beyond AIM_REACH steps is tried, and the correction gives up."""
-    import types
-
-    from stratplan.planning import aiming
-
-    target, step, calls = np.zeros(2), 1.0, []
-
-    def run(aim):
-        calls.append(np.array(aim, float))
-        x = 0.1 * aim + np.array([2.5, 0.0])
-        return types.SimpleNamespace(final=x, error=float(np.linalg.norm(x - target)), failure=None)
-
-    assert aiming.correct_aim(run, target, step, run(target.copy()), 1e-9) is None
-    assert len(calls) > 3  # the first pass, two probes, and aims within reach
-    assert aiming.AIM_REACH == 2.0
-    assert max(np.linalg.norm(a - target) for a in calls) <= 2.0 * step
-    # a map that needs an aim within reach is still corrected
-    near = aiming.correct_aim(lambda a: run(10 * a - np.array([23.5, 0.0])), target, step,
-                              run(-np.array([23.5, 0.0])), 1e-9)
-    assert near is not None and near[0].error <= 1e-9

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["correct_aim", "warm_aim", "AIM_ITERATIONS", "AIM_PATIENCE", "AIM_REACH", "LINE_SEARCH", "ROUGH"]
+__all__ = ["correct_aim", "warm_aim", "AIM_ITERATIONS", "AIM_PATIENCE", "LINE_SEARCH", "ROUGH"]
 
 #: Newton iterations of one aim correction
 AIM_ITERATIONS = 10
@@ -23,10 +23,6 @@ AIM_PATIENCE = 2
 LINE_SEARCH = (1.0, 0.5, 0.25)
 #: a stale Jacobian is differenced again only after a step that shrank the miss this many times
 STALE_GAIN = 2.0
-#: no aim farther than this many steps from the target is tried: every correction that landed in the
-#: library, the far goals and 12 random goals of the trailer stayed within 0.86 of them, and those
-#: that wandered farther (to 5 steps; a path of the rolling ball across a pole of its fields) failed
-AIM_REACH = 2.0
 #: a probe of the aim by h that moves the reached point by more than the miss plus this many h
 #: shows a map that is not smooth there: the correction gives up
 ROUGH = 1e3
@@ -80,8 +76,6 @@ def correct_aim(run, target, step: float, first, want: float, a0=None, jacobian=
         if np.linalg.norm(d) > cap:
             d *= cap / np.linalg.norm(d)
         for lam in LINE_SEARCH:
-            if np.linalg.norm(a + lam * d - target) > AIM_REACH * scale:
-                continue  # out of reach: not tried
             trial = run(a + lam * d)
             F_new = trial.final - target
             if trial.failure is None and np.linalg.norm(F_new) < (1 - 1e-4 * lam) * np.linalg.norm(F):
