@@ -118,3 +118,12 @@ def test_the_jobs_files_shown_run(tmp_path):
             bad = [(r["id"], r["message"]) for r in report["rows"] if r["status"] != "ok"]
             assert not bad, f"{doc.name}:{start}: {bad}"
     assert shown >= 1
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "docs" / "examples").glob("*.yaml")), ids=lambda p: p.name)
+def test_the_example_robots_of_the_tutorial_load_and_are_controllable(path):
+    """docs/examples/ holds the robots docs/tutorial.md measures in its section 8."""
+    from stratplan import check_controllability, load_robot
+
+    assert check_controllability(load_robot(path, cache=False)).controllable
+    assert path.name in TUTORIAL.read_text()
