@@ -111,6 +111,7 @@ def test_check_commands_exit_codes(tmp_path):
 
 BAD_ARGS = [
     (["plan", "robots/hexapod.yaml", "--task", "nope"], "unknown task 'nope'"),
+    (["plan", "robots/hexapod.yaml"], "give --task (its tasks: straight, ellipse, ellipse_fine, ellipse_rotating)"),
     (["plan", "robots/hexapod.yaml", "--goal", "q=1"], "'q' is not a state coordinate"),
     (["plan", "robots/hexapod.yaml", "--goal", "x"], "not of the form name=value"),
     (["plan", "robots/hexapod.yaml", "--goal", "x=__import__('os')"], "not allowed"),

@@ -207,7 +207,8 @@ def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None
     if goal_v and path_v:
         raise UsageError("give either a goal or a path, not both (a path fixes the goal)")
     if not goal_v and not path_v:
-        raise UsageError("nothing to plan: give --task, --goal or --path")
+        tasks = f" (its tasks: {', '.join(robot.tasks)})" if robot.tasks and task is None else ""
+        raise UsageError(f"nothing to plan: give --task{tasks}, --goal or --path")
 
     x0 = nominal_start(robot)  # the robot file's start:, under the task's and the call's
 
