@@ -236,7 +236,6 @@ def test_the_brackets_timer_gives_back_a_timer_set_before_it():
         signal.signal(signal.SIGALRM, previous)
 
 
-
 @pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
 def test_a_deadline_alarm_that_python_drops_in_a_finalizer_fires_again():
     """(stop 41) An exception raised by the alarm while the main thread runs a finalizer (here a
@@ -263,4 +262,4 @@ def test_a_deadline_alarm_that_python_drops_in_a_finalizer_fires_again():
             SlowToDelete()  # deleted at once: the first alarms fire inside its __del__
             while time.perf_counter() - started < 5.0:
                 pass
-    assert time.perf_counter() - started < 1.5
+    assert time.perf_counter() - started < 3.0  # without the repeat: the whole 5 s

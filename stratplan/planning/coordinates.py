@@ -136,10 +136,10 @@ def _ode_coordinates(ext: ExtendedSystem, gamma, degree, scale, lengths, a=0.0, 
         raise PlanningError("the P. Hall coordinates' rates are NaN or infinite on this path: the fictitious inputs "
                             "are not defined there. Try more --segments or another path") from None
     except _Budget:
+        where = f" on t in [{a:.4g}, {b:.4g}]" if budget else ""
         raise PlanningError(f"integrating the P. Hall coordinates needs more than {budget or MAX_EVALUATIONS} "
-                            f"evaluations{' on t in [%.4g, %.4g]' % (a, b) if budget else ''}: the fictitious inputs "
-                            "are stiff along this path (a field's pole or a rank lost near it). Try more --segments "
-                            "or another path") from None
+                            f"evaluations{where}: the fictitious inputs are stiff along this path (a field's pole "
+                            "or a rank lost near it). Try more --segments or another path") from None
     if not sol.success:
         raise PlanningError(f"integrating the P. Hall coordinates failed: {sol.message}")
     H = sol.y[:, -1]
