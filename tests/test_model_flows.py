@@ -139,3 +139,24 @@ def test_a_block_of_one_with_a_constant_derivative_and_one_that_is_declined():
     up = build_robot(parse_spec(text, "pole.yaml")).stratum("s").flows[0]
     assert up.structure.blocks == ((0,),)
     assert up.flow([1.0, 0.0], 1.0, 1.5, [1.5]) is None
+
+
+def test_the_rolling_balls_block_of_two_angles_matches_dop853():
+    """(stop 41) No library robot has a nonlinear block of more than one coordinate: the rolling ball
+    (tests/robots/rolling_ball.yaml) couples alpha and beta through tan(beta) cos(alpha) and
+    -sin(alpha), solved by Picard sweeps and then Newton's method on the collocation equations. 60
+    random moves, starts up to 1.2 from the pole at beta = pi/2 and inputs up to 2 (some swing the
+    Euler angles by about pi near it), against DOP853 at 1e-13: 200 such moves were at most 7.1e-13
+    apart, where DOP853 at 1e-13 and at 3e-14 differ by 6.8e-13."""
+    robot = load_robot(Path(__file__).parent / "robots" / "rolling_ball.yaml")
+    stratum = robot.stratum("rolling")
+    assert [len(b) for f in stratum.flows for b in f.structure.blocks] == [2, 2]
+    rng = np.random.default_rng(41)
+    s = np.array([0.0, 0.25, 0.5, 1.0])
+    for k in range(60):
+        j = k % 2
+        x0 = np.concatenate([rng.uniform(-1, 1, 2), [rng.uniform(-3, 3), rng.uniform(-1.2, 1.2), rng.uniform(-3, 3)]])
+        u = rng.uniform(-2, 2)
+        got = stratum.flows[j].flow(x0, u, 1.0, s)
+        assert got is not None, (x0, u)
+        np.testing.assert_allclose(got, _dop853(stratum._field_fns[j], x0, u, 1.0, s), atol=2e-12)
