@@ -323,16 +323,16 @@ class FieldFlow:
         y0 = x0[cols][:, None]
         G = np.empty((d, N))
         eye = np.eye(N * d)
+        args = [XT[i] for i in used]  # rows of XT (views): they see each Y written into XT
+        D = np.empty((d * d, N))
         for _ in range(NEWTON_STEPS):
             XT[cols] = Y
-            for a, v in enumerate(rates(*[XT[i] for i in used])):
+            for a, v in enumerate(rates(*args)):
                 G[a] = v
             residual = (Y - y0 - G @ QT).T  # (N, d)
-            D = np.empty((d * d, N))
-            for k, v in enumerate(jac(*[XT[i] for i in used])):
+            for k, v in enumerate(jac(*args)):
                 D[k] = v
-            D = D.T.reshape(N, d, d)
-            J = eye - np.einsum("ij,jab->iajb", Q, D).reshape(N * d, N * d)
+            J = eye - np.einsum("ij,jab->iajb", Q, D.T.reshape(N, d, d)).reshape(N * d, N * d)
             if not np.all(np.isfinite(J)) or not np.all(np.isfinite(residual)):
                 return False
             try:
