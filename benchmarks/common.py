@@ -18,12 +18,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ROOT / "robots"
 sys.path.insert(0, str(ROOT / "tests"))
 
-from independent_replay import replay_pieces  # noqa: E402
+from independent_replay import precise_pieces, replay_pieces  # noqa: E402
 
 
 
@@ -81,12 +82,27 @@ def pieces_from_moves(robot, moves):
 def replay(robot, x0, pieces, rtol=1e-13):
     """(final state, largest contact value at the start of a piece on its stratum), by the
     independent replay of the robot file (DOP853 at ``rtol``, atol a tenth of it)."""
+    params = {k: float(v) for k, v in robot.parameters.items()}
+    return replay_pieces(Path(robot.source).read_text(), x0, _named(robot, pieces), params, rtol)
+
+
+def _named(robot, pieces):
+    """The pieces as (stratum, duration, u0, u1) with the inputs named, as the independent replay reads them."""
     named = []
     for p in pieces:
         inputs = robot.stratum(p.stratum).inputs
         named.append((p.stratum, p.duration, dict(zip(inputs, map(float, p.u0))), dict(zip(inputs, map(float, p.u1)))))
+    return named
+
+
+def precise_replay(robot, x0, pieces, digits: int = 30):
+    """The final state of the pieces by the 30-digit reference (``precise_pieces``), or None for a
+    robot written with a leg template (which it does not read)."""
+    text = Path(robot.source).read_text()
+    if "legs" in yaml.safe_load(text):
+        return None
     params = {k: float(v) for k, v in robot.parameters.items()}
-    return replay_pieces(Path(robot.source).read_text(), x0, named, params, rtol)
+    return precise_pieces(text, x0, _named(robot, pieces), params, digits)
 
 
 def effort(pieces) -> float:

@@ -1,15 +1,17 @@
 """The replay's speed and accuracy on long plans (issue 12, item 6: at least 10,000 moves/s on the
 trailer at 1e-12).
 
-    python benchmarks/replay_rate.py            # about a minute on 2 cores; rewrites its section of REPORT.md
+    python benchmarks/replay_rate.py            # about two minutes on 2 cores; rewrites its section of REPORT.md
     python benchmarks/replay_rate.py --print    # only print the table
 
 Each plan is made once; *moves/s* is its moves over the CPU time of one `replay_moves` of them to
-their end states (the replay a trial pass costs), the least of seven. *Against DOP853* is the
-largest difference of the end states from the independent replay (tests/independent_replay.py:
-the robot file's fields, DOP853 at rtol 1e-13, atol 1e-14), and its own spread (the same at rtol
-3e-14). Target: the trailers at 10,000 moves/s or more,
-within 1e-12 of that reference, or of twice its spread where it does not resolve 1e-12.
+their end states (the replay a trial pass costs), the least of seven. *Error* is the largest
+difference of the end states from a 30-digit reference (tests/independent_replay.py's
+``precise_pieces``: the robot file's fields in mpmath, Gragg's midpoint rule with Richardson
+extrapolation), and *DOP853's error* the same for the tests' independent replay in doubles (DOP853
+at rtol 1e-13, atol 1e-14), which on long plans does not resolve 1e-12. Leg templates have no
+30-digit reference: their row is judged against DOP853. Target: the trailers at 10,000 moves/s or
+more, within 1e-12 of the reference.
 """
 from __future__ import annotations
 
@@ -49,13 +51,15 @@ def measure():
             times.append(time.process_time() - t)
         seconds = min(times)  # the least: this machine's noise only ever adds
         pieces = common.pieces_from_moves(robot, moves)
-        reference = common.replay(robot, x0, pieces)[0]
+        dop853 = common.replay(robot, x0, pieces)[0]
+        precise = common.precise_replay(robot, x0, pieces)  # None for a leg template
+        reference = dop853 if precise is None else precise
         gap = float(np.abs(end - reference).max())
-        spread = float(np.abs(common.replay(robot, x0, pieces, rtol=3e-14)[0] - reference).max())  # its own
+        dop853_gap = None if precise is None else float(np.abs(dop853 - precise).max())
         rate = len(moves) / seconds
         rows.append({"case": case, "moves": len(moves), "seconds": seconds, "rate": rate, "gap": gap,
-                     "spread": spread, "rated": rated,
-                     "met": (not rated) or (rate >= RATE and gap <= max(AGREE, 2 * spread))})
+                     "dop853_gap": dop853_gap, "rated": rated,
+                     "met": (not rated) or (rate >= RATE and precise is not None and gap <= AGREE)})
         print(f"{case}: {rate:.0f} moves/s, {gap:.1e}", file=sys.stderr, flush=True)
     return rows
 
@@ -66,19 +70,22 @@ def section(rows) -> str:
     lines = [f"{SECTION}\n",
              f"Written by `python benchmarks/replay_rate.py` ({time.strftime('%Y-%m-%d')}). Each plan made once; "
              "*moves/s* is its moves over the CPU time of one replay to their end states (what a trial pass "
-             "costs), the least of seven; *against DOP853* the largest difference of the end states from "
-             "the independent replay (the robot file's fields, DOP853 at rtol 1e-13, atol 1e-14). Target "
-             f"(issue 12): the trailers at {RATE:,} moves/s or more, within {AGREE:g} of it (or of twice its "
-             "own spread, *DOP853 spread*: the same at rtol 3e-14 against 1e-13, where a long plan's "
-             f"reference does not resolve {AGREE:g}): **{met} of {len(rated)} met**. The trailers' fields have "
-             "a cycle (theta1' = sin(theta - theta1)), solved by collocation with Newton's method; the "
-             "hexapod's are cascades (for comparison, no target).\n",
-             "| case | moves | replay CPU s | moves/s | against DOP853 | DOP853 spread | met |",
+             "costs), the least of seven; *error* the largest difference of the end states from a 30-digit "
+             "reference (the robot file's fields in mpmath, Gragg's midpoint rule with Richardson "
+             "extrapolation: tests/independent_replay.py's `precise_pieces`), and *DOP853's error* the same "
+             "for the tests' independent replay in doubles (DOP853 at rtol 1e-13, atol 1e-14), which does "
+             f"not resolve {AGREE:g} on long plans. Target (issue 12): the trailers at {RATE:,} moves/s or "
+             f"more, within {AGREE:g} of the reference: **{met} of {len(rated)} met**. The trailers' fields "
+             "have a cycle (theta1' = sin(theta - theta1)), solved by collocation with Newton's method; the "
+             "hexapod's are cascades (for comparison, no target; a leg template has no 30-digit reference, "
+             "so its error is against DOP853).\n",
+             "| case | moves | replay CPU s | moves/s | error | DOP853's error | met |",
              "|---|---:|---:|---:|---:|---:|---|"]
     for r in rows:
         verdict = ("yes" if r["met"] else "**no**") if r["rated"] else "-"
+        dop853 = "-" if r["dop853_gap"] is None else f"{r['dop853_gap']:.1e}"
         lines.append(f"| {r['case']} | {r['moves']} | {r['seconds']:.3g} | {r['rate']:,.0f} | {r['gap']:.1e} | "
-                     f"{r['spread']:.1e} | {verdict} |")
+                     f"{dop853} | {verdict} |")
     return "\n".join(lines) + "\n"
 
 

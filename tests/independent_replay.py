@@ -22,31 +22,33 @@ _FUNCS = {"sin": math.sin, "cos": math.cos, "tan": math.tan, "asin": math.asin, 
           "sign": lambda v: float(np.sign(v))}
 
 
-def _compile(node):
+def _compile(node, funcs=None, number=float):
     """A closure env -> value for a whitelisted expression tree (built here, nothing executed): the
-    same arithmetic as :func:`_evaluate`, without walking the tree at every call."""
+    same arithmetic as :func:`_evaluate`, without walking the tree at every call. ``funcs`` and
+    ``number`` (the functions and the constants' type): math's and float, or mpmath's."""
+    funcs = _FUNCS if funcs is None else funcs
     if isinstance(node, ast.Expression):
-        return _compile(node.body)
+        return _compile(node.body, funcs, number)
     if isinstance(node, ast.Constant):
-        value = float(node.value)
+        value = number(float(node.value))  # the double the file's number reads as, in either case
         return lambda env: value
     if isinstance(node, ast.Name):
         name = node.id
         if name in ("pi", "E"):
-            value = math.pi if name == "pi" else math.e
+            value = number(math.pi if name == "pi" else math.e)
             return lambda env: value
         return lambda env: env[name]
     if isinstance(node, ast.UnaryOp):
-        inner = _compile(node.operand)
+        inner = _compile(node.operand, funcs, number)
         return (lambda env: -inner(env)) if isinstance(node.op, ast.USub) else inner
     if isinstance(node, ast.BinOp):
-        a, b = _compile(node.left), _compile(node.right)
+        a, b = _compile(node.left, funcs, number), _compile(node.right, funcs, number)
         op = {ast.Add: lambda x, y: x + y, ast.Sub: lambda x, y: x - y, ast.Mult: lambda x, y: x * y,
               ast.Div: lambda x, y: x / y, ast.Pow: lambda x, y: x ** y}[type(node.op)]
         return lambda env: op(a(env), b(env))
     if isinstance(node, ast.Call):
-        fn = _FUNCS[node.func.id]
-        args = [_compile(a) for a in node.args]
+        fn = funcs[node.func.id]
+        args = [_compile(a, funcs, number) for a in node.args]
         return lambda env: fn(*[g(env) for g in args])
     raise ValueError(node)
 
@@ -284,3 +286,79 @@ def replay_pieces(robot_text: str, x0, pieces, params=None, rtol=1e-13):
         sol = solve_ivp(rhs, (0.0, duration), x, method="DOP853", rtol=rtol, atol=rtol / 10)
         x = sol.y[:, -1] if sol.success else np.full_like(x, np.nan)
     return x, worst
+
+
+def precise_pieces(robot_text: str, x0, pieces, params=None, digits: int = 30):
+    """The final state of :func:`replay_pieces`'s pieces, integrated in ``digits`` decimal digits
+    (mpmath) by Gragg's midpoint rule and Richardson extrapolation (Bulirsch-Stoer), each piece
+    split until two successive extrapolations agree to 10^-(digits - 6) relative: a reference
+    that resolves what DOP853 in doubles cannot (its rtol stops at 2.2e-14, and its error on a
+    plan of thousands of moves adds up past 1e-12). The file's numbers and parameters are the
+    doubles the planner reads, so only the integration differs. Files of explicit strata only."""
+    import mpmath
+
+    doc = yaml.safe_load(robot_text)
+    if "legs" in doc:
+        raise ValueError("precise_pieces reads files of explicit strata, not leg templates")
+    with mpmath.workdps(digits):
+        mp = mpmath.mpf
+        funcs = {"sin": mpmath.sin, "cos": mpmath.cos, "tan": mpmath.tan, "asin": mpmath.asin,
+                 "acos": mpmath.acos, "atan": mpmath.atan, "atan2": mpmath.atan2, "sinh": mpmath.sinh,
+                 "cosh": mpmath.cosh, "tanh": mpmath.tanh, "exp": mpmath.exp, "log": mpmath.log,
+                 "sqrt": mpmath.sqrt, "Abs": abs, "sign": mpmath.sign}
+        values = {k: mp(v) for k, v in _parameters(doc, params).items()}
+        state = doc["state"]
+        fields = {}
+        for st in doc["strata"]:
+            for name, comps in st["fields"].items():
+                if isinstance(comps, dict):
+                    comps = [comps.get(c, 0) for c in state]
+                fields[st["name"], name] = [_compile(_parse(str(c)), funcs, mp) for c in comps]
+        tol = mpmath.mpf(10) ** (6 - digits)
+        x = [mp(float(v)) for v in x0]
+        for stratum, duration, u0, u1 in pieces:
+            if duration <= 0:
+                continue
+            T = mp(float(duration))
+            terms = [(fields[stratum, k], mp(float(u0.get(k, 0.0))), mp(float(u1.get(k, 0.0))))
+                     for k in set(u0) | set(u1) if u0.get(k, 0.0) or u1.get(k, 0.0)]
+
+            def rate(t, y, terms=terms, T=T):
+                env = dict(values)
+                env.update(zip(state, y))
+                out = [mp(0)] * len(y)
+                for rates, a, b in terms:
+                    u = a + (b - a) * t / T
+                    out = [o + u * g(env) for o, g in zip(out, rates)]
+                return out
+
+            x = _extrapolated(rate, mp(0), T, x, tol, 0)
+    return np.array([float(v) for v in x])
+
+
+def _extrapolated(rate, t0, h, y, tol, depth):
+    """y at t0 + h: Gragg's midpoint rule on 2, 4, 6, ... steps, extrapolated to step 0 (Aitken-
+    Neville in h^2) until the last three extrapolations agree to ``tol``; halved when 16 rows do
+    not."""
+    table = []
+    for j in range(1, 17):
+        n = 2 * j
+        k = h / n
+        z0, z1 = list(y), [a + k * r for a, r in zip(y, rate(t0, y))]
+        for i in range(1, n):
+            z0, z1 = z1, [a + 2 * k * r for a, r in zip(z0, rate(t0 + i * k, z1))]
+        row = [[(a + b + k * r) / 2 for a, b, r in zip(z0, z1, rate(t0 + h, z1))]]
+        if table:
+            for m in range(len(table[-1])):  # n_j / n_(j-m-1) = j / (j - m - 1), exactly
+                ratio = (h * j / (j - m - 1) / h) ** 2 - 1
+                row.append([a + (a - b) / ratio for a, b in zip(row[m], table[-1][m])])
+        table.append(row)
+        if j >= 4:  # the last three extrapolations agree (two could by chance, on steps too long)
+            best = [r[-1] for r in table[-3:]]
+            size = max(abs(v) for v in best[-1]) + 1
+            if all(max(abs(a - b) for a, b in zip(best[-1], e)) <= tol * size for e in best[:2]):
+                return best[-1]
+    if depth >= 20:
+        raise ArithmeticError("the precise replay does not converge on a piece")
+    mid = _extrapolated(rate, t0, h / 2, y, tol, depth + 1)
+    return _extrapolated(rate, t0 + h / 2, h / 2, mid, tol, depth + 1)

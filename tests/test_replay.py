@@ -123,3 +123,60 @@ def test_an_integration_whose_rates_are_nan_where_it_starts_stops_at_once():
     with pytest.raises(replay._Undefined):
         for _ in range(replay.UNDEFINED_RUN):
             stuck(0.0, np.zeros(1))
+
+
+ROBOTS = Path(__file__).resolve().parents[1] / "robots"
+
+
+def test_the_precise_reference_agrees_with_mpmaths_taylor_solver_and_a_closed_form():
+    """tests/independent_replay.py's ``precise_pieces`` (30 digits, Gragg's midpoint rule with
+    Richardson extrapolation), which the benchmark of the replay's speed judges it by: a closed form
+    (y' = x - y with x' = 1: y = x0 + t - 1 + (y0 - x0 + 1) e^-t) and mpmath's own Taylor-series
+    solver (``odefun``) on two moves of the trailer, both at 1e-15 of the state (the doubles the
+    result is rounded to)."""
+    import math
+
+    import mpmath
+    from independent_replay import precise_pieces
+
+    lag = "name: lag\nstate: [x, y]\nstrata:\n  - name: s\n    fields:\n      f: [1, x - y]\n      g: [0, 1]\n"
+    got = precise_pieces(lag, [0.5, 2.0], [("s", 3.0, {"f": 1.0}, {"f": 1.0})])
+    assert abs(got[1] - (0.5 + 3.0 - 1.0 + (2.0 - 0.5 + 1.0) * math.exp(-3.0))) <= 1e-15
+    text = (ROBOTS / "car_trailer.yaml").read_text()
+    x0 = [0.3, -0.2, 0.4, 0.9, -0.5]  # phi = 0.9: theta turns by tan(0.9) per unit of drive
+    pieces = [("smooth", 1.7, {"drive": 1.3}, {"drive": 1.3}), ("smooth", 1.0, {"drive": -2.1}, {"drive": -2.1})]
+    got = precise_pieces(text, x0, pieces)
+    with mpmath.workdps(30):
+        theta, theta1 = mpmath.mpf(x0[2]), mpmath.mpf(x0[4])
+        for _, T, u, _ in pieces:
+            a, w, start = mpmath.mpf(u["drive"]), mpmath.tan(mpmath.mpf(x0[3])) * u["drive"], theta
+            theta1 = mpmath.odefun(lambda t, y: mpmath.sin(start + w * t - y) * a, 0, theta1)(mpmath.mpf(T))
+            theta = start + w * T
+    assert abs(got[2] - float(theta)) <= 1e-15 and abs(got[4] - float(theta1)) <= 1e-15
+
+
+def test_the_trailers_replay_matches_a_30_digit_reference_on_a_chain_of_moves():
+    """(stop 42) The trailer's cycle theta1' = sin(theta - theta1), solved by collocation with
+    Newton's method, replayed over 120 random moves (drive and steer in turn, inputs up to 2, the
+    steering inside its limit) and compared with the 30-digit reference: within 1e-13 at the end,
+    where DOP853 at rtol 1e-13 in doubles (the tests' independent replay) is off by about 1e-12 on
+    such a chain (measured: 8e-12 and 1.1e-11 on the library's far_sideways and turn_round plans,
+    against 4.8e-14 and 2.0e-14 for this replay)."""
+    from independent_replay import precise_pieces
+    from stratplan import load_robot
+
+    robot = load_robot(ROBOTS / "car_trailer.yaml")
+    rng = np.random.default_rng(42)
+    moves, phi = [], 0.0
+    for k in range(120):
+        if k % 2:
+            target = rng.uniform(-1.1, 1.1)
+            moves.append(Move("smooth", "steer", target - phi))
+            phi = target
+        else:
+            moves.append(Move("smooth", "drive", rng.uniform(-2, 2), rng.uniform(0.2, 1.0)))
+    x0 = [0.0, 0.0, 0.2, 0.0, -0.3]
+    got = replay_moves(robot, x0, moves).final
+    pieces = [("smooth", m.duration, {m.input: m.amplitude}, {m.input: m.amplitude}) for m in moves]
+    ref = precise_pieces((ROBOTS / "car_trailer.yaml").read_text(), x0, pieces)
+    assert np.abs(got - ref).max() <= 1e-13, got - ref
