@@ -354,6 +354,8 @@ MUTANTS = [
      "lo, hi, H0, PIECE_EVALUATIONS))", "lo, hi, H0))"),
     ("lie: the deadline's alarm fires once", "stratplan/lie/brackets.py",
      "max(left, 1e-3), ALARM_REPEAT)", "max(left, 1e-3))"),
+    ("flows: Chebyshev tails accepted at 1e-9", "stratplan/chebyshev.py",
+     "RESOLUTION_TOL = 1e-13", "RESOLUTION_TOL = 1e-9"),
 ]
 
 

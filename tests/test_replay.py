@@ -155,28 +155,20 @@ def test_the_precise_reference_agrees_with_mpmaths_taylor_solver_and_a_closed_fo
     assert abs(got[2] - float(theta)) <= 1e-15 and abs(got[4] - float(theta1)) <= 1e-15
 
 
-def test_the_trailers_replay_matches_a_30_digit_reference_on_a_chain_of_moves():
+def test_the_trailers_replay_matches_a_precise_reference_on_its_plan():
     """(stop 42) The trailer's cycle theta1' = sin(theta - theta1), solved by collocation with
-    Newton's method, replayed over 120 random moves (drive and steer in turn, inputs up to 2, the
-    steering inside its limit) and compared with the 30-digit reference: within 1e-13 at the end,
-    where DOP853 at rtol 1e-13 in doubles (the tests' independent replay) is off by about 1e-12 on
-    such a chain (measured: 8e-12 and 1.1e-11 on the library's far_sideways and turn_round plans,
-    against 4.8e-14 and 2.0e-14 for this replay)."""
+    Newton's method, on the first 120 moves of its far_sideways plan (drives of up to 4.4 with the
+    steering up to its limit, between commutators), against the precise reference at 22 digits:
+    within 1e-12 (measured 1.6e-13; DOP853 at rtol 1e-13 in doubles, the tests' independent
+    replay, is off by 6.0e-11 on the whole plan). Chebyshev tails accepted at 1e-9 instead of 1e-13
+    give 1.3e-11 here; random chains of moves of the same sizes did not show it (2.5e-14)."""
     from independent_replay import precise_pieces
-    from stratplan import load_robot
+    from stratplan import load_robot, plan
 
     robot = load_robot(ROBOTS / "car_trailer.yaml")
-    rng = np.random.default_rng(42)
-    moves, phi = [], 0.0
-    for k in range(120):
-        if k % 2:
-            target = rng.uniform(-1.1, 1.1)
-            moves.append(Move("smooth", "steer", target - phi))
-            phi = target
-        else:
-            moves.append(Move("smooth", "drive", rng.uniform(-2, 2), rng.uniform(0.2, 1.0)))
-    x0 = [0.0, 0.0, 0.2, 0.0, -0.3]
+    result = plan(robot, "far_sideways")
+    moves, x0 = result.moves[:120], result.problem.start
     got = replay_moves(robot, x0, moves).final
-    pieces = [("smooth", m.duration, {m.input: m.amplitude}, {m.input: m.amplitude}) for m in moves]
-    ref = precise_pieces((ROBOTS / "car_trailer.yaml").read_text(), x0, pieces)
-    assert np.abs(got - ref).max() <= 1e-13, got - ref
+    pieces = [(m.stratum, m.duration, {m.input: m.amplitude}, {m.input: m.amplitude}) for m in moves]
+    ref = precise_pieces((ROBOTS / "car_trailer.yaml").read_text(), x0, pieces, digits=22)
+    assert np.abs(got - ref).max() <= 1e-12, got - ref
