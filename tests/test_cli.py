@@ -141,6 +141,24 @@ def test_bad_arguments_give_one_line_and_exit_2(args, message):
     assert len(p.stderr.strip().splitlines()) == 1
 
 
+def test_a_file_of_one_task_plans_it_without_task(tmp_path):
+    """(stop 42) A file written with one task asked for ``--task`` all the same; it now plans that
+    task, says so, and writes into outputs/<robot>/<task> as ``--task`` would (from the folder it
+    runs in). With several tasks, or a goal given, nothing is picked."""
+    robot = tmp_path / "one.yaml"
+    robot.write_text("name: one\nstate: [x, y, z]\nstrata:\n  - name: s\n    fields:\n"
+                     "      a: [1, 0, -y]\n      b: [0, 1, x]\ntasks:\n  lift: {goal: {z: 0.5}}\n")
+    p = run("plan", robot, "--no-plots", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert "note: planning the file's only task, 'lift' (--task lift)" in p.stdout
+    out = tmp_path / "outputs" / "one" / "lift"
+    assert json.loads((out / "summary.json").read_text())["task"] == "lift"
+    assert replayed_error(out, robot, task="lift")[1] < 1e-12  # nilpotent: exact
+    p = run("plan", robot, "--goal", "x=0.5", "--no-plots", "--out", tmp_path / "goal", cwd=tmp_path)
+    assert p.returncode == 0 and "only task" not in p.stdout
+    assert abs(json.loads((tmp_path / "goal" / "summary.json").read_text())["goal"]["z"]) < 1e-12
+
+
 def test_an_option_of_pairs_given_twice_keeps_both(tmp_path):
     """(stop 31) ``--limit phi1=... --limit phi2=...`` kept the last limit alone, without a word: the
     hexapod then swung leg 1 past its bound freely (60 moves, summary.json without phi1's limit).
