@@ -133,7 +133,7 @@ def test_each_png_is_the_picture_of_the_plain_matplotlib_calls(name, task, monke
             ax.axvspan(a, b, color=colours[stratum], lw=0)
         return PatchCollection([])
 
-    monkeypatch.setattr(plots, "_lay_out", lambda fig: fig.tight_layout())
+    monkeypatch.setattr(plots, "_lay_out", lambda fig, right=1.0: fig.tight_layout(rect=(0.0, 0.0, right, 1.0)))
     monkeypatch.setattr(plots, "_time_bands", axvspans)
     assert all(fast[d] == getattr(plots, d)(result) for d in drawings)
 
@@ -154,4 +154,30 @@ def test_the_batch_summary_names_at_most_200_jobs(count, monkeypatch):
     assert names == [r["id"] for r in rows][::every] and len(names) <= plots.BATCH_LABELS
     assert len(errors.patches) == (count if every == 1 else 0)  # bars, or lines
     assert moves.get_xlim()[1] >= count - 1
+    plt.close(fig)
+
+
+@pytest.mark.parametrize("name,goal", [("hexapod", None), ("octopod", {"x": 0.2})])
+def test_the_strata_key_of_states_png_sits_right_of_the_axes(name, goal, monkeypatch):
+    """(stop 42) The key of the strata sat inside the first axes, over the top of x's curve; above
+    them, nine strata of the octopod ran into the title. It is now right of the first axes, inside
+    the figure, and the axes keep their heights (tight_layout does not make room for it between
+    them)."""
+    from stratplan.outputs import plots
+
+    robot = load_robot(ROBOTS / f"{name}.yaml")
+    result = plan(robot, "ellipse_rotating" if goal is None else None, goal=goal)
+    figures = []
+    monkeypatch.setattr(plots, "_png", lambda fig: figures.append(fig) or b"")
+    plots.states_png(result)
+    fig = figures[0]
+    renderer = fig.canvas.get_renderer()
+    legend = fig.axes[0].get_legend()
+    key, first = legend.get_window_extent(renderer), fig.axes[0].get_window_extent(renderer)
+    assert key.x0 >= first.x1 and key.x1 <= fig.bbox.x1 and key.y1 <= fig.bbox.y1
+    assert len(legend.get_texts()) == len({m.stratum for m in result.moves})
+    heights = [ax.get_window_extent(renderer).height for ax in fig.axes]
+    assert max(heights) - min(heights) < 1.0
+    gaps = [a.get_window_extent(renderer).y0 - b.get_window_extent(renderer).y1 for a, b in zip(fig.axes, fig.axes[1:])]
+    assert max(gaps) < 2 * min(gaps) + 5
     plt.close(fig)

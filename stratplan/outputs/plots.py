@@ -17,11 +17,16 @@ _PNG_META = {"Software": None}
 GIF_DPI, GIF_FPS = 80, 12
 
 
-def _lay_out(fig) -> None:
-    """``fig.tight_layout()`` once, then no layout engine at all: tight_layout leaves a placeholder
-    engine behind, and with any engine set savefig first walks the whole figure once more (a draw
-    without rendering, ticks and texts measured again: 15 % of a plot's time). The pixels are the same."""
-    fig.tight_layout()
+#: strata per column of states.png's legend
+STATES_LEGEND_ROWS = 20
+
+
+def _lay_out(fig, right: float = 1.0) -> None:
+    """``fig.tight_layout()`` once (the axes left of ``right``, a fraction of the width), then no
+    layout engine at all: tight_layout leaves a placeholder engine behind, and with any engine set
+    savefig first walks the whole figure once more (a draw without rendering, ticks and texts
+    measured again: 15 % of a plot's time). The pixels are the same."""
+    fig.tight_layout(rect=(0.0, 0.0, right, 1.0))
     fig.set_layout_engine(None)
 
 
@@ -89,10 +94,15 @@ def states_png(result) -> bytes:
     axes[-1].set_xlabel(f"time ({_time_unit(result)})")
     handles = [plt.Rectangle((0, 0), 1, 1, color=colours[nm]) for nm in names if any(s[2] == nm for s in spans)]
     labels = [nm for nm in names if any(s[2] == nm for s in spans)]
-    if handles:
-        axes[0].legend(handles, labels, title="stratum", loc="upper right", fontsize=7, ncol=len(labels))
     axes[0].set_title(f"{result.robot.name} / {result.problem.task}: states by stratum")
-    _lay_out(fig)
+    right = 1.0
+    if handles:  # right of the first axes, off the data (inside, it hid the top of x's curve)
+        legend = axes[0].legend(handles, labels, title="stratum", loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                                fontsize=7, title_fontsize=7, ncol=-(-len(labels) // STATES_LEGEND_ROWS),
+                                borderaxespad=0.0, frameon=False)
+        legend.set_in_layout(False)  # its room is kept on the right, not between the axes
+        right -= legend.get_window_extent(fig.canvas.get_renderer()).width / fig.bbox.width + 0.02
+    _lay_out(fig, right)
     return _png(fig)
 
 
