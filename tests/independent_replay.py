@@ -291,15 +291,49 @@ def replay_pieces(robot_text: str, x0, pieces, params=None, rtol=1e-13):
 def precise_pieces(robot_text: str, x0, pieces, params=None, digits: int = 30):
     """The final state of :func:`replay_pieces`'s pieces, integrated in ``digits`` decimal digits
     (mpmath) by Gragg's midpoint rule and Richardson extrapolation (Bulirsch-Stoer), each piece
-    split until two successive extrapolations agree to 10^-(digits - 6) relative: a reference
+    split until three successive extrapolations agree to 10^-(digits - 6) relative: a reference
     that resolves what DOP853 in doubles cannot (its rtol stops at 2.2e-14, and its error on a
     plan of thousands of moves adds up past 1e-12). The file's numbers and parameters are the
     doubles the planner reads, so only the integration differs. Files of explicit strata only."""
+    def legs(mp, mpmath):
+        for stratum, duration, u0, u1 in pieces:
+            T = mp(float(duration))
+            inputs = []
+            for k in sorted(set(u0) | set(u1)):  # one order of the sum, run to run
+                a, b = mp(float(u0.get(k, 0.0))), mp(float(u1.get(k, 0.0)))
+                if a or b:
+                    inputs.append((k, lambda t, a=a, b=b, T=T: a + (b - a) * t / T))
+            yield stratum, T, inputs
+    return _precise(robot_text, x0, legs, params, digits)
+
+
+def precise_controls(controls_text: str, robot_text: str, x0, params=None, digits: int = 30):
+    """The final state of controls.csv's rows by the integrator of :func:`precise_pieces`, a row of
+    the ``smooth`` profile driving u(s) = a (1 - cos(2 pi s / T)) as :func:`replay_controls` does."""
+    rows = list(csv.DictReader(io.StringIO(controls_text)))
+
+    def legs(mp, mpmath):
+        for row in rows:
+            T = mp(float(row["duration"]))
+            smooth = row.get("profile", "constant") == "smooth"
+            inputs = []
+            for k, v in row.items():
+                if k in ("segment", "move", "stratum", "t_start", "duration", "profile") or float(v) == 0.0:
+                    continue
+                a = mp(float(v))
+                inputs.append((k, (lambda t, a=a, T=T: a * (1 - mpmath.cos(2 * mpmath.pi * t / T))) if smooth
+                               else (lambda t, a=a: a)))
+            yield row["stratum"], T, inputs
+    return _precise(robot_text, x0, legs, params, digits)
+
+
+def _precise(robot_text, x0, legs, params, digits):
+    """Integrates legs(mp, mpmath) -> (stratum, duration, [(input, u(t))]) in turn from x0."""
     import mpmath
 
     doc = yaml.safe_load(robot_text)
     if "legs" in doc:
-        raise ValueError("precise_pieces reads files of explicit strata, not leg templates")
+        raise ValueError("the precise replay reads files of explicit strata, not leg templates")
     with mpmath.workdps(digits):
         mp = mpmath.mpf
         funcs = {"sin": mpmath.sin, "cos": mpmath.cos, "tan": mpmath.tan, "asin": mpmath.asin,
@@ -316,20 +350,18 @@ def precise_pieces(robot_text: str, x0, pieces, params=None, digits: int = 30):
                 fields[st["name"], name] = [_compile(_parse(str(c)), funcs, mp) for c in comps]
         tol = mpmath.mpf(10) ** (6 - digits)
         x = [mp(float(v)) for v in x0]
-        for stratum, duration, u0, u1 in pieces:
-            if duration <= 0:
+        for stratum, T, inputs in legs(mp, mpmath):
+            if T <= 0:
                 continue
-            T = mp(float(duration))
-            terms = [(fields[stratum, k], mp(float(u0.get(k, 0.0))), mp(float(u1.get(k, 0.0))))
-                     for k in set(u0) | set(u1) if u0.get(k, 0.0) or u1.get(k, 0.0)]
+            terms = [(fields[stratum, k], u) for k, u in inputs]
 
-            def rate(t, y, terms=terms, T=T):
+            def rate(t, y, terms=terms):
                 env = dict(values)
                 env.update(zip(state, y))
                 out = [mp(0)] * len(y)
-                for rates, a, b in terms:
-                    u = a + (b - a) * t / T
-                    out = [o + u * g(env) for o, g in zip(out, rates)]
+                for rates, u in terms:
+                    ut = u(t)
+                    out = [o + ut * g(env) for o, g in zip(out, rates)]
                 return out
 
             x = _extrapolated(rate, mp(0), T, x, tol, 0)

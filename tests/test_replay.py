@@ -172,3 +172,27 @@ def test_the_trailers_replay_matches_a_precise_reference_on_its_plan():
     pieces = [(m.stratum, m.duration, {m.input: m.amplitude}, {m.input: m.amplitude}) for m in moves]
     ref = precise_pieces((ROBOTS / "car_trailer.yaml").read_text(), x0, pieces, digits=22)
     assert np.abs(got - ref).max() <= 1e-12, got - ref
+
+
+def test_a_smooth_profile_reaches_the_constant_profiles_end_in_22_digits(tmp_path):
+    """(stop 42) A move of one input depends only on the integral of u, so the trailer's sideways plan
+    with ``--profile smooth`` (u(s) = a (1 - cos(2 pi s / T)) on every move) ends where the constant
+    one does. controls.csv of each, replayed in 22 digits (``precise_controls``), agree to 1e-15
+    (measured 1.1e-16; 8e-26 in 30 digits), which DOP853 in doubles could not show (it differed by
+    1.9e-12 here)."""
+    from independent_replay import precise_controls, requested_problem
+    from stratplan import load_robot, plan, write_outputs
+
+    text = (ROBOTS / "car_trailer.yaml").read_text()
+    robot = load_robot(ROBOTS / "car_trailer.yaml")
+    _, x0, goal = requested_problem(text, task="sideways")
+    ends = {}
+    for profile in ("constant", "smooth"):
+        result = plan(robot, "sideways", profile=profile)
+        write_outputs(result, tmp_path / profile, plots=False)
+        controls = (tmp_path / profile / "controls.csv").read_text()
+        assert {row.split(",")[5] for row in controls.splitlines()[1:]} == {profile}  # (its stratum is "smooth")
+        ends[profile] = precise_controls(controls, text, x0, digits=22)
+        assert np.linalg.norm(ends[profile] - goal) <= 1e-6  # the task's tol
+        assert np.abs(ends[profile] - result.final).max() <= 1e-12  # stratplan's own replay
+    assert np.abs(ends["smooth"] - ends["constant"]).max() <= 1e-15
