@@ -263,15 +263,13 @@ def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, to
     from stratplan.outputs import check_output_folder, write_outputs
     from stratplan.outputs.files import not_drawn
     from stratplan.planning.planner import plan as run_plan
-    from stratplan.planning.problem import parse_assignments
+    from stratplan.planning.problem import only_task, parse_assignments
 
     named_plots = plots is not None
     plots = _plots(no_plots, plots)
     with _robot_file(robot, param) as model:
-        if task is None and not goal and not path and len(model.tasks) == 1:
-            task = next(iter(model.tasks))  # the file's only task: what else could be meant
-            if not quiet:
-                _say(f"note: planning the file's only task, {task!r} (--task {task})")
+        if task is None and (task := only_task(model, None, goal, path)) is not None and not quiet:
+            _say(f"note: planning the file's only task, {task!r} (--task {task})")
         out_dir = Path(out) if out is not None else Path("outputs") / model.name / (task or "custom")
         try:  # before the planning, not after it
             check_output_folder(out_dir)

@@ -526,3 +526,18 @@ def test_a_swept_parameter_replaces_the_jobs_own_value(tmp_path):
     jobs = {j.id: j for j in read_jobs(f)}
     assert jobs["a-1"].param == "l=0.3,w=atan2(1, 2)"
     assert jobs["b-1"].param == "l=0.3"
+
+
+def test_a_job_on_a_file_of_one_task_plans_that_task(tmp_path):
+    """(stop 42) As ``stratplan plan`` does: a job naming no task, goal or path plans the robot file's
+    only task; on a file of several it fails, naming them, and the other jobs go on."""
+    (tmp_path / "robots").symlink_to(ROOT / "robots")
+    (tmp_path / "one.yaml").write_text("name: one\nstate: [x, y, z]\nstrata:\n  - name: s\n    fields:\n"
+                                       "      a: [1, 0, -y]\n      b: [0, 1, x]\ntasks:\n  lift: {goal: {z: 0.5}}\n")
+    f = tmp_path / "jobs.csv"
+    f.write_text("id,robot,task,goal\nonly,one.yaml,,\nmany,robots/unicycle.yaml,,\n")
+    rows = {r["id"]: r for r in run_batch(read_jobs(f), tmp_path / "out", plots=False)["rows"]}
+    assert rows["only"]["status"] == "ok" and rows["many"]["status"] == "failed"
+    assert "give task (its tasks: parallel_park, diagonal, sideways_far), goal or path" in rows["many"]["message"]
+    _, err, _ = replayed_error(tmp_path / "out" / "only", tmp_path / "one.yaml", task="lift")
+    assert err < 1e-12

@@ -8,6 +8,7 @@ import io
 import json
 import logging
 import os
+import re
 import signal
 import sys
 import threading
@@ -78,13 +79,13 @@ def _robot(path: str, params: dict):
     return robot
 
 
+_OPTION = re.compile(r"--(%s)\b(?!-)" % "|".join(JOB_COLUMNS[2:]))
+
+
 def _as_column(message: str) -> str:
-    """A planner's message about an option (``--tol inf is out of range``) named as the jobs file
-    names it: the column (``tol inf is out of range``)."""
-    for column in JOB_COLUMNS[2:]:
-        if message.startswith(f"--{column} "):
-            return message[2:]
-    return message
+    """A planner's message about options (``--tol inf is out of range``, ``give --task (...), --goal
+    or --path``) named as the jobs file names them: the columns (``tol inf is out of range``)."""
+    return _OPTION.sub(r"\1", message)
 
 
 def _short(message: str, limit: int = 300) -> str:
@@ -98,7 +99,7 @@ def run_job(job: Job, out_dir: str, plots=True) -> dict:
     never raises: failures become a result row."""
     from ..outputs.files import plot_names, write_outputs
     from ..planning.planner import plan
-    from ..planning.problem import parse_assignments, parse_limits, parse_numbers
+    from ..planning.problem import only_task, parse_assignments, parse_limits, parse_numbers
 
     t0 = time.perf_counter()
     out = Path(out_dir) / job.id
@@ -112,7 +113,8 @@ def run_job(job: Job, out_dir: str, plots=True) -> dict:
         order = job.order or None
         if order and order != "auto":
             order = int_cell(order, "order (or auto)")
-        result = plan(robot, job.task or None, start=parse_assignments(job.start, "start"),
+        task = only_task(robot, job.task or None, job.goal, job.path)  # a file of one task: that task
+        result = plan(robot, task, start=parse_assignments(job.start, "start"),
                       goal=parse_assignments(job.goal, "goal"), path=parse_assignments(job.path, "path"),
                       segments=segments, order=order, tol=float_cell(job.tol, "tol"),
                       switching=job.switching or None, profile=job.profile or None, optimize=job.optimize or None,

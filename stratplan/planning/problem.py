@@ -16,7 +16,8 @@ from .paths import ExpressionPath, StraightPath
 from .refinement import DEFAULT_MAX_MOVES, DEFAULT_TIME_LIMIT
 from ..spec import PATH_VARIABLE
 
-__all__ = ["PlanningProblem", "resolve_problem", "parse_assignments", "parse_numbers", "parse_limits", "DEFAULTS"]
+__all__ = ["PlanningProblem", "resolve_problem", "only_task", "parse_assignments", "parse_numbers", "parse_limits",
+           "DEFAULTS"]
 
 DEFAULTS = {"segments": 1, "tol": 1e-6, "iterations": 10}
 #: a path (or its velocity) larger than this somewhere is taken to pass a pole (tan(2*pi*t) at t = 1/4)
@@ -178,6 +179,14 @@ def _numeric(expr, what):
         raise UsageError(f"{what} = {v:g} is larger than {MAX_COORDINATE:g} in size; give the robot's "
                          "coordinates in larger units")
     return v
+
+
+def only_task(robot: Robot, task: str | None, goal, path) -> str | None:
+    """The task to plan: ``task``, or with no task, goal or path the robot file's only task (what
+    else could be meant); None otherwise (:func:`resolve_problem` then names the file's tasks)."""
+    if task is None and not goal and not path and len(robot.tasks) == 1:
+        return next(iter(robot.tasks))
+    return task
 
 
 def resolve_problem(robot: Robot, task: str | None = None, start=None, goal=None, path=None,
