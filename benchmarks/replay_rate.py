@@ -9,9 +9,9 @@ their end states (the replay a trial pass costs), the least of seven. *Error* is
 difference of the end states from a 30-digit reference (tests/independent_replay.py's
 ``precise_pieces``: the robot file's fields in mpmath, Gragg's midpoint rule with Richardson
 extrapolation), and *DOP853's error* the same for the tests' independent replay in doubles (DOP853
-at rtol 1e-13, atol 1e-14), which on long plans does not resolve 1e-12. Leg templates have no
-30-digit reference: their row is judged against DOP853. Target: the trailers at 10,000 moves/s or
-more, within 1e-12 of the reference.
+at rtol 1e-13, atol 1e-14), which on long plans does not resolve 1e-12 (a robot written with a leg
+template, which the reference does not read, is judged against DOP853). Target: the trailers at
+10,000 moves/s or more, within 1e-12 of the reference.
 """
 from __future__ import annotations
 
@@ -77,8 +77,7 @@ def section(rows) -> str:
              f"not resolve {AGREE:g} on long plans. Target (issue 12): the trailers at {RATE:,} moves/s or "
              f"more, within {AGREE:g} of the reference: **{met} of {len(rated)} met**. The trailers' fields "
              "have a cycle (theta1' = sin(theta - theta1)), solved by collocation with Newton's method; the "
-             "hexapod's are cascades (for comparison, no target; a leg template has no 30-digit reference, "
-             "so its error is against DOP853).\n",
+             "hexapod's are cascades (for comparison, no target).\n",
              "| case | moves | replay CPU s | moves/s | error | DOP853's error | met |",
              "|---|---:|---:|---:|---:|---:|---|"]
     for r in rows:
