@@ -181,3 +181,29 @@ def test_the_strata_key_of_states_png_sits_right_of_the_axes(name, goal, monkeyp
     gaps = [a.get_window_extent(renderer).y0 - b.get_window_extent(renderer).y1 for a, b in zip(fig.axes, fig.axes[1:])]
     assert max(gaps) < 2 * min(gaps) + 5
     plt.close(fig)
+
+
+def test_long_stratum_names_are_cut_in_their_middle_in_the_key(tmp_path, monkeypatch):
+    """(stop 42) Stratum names may be 64 characters long: the key took two thirds of the width and
+    left the curves a third. A name over 24 characters is shown cut in its middle (its ends, which
+    tell the strata apart here, kept), and the axes keep at least half the width."""
+    import re
+
+    from stratplan.outputs import plots
+
+    text = (ROBOTS / "hexapod.yaml").read_text()
+    for name in ("S12", "S1", "S2"):
+        text = re.sub(rf"\b{name}\b", "S" + "q" * 60 + name[1:], text)
+    (tmp_path / "long.yaml").write_text(text)
+    result = plan(load_robot(tmp_path / "long.yaml", cache=False), "straight")
+    figures = []
+    monkeypatch.setattr(plots, "_png", lambda fig: figures.append(fig) or b"")
+    plots.states_png(result)
+    fig = figures[0]
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert len(set(labels)) == 3 and all(len(t) <= 24 and "\u2026" in t for t in labels), labels
+    assert {t[-2:] for t in labels} == {"12", "q1", "q2"}
+    renderer = fig.canvas.get_renderer()
+    assert fig.axes[0].get_window_extent(renderer).x1 >= 0.5 * fig.bbox.width
+    assert fig.axes[0].get_legend().get_window_extent(renderer).x1 <= fig.bbox.x1
+    plt.close(fig)

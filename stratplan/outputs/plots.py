@@ -17,8 +17,10 @@ _PNG_META = {"Software": None}
 GIF_DPI, GIF_FPS = 80, 12
 
 
-#: strata per column of states.png's legend
+#: strata per column of states.png's legend, and the characters of a name it shows (a longer one is cut
+#: in its middle)
 STATES_LEGEND_ROWS = 20
+STATES_LEGEND_CHARS = 24
 
 
 def _lay_out(fig, right: float = 1.0) -> None:
@@ -97,11 +99,13 @@ def states_png(result) -> bytes:
     axes[0].set_title(f"{result.robot.name} / {result.problem.task}: states by stratum")
     right = 1.0
     if handles:  # right of the first axes, off the data (inside, it hid the top of x's curve)
+        half = (STATES_LEGEND_CHARS - 1) // 2  # a long name cut in its middle: its ends tell strata apart
+        labels = [nm if len(nm) <= STATES_LEGEND_CHARS else nm[:half] + "\u2026" + nm[-half:] for nm in labels]
         legend = axes[0].legend(handles, labels, title="stratum", loc="upper left", bbox_to_anchor=(1.01, 1.0),
                                 fontsize=7, title_fontsize=7, ncol=-(-len(labels) // STATES_LEGEND_ROWS),
                                 borderaxespad=0.0, frameon=False)
         legend.set_in_layout(False)  # its room is kept on the right, not between the axes
-        right -= legend.get_window_extent(fig.canvas.get_renderer()).width / fig.bbox.width + 0.02
+        right = max(0.5, right - legend.get_window_extent(fig.canvas.get_renderer()).width / fig.bbox.width - 0.02)
     _lay_out(fig, right)
     return _png(fig)
 
