@@ -268,8 +268,10 @@ def plan_cmd(robot, task, start, goal, path, segments, fixed_segments, order, to
     named_plots = plots is not None
     plots = _plots(no_plots, plots)
     with _robot_file(robot, param) as model:
-        if task is None and (task := only_task(model, None, goal, path)) is not None and not quiet:
-            _say(f"note: planning the file's only task, {task!r} (--task {task})")
+        if task is None:
+            task = only_task(model, None, goal, path)  # a file of one task: that task
+            if task is not None and not quiet:
+                _say(f"note: planning the file's only task, {task!r} (--task {task})")
         out_dir = Path(out) if out is not None else Path("outputs") / model.name / (task or "custom")
         try:  # before the planning, not after it
             check_output_folder(out_dir)
