@@ -598,3 +598,32 @@ def test_the_rolling_ball_reaches_a_far_goal_whose_aims_cross_a_pole():
     result = plan(robot, "roll_far", time_limit=60)
     assert result.converged
     assert assert_replays(result, BALL, task="roll_far") <= result.problem.tol
+
+
+SPACE = ROOT / "docs" / "examples" / "space_robot.yaml"
+
+
+def test_a_free_floating_base_turns_by_its_joints_at_the_order_its_start_needs(tmp_path):
+    """(stop 42) docs/examples/space_robot.yaml: the base turns through its arm's joints (rational
+    fields of the joint angles, angular momentum zero). The file sets no order: from the arm
+    straight, where the first bracket has no theta component, the plan is raised to order 3 and
+    reorients the base in one pass; from q = (0.5, -0.5) it keeps order 2, and with the joints
+    limited to |q| <= 1 turns the base by 2 rad in about 190 cycles (793 moves measured; at order 3
+    that goal did not converge). Each plan replayed independently."""
+    robot = load_robot(SPACE)
+    result = plan(robot, goal={"theta": 3.0}, tol=1e-9)
+    assert result.converged and result.orders == {"floating": 3} and len(result.passes) <= 3
+    assert "planned at order 3" in " ".join(result.notes)
+    assert assert_replays(result, SPACE, goal={"theta": 3.0}) <= 1e-9
+    start, goal = {"q1": 0.5, "q2": -0.5}, {"theta": -2.0, "q1": 0.9}
+    result = plan(robot, start=start, goal=goal, tol=1e-9, limits={"q1": (-1, 1), "q2": (-1, 1)})
+    assert result.converged and result.orders == {"floating": 2}, result.stop
+    assert len(result.moves) <= 2000
+    assert assert_replays(result, SPACE, start=start, goal=goal) <= 1e-9
+    from independent_replay import replay_controls
+
+    write_outputs(result, tmp_path, plots=False)
+    states = []
+    replay_controls((tmp_path / "controls.csv").read_text(), SPACE.read_text(), [0.0, 0.5, -0.5], samples=16,
+                    dense=states)
+    assert np.abs(np.array(states)[:, 1:]).max() <= 1.0 + 1e-9  # the joints inside their limits, sampled
