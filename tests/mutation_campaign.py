@@ -3,7 +3,7 @@ algebra, the move synthesis, the coordinates, the replay and the problem set-up,
 should catch it, and count the mutants they kill. docs/testing.md has the last run and explains every
 survivor.
 
-    python tests/mutation_campaign.py              # every mutant, about half an hour on two cores
+    python tests/mutation_campaign.py              # every mutant (161): about four hours on two cores
     python tests/mutation_campaign.py moves lie    # only mutants whose name contains a word
 
 Each mutant is applied to a copy of the repository (the working tree is never touched), which the
