@@ -180,6 +180,9 @@ def test_a_smooth_profile_reaches_the_constant_profiles_end_in_22_digits(tmp_pat
     one does. controls.csv of each, replayed in 22 digits (``precise_controls``), agree to 1e-15
     (measured 1.1e-16; 8e-26 in 30 digits), which DOP853 in doubles could not show (it differed by
     1.9e-12 here)."""
+    import csv
+    import io
+
     from independent_replay import precise_controls, requested_problem
     from stratplan import load_robot, plan, write_outputs
 
@@ -191,7 +194,7 @@ def test_a_smooth_profile_reaches_the_constant_profiles_end_in_22_digits(tmp_pat
         result = plan(robot, "sideways", profile=profile)
         write_outputs(result, tmp_path / profile, plots=False)
         controls = (tmp_path / profile / "controls.csv").read_text()
-        assert {row.split(",")[5] for row in controls.splitlines()[1:]} == {profile}  # (its stratum is "smooth")
+        assert {row["profile"] for row in csv.DictReader(io.StringIO(controls))} == {profile}
         ends[profile] = precise_controls(controls, text, x0, digits=22)
         assert np.linalg.norm(ends[profile] - goal) <= 1e-6  # the task's tol
         assert np.abs(ends[profile] - result.final).max() <= 1e-12  # stratplan's own replay
