@@ -18,13 +18,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ROOT / "robots"
 sys.path.insert(0, str(ROOT / "tests"))
 
-from independent_replay import precise_pieces, replay_pieces  # noqa: E402
+from independent_replay import precise_pieces, precise_reads, replay_pieces  # noqa: E402
 
 
 
@@ -99,7 +98,7 @@ def precise_replay(robot, x0, pieces, digits: int = 30):
     """The final state of the pieces by the 30-digit reference (``precise_pieces``), or None for a
     robot written with a leg template (which it does not read)."""
     text = Path(robot.source).read_text()
-    if "legs" in yaml.safe_load(text):
+    if not precise_reads(text):
         return None
     params = {k: float(v) for k, v in robot.parameters.items()}
     return precise_pieces(text, x0, _named(robot, pieces), params, digits)

@@ -21,7 +21,7 @@ import yaml
 
 from command import section_main
 from common import ROBOTS
-from independent_replay import precise_controls, replay_controls, requested_problem
+from independent_replay import precise_controls, precise_reads, replay_controls, requested_problem
 
 from stratplan import load_robot, plan, write_outputs
 
@@ -43,7 +43,7 @@ def measure():
             robot = load_robot(path)
             text = path.read_text()
             _, x0, x1 = requested_problem(text, task=task)
-            precise = "legs" not in yaml.safe_load(text)  # the 30-digit reference reads explicit strata
+            precise = precise_reads(text)  # the 30-digit reference reads explicit strata
             finals, errors, moves, resolution = {}, {}, 0, 0.0
             for profile in ("constant", "smooth"):
                 result = plan(robot, task, profile=profile)

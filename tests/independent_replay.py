@@ -22,6 +22,10 @@ _FUNCS = {"sin": math.sin, "cos": math.cos, "tan": math.tan, "asin": math.asin, 
           "sign": lambda v: float(np.sign(v))}
 
 
+#: controls.csv's columns that are not inputs
+_ROW_KEYS = ("segment", "move", "stratum", "t_start", "duration", "profile")
+
+
 def _compile(node, funcs=None, number=float):
     """A closure env -> value for a whitelisted expression tree (built here, nothing executed): the
     same arithmetic as :func:`_evaluate`, without walking the tree at every call. ``funcs`` and
@@ -168,21 +172,23 @@ def true_fields(robot_text: str, params: dict | None = None):
         return t.state, t
     state = doc["state"]
     out = {}
-    for st in doc["strata"]:
-        fields = {}
-        for name, comps in st["fields"].items():
-            if isinstance(comps, dict):
-                comps = [comps.get(s, 0) for s in state]
-            rates = [_compile(_parse(str(c))) for c in comps]
+    for stratum, name, comps in _field_components(doc):
+        rates = [_compile(_parse(str(c))) for c in comps]
 
-            def f(x, rates=rates):
-                env = dict(values)
-                env.update(zip(state, x))
-                return np.array([g(env) for g in rates])
+        def f(x, rates=rates):
+            env = dict(values)
+            env.update(zip(state, x))
+            return np.array([g(env) for g in rates])
 
-            fields[name] = f
-        out[st["name"]] = fields
+        out.setdefault(stratum, {})[name] = f
     return state, out
+
+
+def _field_components(doc):
+    """(stratum, input, components in the state's order) of every field of a file of explicit strata."""
+    for st in doc["strata"]:
+        for name, comps in st["fields"].items():
+            yield st["name"], name, ([comps.get(c, 0) for c in doc["state"]] if isinstance(comps, dict) else comps)
 
 
 def replay_controls(controls_text: str, robot_text: str, x0, params=None, samples: int = 0, dense=None):
@@ -201,7 +207,7 @@ def replay_controls(controls_text: str, robot_text: str, x0, params=None, sample
         clock += float(row["duration"])
         starts.append((row["stratum"], x.copy()))
         inputs = {k: float(v) for k, v in row.items()
-                  if k not in ("segment", "move", "stratum", "t_start", "duration", "profile") and float(v) != 0.0}
+                  if k not in _ROW_KEYS and float(v) != 0.0}
         f = fields[row["stratum"]]
         assert set(inputs) <= set(f), f"row {row['move']} drives inputs not defined on {row['stratum']}"
         T = float(row["duration"])
@@ -318,7 +324,7 @@ def precise_controls(controls_text: str, robot_text: str, x0, params=None, digit
             smooth = row.get("profile", "constant") == "smooth"
             inputs = []
             for k, v in row.items():
-                if k in ("segment", "move", "stratum", "t_start", "duration", "profile") or float(v) == 0.0:
+                if k in _ROW_KEYS or float(v) == 0.0:
                     continue
                 a = mp(float(v))
                 inputs.append((k, (lambda t, a=a, T=T: a * (1 - mpmath.cos(2 * mpmath.pi * t / T))) if smooth
@@ -327,27 +333,26 @@ def precise_controls(controls_text: str, robot_text: str, x0, params=None, digit
     return _precise(robot_text, x0, legs, params, digits)
 
 
+def precise_reads(robot_text: str) -> bool:
+    """Whether :func:`precise_pieces` and :func:`precise_controls` read the file: explicit strata,
+    not a leg template."""
+    return "legs" not in yaml.safe_load(robot_text)
+
+
 def _precise(robot_text, x0, legs, params, digits):
     """Integrates legs(mp, mpmath) -> (stratum, duration, [(input, u(t))]) in turn from x0."""
     import mpmath
 
-    doc = yaml.safe_load(robot_text)
-    if "legs" in doc:
+    if not precise_reads(robot_text):
         raise ValueError("the precise replay reads files of explicit strata, not leg templates")
+    doc = yaml.safe_load(robot_text)
     with mpmath.workdps(digits):
         mp = mpmath.mpf
-        funcs = {"sin": mpmath.sin, "cos": mpmath.cos, "tan": mpmath.tan, "asin": mpmath.asin,
-                 "acos": mpmath.acos, "atan": mpmath.atan, "atan2": mpmath.atan2, "sinh": mpmath.sinh,
-                 "cosh": mpmath.cosh, "tanh": mpmath.tanh, "exp": mpmath.exp, "log": mpmath.log,
-                 "sqrt": mpmath.sqrt, "Abs": abs, "sign": mpmath.sign}
+        funcs = {k: abs if k == "Abs" else getattr(mpmath, k) for k in _FUNCS}  # mpmath's, of the same names
         values = {k: mp(v) for k, v in _parameters(doc, params).items()}
         state = doc["state"]
-        fields = {}
-        for st in doc["strata"]:
-            for name, comps in st["fields"].items():
-                if isinstance(comps, dict):
-                    comps = [comps.get(c, 0) for c in state]
-                fields[st["name"], name] = [_compile(_parse(str(c)), funcs, mp) for c in comps]
+        fields = {(stratum, name): [_compile(_parse(str(c)), funcs, mp) for c in comps]
+                  for stratum, name, comps in _field_components(doc)}
         tol = mpmath.mpf(10) ** (6 - digits)
         x = [mp(float(v)) for v in x0]
         for stratum, T, inputs in legs(mp, mpmath):
@@ -381,9 +386,9 @@ def _extrapolated(rate, t0, h, y, tol, depth):
             z0, z1 = z1, [a + 2 * k * r for a, r in zip(z0, rate(t0 + i * k, z1))]
         row = [[(a + b + k * r) / 2 for a, b, r in zip(z0, z1, rate(t0 + h, z1))]]
         if table:
-            for m in range(len(table[-1])):  # n_j / n_(j-m-1) = j / (j - m - 1), exactly
-                ratio = (h * j / (j - m - 1) / h) ** 2 - 1
-                row.append([a + (a - b) / ratio for a, b in zip(row[m], table[-1][m])])
+            for m in range(len(table[-1])):  # (n_j / n_(j-m-1))^2 - 1 = (j^2 - i^2) / i^2, i = j - m - 1
+                i2 = (j - m - 1) ** 2
+                row.append([a + (a - b) * i2 / (j * j - i2) for a, b in zip(row[m], table[-1][m])])
         table.append(row)
         if j >= 4:  # the last three extrapolations agree (two could by chance, on steps too long)
             best = [r[-1] for r in table[-3:]]
