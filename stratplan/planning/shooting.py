@@ -76,9 +76,13 @@ def _flow_jacobians(field_many, X0, times, straight=False):
     X[:, :n, :] += offsets
     X[:, n:, :] -= offsets
     X = X.reshape(K * 2 * n, n)
+
+    def central(ends):  # the derivatives from the ends of the 2n perturbed starts
+        ends = ends.reshape(K, 2 * n, n)
+        return np.transpose((ends[:, :n, :] - ends[:, n:, :]) / (2 * h[:, None, None]), (0, 2, 1))
+
     if straight:
-        X = (X + np.repeat(times, 2 * n)[:, None] * field_many(X)).reshape(K, 2 * n, n)
-        return np.transpose((X[:, :n, :] - X[:, n:, :]) / (2 * h[:, None, None]), (0, 2, 1))
+        return central(X + np.repeat(times, 2 * n)[:, None] * field_many(X))
     # the longest way a move goes at its start's rate, in steps of RK4_STEP (of state, not of time)
     way = float(np.nanmax(np.abs(times) * np.abs(field_many(X0)).max(axis=1), initial=0.0))
     steps = int(min(max(2, np.ceil(way / RK4_STEP)), MAX_RK4_STEPS))
@@ -91,8 +95,7 @@ def _flow_jacobians(field_many, X0, times, straight=False):
         k3 = field_many(X + 0.5 * dt * k2)
         k4 = field_many(X + dt * k3)
         X = X + (dt / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
-    X = X.reshape(K, 2 * n, n)
-    return np.transpose((X[:, :n, :] - X[:, n:, :]) / (2 * h[:, None, None]), (0, 2, 1))
+    return central(X)
 
 
 def end_point_jacobian(robot, states, moves, free):
